@@ -1,0 +1,29 @@
+"""Shared fixtures: paths to the project's data and to the real SRV-1 data beside it."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+CALIB_DATA = REPO / "calib_data"
+SRV1_DATA = Path(os.environ.get("CACHECONS_SRV1_DATA", REPO.parent / "shared" / "srv1_data"))
+ROBOTS = (113, 114, 115)
+
+
+@pytest.fixture(scope="session")
+def srv1_data() -> Path:
+    """The real SRV-1 camera data, read in place; tests that need it skip without it."""
+    if not (SRV1_DATA / "robot113" / "phase1_320x240.csv").is_file():
+        pytest.skip(
+            f"real SRV-1 data not found at {SRV1_DATA} "
+            "(put ../shared/srv1_data beside the repository or set CACHECONS_SRV1_DATA)"
+        )
+    return SRV1_DATA
+
+
+@pytest.fixture(scope="session")
+def synthetic_dir() -> Path:
+    return CALIB_DATA / "synthetic"
