@@ -1,0 +1,90 @@
+"""``cachecons synth-grid``: a synthetic calibration-grid view with its clicked points.
+
+It renders the paper's 4x7 puck grid through the reference SRV-1-like fisheye
+camera (``visionmap.synthetic``), with a green puck in a blue gripper, and
+writes what a user would have after clicking: the image, the clicked-point
+CSV in the original format, and the gripper masks.  The files committed in
+``calib_data/synthetic/`` were made by this tool.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from tools.calibrate import image_size_arg
+from visionmap import calibration as C
+from visionmap import synthetic as S
+
+GRIPPER_CENTRE_M = (0.0508, 0.0)
+HOLE_RADIUS_M = 0.033
+BODY_RADIUS_M = 0.052
+RED_BGR = (60, 60, 230)
+GREEN_BGR = (70, 200, 70)
+BLUE_BGR = (160, 60, 20)
+
+
+def _ring_masks(cam: S.FisheyeCamera) -> tuple[np.ndarray, np.ndarray]:
+    w, h = cam.image_size
+    u, v = np.meshgrid(np.arange(w, dtype=float), np.arange(h, dtype=float))
+    g = cam.floor_points(np.c_[u.ravel(), v.ravel()], plane_z_m=S.PUCK_HEIGHT_M)
+    d = np.hypot(g[:, 0] - GRIPPER_CENTRE_M[0], g[:, 1] - GRIPPER_CENTRE_M[1]).reshape(h, w)
+    d = np.where(np.isfinite(d), d, np.inf)
+    hole = d <= HOLE_RADIUS_M
+    near_body = (d > HOLE_RADIUS_M) & (d <= BODY_RADIUS_M)
+    # The gripper hides everything below it in the image, down to the bottom row.
+    below = np.maximum.accumulate(near_body | hole, axis=0)
+    body = (near_body | (below & ~hole)) & ~hole
+    return body, hole
+
+
+def make_synthetic_grid(image_size: tuple[int, int], out_dir: str | Path) -> dict[str, Path]:
+    """Render the synthetic grid view and write image, clicks and masks; return the paths."""
+    w, h = image_size
+    cam = S.reference_camera((w, h))
+    grid = S.calibration_grid_m()
+    # Colours alternate along rows and columns; the near middle puck (in the gripper) is green.
+    colours = np.array(
+        [GREEN_BGR if (i // 7 + i % 7) % 2 == 1 else RED_BGR for i in range(len(grid))], np.uint8
+    )
+    img = S.render_pucks(cam, grid, colours)
+    body, hole = _ring_masks(cam)
+    img[body] = BLUE_BGR
+    uv, xy = S.grid_clicks(cam, plane_z_m=S.PUCK_HEIGHT_M)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    tag = f"{w}x{h}"
+    paths = {
+        "image": out / f"grid_{tag}.png",
+        "clicks": out / f"clicks_{tag}.csv",
+        "gripper_body": out / f"gripper_body_{tag}.png",
+        "gripper_hole": out / f"gripper_hole_{tag}.png",
+    }
+    for key, arr in (
+        ("image", img),
+        ("gripper_body", body.astype(np.uint8) * 255),
+        ("gripper_hole", hole.astype(np.uint8) * 255),
+    ):
+        if not cv2.imwrite(str(paths[key]), arr):
+            raise OSError(f"{paths[key]}: could not write")
+    C.save_clicks_csv(paths["clicks"], uv, xy)
+    return paths
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "synth-grid",
+        help="render a synthetic calibration-grid view and write its clicked points and masks",
+    )
+    p.add_argument("--image-size", type=image_size_arg, default=(160, 120), metavar="WxH")
+    p.add_argument("-o", "--out", required=True, metavar="DIR")
+    p.set_defaults(func=_main)
+
+
+def _main(args: argparse.Namespace) -> int:
+    for k, v in make_synthetic_grid(args.image_size, args.out).items():
+        print(f"{k}: {v}")
+    return 0

@@ -1,0 +1,1038 @@
+"""Pixel-to-ground calibration of a robot's camera from clicked points (paper section 3.3).
+
+Two methods fit the same clicked-point files:
+
+``griddata``
+    The paper's method: linear interpolation over the Delaunay triangulation of
+    the clicked pixels.  The valid region is their convex hull.
+``model`` (default)
+    Goes beyond the paper: a fisheye camera (equidistant lens with odd
+    polynomial terms, principal point, optional decentring and aspect, and the
+    full 6-DoF pose relative to the floor) fitted robustly to the same points.
+    The valid region is every pixel whose ray meets the floor within
+    ``max_range_m``.  This gives what the paper lacked: the camera pose, and
+    which pixels see the ground.
+
+Ground coordinates are metres in the robot frame (x forward, y left, origin on
+the floor below the camera).  The original toolchain's CSV files hold
+centimetres; they are converted here, once, at the edge.
+
+Examples
+--------
+>>> from visionmap.synthetic import reference_camera, grid_clicks
+>>> uv, xy = grid_clicks(reference_camera((160, 120)))
+>>> cal = fit(uv, xy, image_size=(160, 120))
+>>> bool(np.allclose(cal.pixel_to_ground(uv), xy, atol=1e-3))
+True
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import logging
+import math
+import zipfile
+from dataclasses import dataclass, field
+from functools import cached_property
+from pathlib import Path
+
+import numpy as np
+import yaml
+from scipy.optimize import least_squares
+from scipy.spatial import Delaunay, QhullError
+
+from visionmap.camera import FisheyeCamera
+
+log = logging.getLogger(__name__)
+
+METHODS = ("model", "griddata")
+MIN_POINTS = 6
+FORMAT_VERSION = 1
+DEFAULT_MAX_RANGE_M = 1.0
+"""How far the ``model`` calibration sees by default, metres from the robot origin."""
+
+
+class CalibrationInputError(ValueError):
+    """Bad calibration input; the message names the file and the line or field."""
+
+
+# --------------------------------------------------------------------------- input
+
+
+def _check_image_size(image_size: tuple[int, int]) -> tuple[int, int]:
+    try:
+        w, h = (int(image_size[0]), int(image_size[1]))
+        ok = len(image_size) == 2 and w > 0 and h > 0
+    except (TypeError, ValueError, IndexError):
+        ok = False
+    if not ok:
+        raise ValueError(f"image_size must be (width, height) with both > 0, got {image_size!r}")
+    return w, h
+
+
+def parse_image_size(text: str) -> tuple[int, int]:
+    """Parse ``"160x120"`` into ``(160, 120)``."""
+    parts = text.lower().split("x")
+    try:
+        if len(parts) != 2:
+            raise ValueError
+        return _check_image_size((int(parts[0]), int(parts[1])))
+    except ValueError:
+        raise ValueError(
+            f"image size must look like WIDTHxHEIGHT, e.g. 160x120, got {text!r}"
+        ) from None
+
+
+def validate_clicks(
+    pixels_uv: np.ndarray,
+    ground_xy_m: np.ndarray,
+    *,
+    image_size: tuple[int, int] | None = None,
+    source: str = "<arrays>",
+    lines: list[int] | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Check clicked points and return them as ``(N, 2) float64`` arrays.
+
+    Raises
+    ------
+    CalibrationInputError
+        For shapes that differ, NaN or infinite values, fewer than 6 points,
+        duplicate pixels or ground points, collinear points, or pixels outside
+        the image.  The message names ``source`` and, where ``lines`` is given,
+        the offending line.
+    """
+    uv = np.asarray(pixels_uv, dtype=float)
+    xy = np.asarray(ground_xy_m, dtype=float)
+    if uv.ndim != 2 or uv.shape[1] != 2 or xy.shape != uv.shape:
+        raise CalibrationInputError(
+            f"{source}: pixels_uv and ground_xy_m must both be (N, 2), "
+            f"got {uv.shape} and {xy.shape}"
+        )
+    where = (lambda k: f"line {lines[k]}") if lines is not None else (lambda k: f"point {k}")
+    bad = np.flatnonzero(~np.isfinite(uv).all(axis=1) | ~np.isfinite(xy).all(axis=1))
+    if len(bad):
+        raise CalibrationInputError(f"{source}: {where(bad[0])}: value is NaN or infinite")
+    n = len(uv)
+    if n < MIN_POINTS:
+        raise CalibrationInputError(
+            f"{source}: too few points: need at least {MIN_POINTS}, got {n}"
+        )
+    for arr, what in ((uv, "pixel"), (xy, "ground point")):
+        d = np.linalg.norm(arr[:, None, :] - arr[None, :, :], axis=2)
+        tol = 1e-9 if what == "pixel" else 1e-6
+        i, j = np.nonzero(np.triu(d <= tol, k=1))
+        if len(i):
+            raise CalibrationInputError(
+                f"{source}: {where(j[0])}: duplicate {what} (same as {where(i[0])})"
+            )
+    for arr, what in ((uv, "pixels"), (xy, "ground points")):
+        c = arr - arr.mean(axis=0)
+        s = np.linalg.svd(c, compute_uv=False)
+        if s[1] <= 1e-6 * max(s[0], 1e-12):
+            raise CalibrationInputError(f"{source}: all {what} are collinear")
+    if image_size is not None:
+        w, h = _check_image_size(image_size)
+        out = np.flatnonzero(
+            (uv[:, 0] < -0.5) | (uv[:, 1] < -0.5) | (uv[:, 0] > w - 0.5) | (uv[:, 1] > h - 0.5)
+        )
+        if len(out):
+            k = out[0]
+            raise CalibrationInputError(
+                f"{source}: {where(k)}: pixel ({uv[k, 0]:g}, {uv[k, 1]:g}) is outside the "
+                f"{w}x{h} image"
+            )
+    return uv, xy
+
+
+def _load_clicks_csv(path: Path) -> tuple[np.ndarray, np.ndarray, list[int]]:
+    with open(path, newline="") as fh:
+        text = fh.read()
+    rows = list(csv.reader(text.splitlines()))
+    if not rows:
+        raise CalibrationInputError(f"{path}: line 1: empty file, expected the header xi,yi,Xr,Yr")
+    header = [c.strip().lstrip("#").strip().lower() for c in rows[0]]
+    if header != ["xi", "yi", "xr", "yr"]:
+        raise CalibrationInputError(
+            f"{path}: line 1: wrong header {','.join(rows[0])!r}, expected xi,yi,Xr,Yr "
+            "(pixel column, pixel row, ground x cm, ground y cm)"
+        )
+    uv, xy, lines = [], [], []
+    for lineno, row in enumerate(rows[1:], start=2):
+        if not row or all(not c.strip() for c in row):
+            continue
+        if len(row) != 4:
+            raise CalibrationInputError(
+                f"{path}: line {lineno}: expected 4 values xi,yi,Xr,Yr, got {len(row)}"
+            )
+        try:
+            vals = [float(c) for c in row]
+        except ValueError:
+            raise CalibrationInputError(
+                f"{path}: line {lineno}: not a number in {','.join(row)!r}"
+            ) from None
+        uv.append(vals[:2])
+        xy.append([vals[2] / 100.0, vals[3] / 100.0])  # cm -> m, at the edge
+        lines.append(lineno)
+    return np.array(uv, float).reshape(-1, 2), np.array(xy, float).reshape(-1, 2), lines
+
+
+_YAML_GROUND_UNITS = {"m": 1.0, "cm": 0.01, "mm": 0.001}
+
+
+def _load_clicks_yaml(path: Path) -> tuple[np.ndarray, np.ndarray, list[int]]:
+    text = path.read_text()
+    try:
+        node = yaml.compose(text)
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as e:
+        raise CalibrationInputError(f"{path}: not valid YAML: {e}") from None
+    if not isinstance(data, dict):
+        raise CalibrationInputError(f"{path}: expected a mapping with keys 'units' and 'points'")
+    allowed = {"format", "units", "image_size", "points", "description"}
+    for k in data:
+        if k not in allowed:
+            raise CalibrationInputError(
+                f"{path}: unknown key {k!r}; allowed keys are {sorted(allowed)}"
+            )
+    units = data.get("units", {})
+    if not isinstance(units, dict):
+        raise CalibrationInputError(f"{path}: units: must be a mapping like {{ground: cm}}")
+    gu = units.get("ground", "m")
+    if gu not in _YAML_GROUND_UNITS:
+        raise CalibrationInputError(
+            f"{path}: units.ground: must be one of {list(_YAML_GROUND_UNITS)}, got {gu!r}"
+        )
+    pu = units.get("pixels", "px")
+    if pu != "px":
+        raise CalibrationInputError(f"{path}: units.pixels: must be 'px', got {pu!r}")
+    pts = data.get("points")
+    if not isinstance(pts, list):
+        raise CalibrationInputError(f"{path}: points: must be a list of {{uv: [u, v], xy: [x, y]}}")
+    pts_node = next(v for k, v in node.value if k.value == "points")  # type: ignore[union-attr]
+    scale = _YAML_GROUND_UNITS[gu]
+    uv, xy, lines = [], [], []
+    for k, (p, pn) in enumerate(zip(pts, pts_node.value, strict=True)):
+        lineno = pn.start_mark.line + 1
+        if not isinstance(p, dict) or set(p) != {"uv", "xy"}:
+            raise CalibrationInputError(
+                f"{path}: line {lineno}: points[{k}] must have exactly the keys uv and xy"
+            )
+        try:
+            u, v = (float(c) for c in p["uv"])
+            x, y = (float(c) for c in p["xy"])
+        except (TypeError, ValueError):
+            raise CalibrationInputError(
+                f"{path}: line {lineno}: points[{k}]: uv and xy must be pairs of numbers"
+            ) from None
+        uv.append([u, v])
+        xy.append([x * scale, y * scale])
+        lines.append(lineno)
+    return np.array(uv, float).reshape(-1, 2), np.array(xy, float).reshape(-1, 2), lines
+
+
+def load_clicks(
+    path: str | Path, *, image_size: tuple[int, int] | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """Read a clicked-point file.
+
+    Two forms are read:
+
+    * the original toolchain's CSV: header ``xi,yi,Xr,Yr``, then one row per
+      point: pixel column and row, ground x forward and y left in
+      **centimetres** (robot frame);
+    * our YAML form, with explicit units::
+
+          format: cachecons-clicks/1
+          units: {pixels: px, ground: cm}   # ground: m, cm or mm
+          points:
+            - {uv: [43, 62], xy: [35.56, 30.48]}
+
+    Parameters
+    ----------
+    path : str or Path
+    image_size : (int, int), optional
+        When given, pixels outside the image are an error.
+
+    Returns
+    -------
+    pixels_uv : (N, 2) float64
+    ground_xy_m : (N, 2) float64
+        Metres.
+
+    Raises
+    ------
+    CalibrationInputError
+        Naming the file and the line.
+    """
+    p = Path(path)
+    if not p.is_file():
+        raise CalibrationInputError(f"{p}: no such file")
+    if p.suffix.lower() in (".yaml", ".yml"):
+        uv, xy, lines = _load_clicks_yaml(p)
+    else:
+        uv, xy, lines = _load_clicks_csv(p)
+    return validate_clicks(uv, xy, image_size=image_size, source=str(p), lines=lines)
+
+
+def save_clicks_csv(path: str | Path, pixels_uv: np.ndarray, ground_xy_m: np.ndarray) -> None:
+    """Write clicked points in the original CSV form (ground in centimetres)."""
+    uv = np.asarray(pixels_uv, float)
+    xy = np.asarray(ground_xy_m, float) * 100.0
+    lines = ["xi,yi,Xr,Yr"]
+    for (u, v), (x, y) in zip(uv, xy, strict=True):
+        lines.append(f"{u:g},{v:g},{x:.6g},{y:.6g}")
+    _atomic_write_text(Path(path), "\n".join(lines) + "\n")
+
+
+def load_mask(path: str | Path, *, image_size: tuple[int, int]) -> np.ndarray:
+    """Read a gripper mask PNG: a pixel is in the mask where it is non-zero.
+
+    For colour images the blue channel decides, as in the original toolchain.
+
+    Returns
+    -------
+    (H, W) bool
+
+    Raises
+    ------
+    CalibrationInputError
+        If the file cannot be read as an image or its size differs from ``image_size``.
+    """
+    import cv2
+
+    w, h = _check_image_size(image_size)
+    p = Path(path)
+    img = cv2.imread(str(p), cv2.IMREAD_UNCHANGED) if p.is_file() else None
+    if img is None:
+        raise CalibrationInputError(
+            f"{p}: cannot read the mask image (missing, truncated or not an image)"
+        )
+    if img.shape[:2] != (h, w):
+        raise CalibrationInputError(
+            f"{p}: mask is {img.shape[1]}x{img.shape[0]}, but the image size is {w}x{h}"
+        )
+    chan = img if img.ndim == 2 else img[..., 0]
+    return chan > 0
+
+
+# --------------------------------------------------------------------------- fitting
+
+
+@dataclass(frozen=True)
+class ModelOptions:
+    """Options of the ``model`` fit.
+
+    Attributes
+    ----------
+    radial_terms : int
+        Number of odd polynomial lens terms (theta^3, theta^5, ...).
+    tangential : bool
+        Fit decentring coefficients.
+    aspect : bool
+        Fit a pixel aspect ratio.
+
+    The defaults (one radial term and an aspect ratio, 12 parameters with the
+    pose) gave the lowest leave-one-out error on the real SRV-1 clicks; more
+    radial or decentring terms overfit 28 integer-pixel points (see
+    ``bench/calibration_accuracy.py``).
+    loss_scale_px : float
+        Soft-L1 scale of the robust first pass, in pixels of a 320-wide image.
+    reject_sigma : float
+        After the robust pass, points whose residual exceeds this many robust
+        standard deviations (and ``min_reject_px``) are dropped and the fit is redone.
+    min_reject_px : float
+        Never reject a point closer than this (320-wide pixels).
+    theta_max_deg : float
+        Half field of view of the lens: rays further from the axis are invisible.
+    """
+
+    radial_terms: int = 1
+    tangential: bool = False
+    aspect: bool = True
+    loss_scale_px: float = 1.0
+    reject_sigma: float = 4.0
+    min_reject_px: float = 2.0
+    theta_max_deg: float = 96.0
+
+    def __post_init__(self) -> None:
+        if not 0 <= self.radial_terms <= 6:
+            raise ValueError(f"radial_terms must be in 0..6, got {self.radial_terms}")
+        if not self.loss_scale_px > 0:
+            raise ValueError(f"loss_scale_px must be > 0, got {self.loss_scale_px}")
+        if not self.reject_sigma > 0:
+            raise ValueError(f"reject_sigma must be > 0, got {self.reject_sigma}")
+        if not 0 < self.theta_max_deg < 180:
+            raise ValueError(f"theta_max_deg must be in (0, 180), got {self.theta_max_deg}")
+
+
+def _unpack(p: np.ndarray, opts: ModelOptions, image_size: tuple[int, int]) -> FisheyeCamera:
+    i = 3
+    radial = tuple(p[i : i + opts.radial_terms].tolist())
+    i += opts.radial_terms
+    tang = (0.0, 0.0)
+    if opts.tangential:
+        tang = (float(p[i]), float(p[i + 1]))
+        i += 2
+    asp = 0.0
+    if opts.aspect:
+        asp = float(p[i])
+        i += 1
+    return FisheyeCamera(
+        image_size=image_size,
+        f_px=float(abs(p[0])),
+        cx_px=float(p[1]),
+        cy_px=float(p[2]),
+        radial=radial,
+        tangential=tang,
+        aspect=asp,
+        rotvec=(float(p[i]), float(p[i + 1]), float(p[i + 2])),
+        position_m=(float(p[i + 3]), float(p[i + 4]), float(p[i + 5])),
+        theta_max_rad=math.radians(opts.theta_max_deg),
+    )
+
+
+def _pack(cam: FisheyeCamera, opts: ModelOptions) -> np.ndarray:
+    radial = list(cam.radial) + [0.0] * opts.radial_terms
+    parts = [cam.f_px, cam.cx_px, cam.cy_px, *radial[: opts.radial_terms]]
+    if opts.tangential:
+        parts += list(cam.tangential)
+    if opts.aspect:
+        parts.append(cam.aspect)
+    parts += list(cam.rotvec) + list(cam.position_m)
+    return np.array(parts, dtype=float)
+
+
+def _project_params(
+    p: np.ndarray, pts3: np.ndarray, opts: ModelOptions, image_size: tuple[int, int]
+) -> np.ndarray:
+    # A cheap projection for the optimiser: the same maths as FisheyeCamera.project,
+    # without the dataclass construction on every residual evaluation.
+    from visionmap.camera import R_NOMINAL, rotvec_to_matrix
+
+    i = 3 + opts.radial_terms
+    radial = p[3:i]
+    p1 = p2 = 0.0
+    if opts.tangential:
+        p1, p2 = p[i], p[i + 1]
+        i += 2
+    asp = 0.0
+    if opts.aspect:
+        asp = p[i]
+        i += 1
+    rot = rotvec_to_matrix(p[i : i + 3]) @ R_NOMINAL
+    pc = (pts3 - p[i + 3 : i + 6]) @ rot.T
+    x, y, z = pc[:, 0], pc[:, 1], pc[:, 2]
+    r = np.hypot(x, y)
+    th = np.arctan2(r, z)
+    rho = th.copy()
+    t = th**3
+    for k in radial:
+        rho = rho + k * t
+        t = t * th * th
+    s = rho / np.maximum(r, 1e-15)
+    xd, yd = x * s, y * s
+    if opts.tangential:
+        r2 = xd * xd + yd * yd
+        xd, yd = (
+            xd + 2 * p1 * xd * yd + p2 * (r2 + 2 * xd * xd),
+            yd + p1 * (r2 + 2 * yd * yd) + 2 * p2 * xd * yd,
+        )
+    f = abs(p[0])
+    return np.stack([f * xd + p[1], f * (1 + asp) * yd + p[2]], axis=1)
+
+
+def _solve(
+    p0: np.ndarray,
+    uv: np.ndarray,
+    xy: np.ndarray,
+    opts: ModelOptions,
+    image_size: tuple[int, int],
+    loss: str,
+) -> tuple[np.ndarray, float]:
+    pts3 = np.c_[xy, np.zeros(len(xy))]
+    unit = image_size[0] / 320.0  # residuals in 320-wide pixels: resolution-free scales
+
+    def res(p: np.ndarray) -> np.ndarray:
+        return ((_project_params(p, pts3, opts, image_size) - uv) / unit).ravel()
+
+    r = least_squares(
+        res, p0, loss=loss, f_scale=opts.loss_scale_px, x_scale="jac", max_nfev=4000, method="trf"
+    )
+    return r.x, float(r.cost)
+
+
+def _initial_guesses(image_size: tuple[int, int], opts: ModelOptions) -> list[np.ndarray]:
+    w, h = image_size
+    out = []
+    for pitch_deg in (5.0, 25.0, -15.0):
+        cam = FisheyeCamera(
+            image_size=image_size,
+            f_px=(w / 2) / math.radians(93.5),
+            cx_px=(w - 1) / 2,
+            cy_px=(h - 1) / 2,
+            radial=(0.0,) * opts.radial_terms,
+            rotvec=(math.radians(pitch_deg), 0.0, 0.0),
+            position_m=(0.0, 0.0, 0.07),
+        )
+        out.append(_pack(cam, opts))
+    return out
+
+
+@dataclass(frozen=True)
+class ModelFit:
+    """The result of a ``model`` fit."""
+
+    camera: FisheyeCamera
+    inliers: np.ndarray
+    residual_px: np.ndarray
+
+
+def fit_camera(
+    pixels_uv: np.ndarray,
+    ground_xy_m: np.ndarray,
+    *,
+    image_size: tuple[int, int],
+    options: ModelOptions | None = None,
+    start: FisheyeCamera | None = None,
+) -> ModelFit:
+    """Fit a fisheye camera and its pose to clicked points, robustly.
+
+    A soft-L1 fit from several starting pitches is followed by rejection of
+    points far off the model (for example the two clicked points on the robot,
+    which do not lie on the floor) and a least-squares refit of the inliers.
+
+    Returns
+    -------
+    ModelFit
+        The camera, the inlier mask ``(N,) bool`` and per-point residuals ``(N,)`` px.
+    """
+    opts = options or ModelOptions()
+    size = _check_image_size(image_size)
+    uv = np.asarray(pixels_uv, float)
+    xy = np.asarray(ground_xy_m, float)
+    starts = [_pack(start, opts)] if start is not None else _initial_guesses(size, opts)
+    best: tuple[np.ndarray, float] | None = None
+    for p0 in starts:
+        cand = _solve(p0, uv, xy, opts, size, "soft_l1")
+        if best is None or cand[1] < best[1]:
+            best = cand
+    assert best is not None
+    # A redescending loss exposes gross outliers that soft-L1 still partly absorbs.
+    p, _ = _solve(best[0], uv, xy, opts, size, "cauchy")
+    pts3 = np.c_[xy, np.zeros(len(xy))]
+    unit = size[0] / 320.0
+    inl = np.ones(len(uv), bool)
+    for _ in range(3):
+        r = np.linalg.norm(_project_params(p, pts3, opts, size) - uv, axis=1) / unit
+        sigma = float(np.median(r[inl])) / 1.1774  # Rayleigh: median = 1.1774 sigma
+        thr = max(opts.reject_sigma * sigma, opts.min_reject_px)
+        new = r <= thr
+        if new.sum() < MIN_POINTS:
+            new = r <= np.sort(r)[MIN_POINTS - 1]
+        p, _ = _solve(p, uv[new], xy[new], opts, size, "linear")
+        if np.array_equal(new, inl):
+            break
+        inl = new
+    cam = _unpack(p, opts, size)
+    resid = np.linalg.norm(cam.project(pts3) - uv, axis=1)
+    return ModelFit(camera=cam, inliers=inl, residual_px=resid)
+
+
+# --------------------------------------------------------------------------- griddata
+
+
+@dataclass(frozen=True, eq=False)
+class _Triangulation:
+    """Piecewise-affine map between clicked pixels and ground points (shared triangles)."""
+
+    uv: np.ndarray
+    xy: np.ndarray
+    tri: Delaunay
+
+    @classmethod
+    def build(cls, uv: np.ndarray, xy: np.ndarray) -> _Triangulation:
+        try:
+            tri = Delaunay(uv)
+        except QhullError as e:
+            raise CalibrationInputError(f"cannot triangulate the clicked pixels: {e}") from None
+        return cls(uv=uv, xy=xy, tri=tri)
+
+    def forward(self, q: np.ndarray) -> np.ndarray:
+        q = np.asarray(q, float).reshape(-1, 2)
+        s = self.tri.find_simplex(q, tol=1e-9)
+        out = np.full((len(q), 2), np.nan)
+        ok = s >= 0
+        if ok.any():
+            t = self.tri.transform[s[ok]]
+            b = np.einsum("nij,nj->ni", t[:, :2, :], q[ok] - t[:, 2, :])
+            bary = np.c_[b, 1.0 - b.sum(axis=1)]
+            verts = self.tri.simplices[s[ok]]
+            out[ok] = np.einsum("nk,nkd->nd", bary, self.xy[verts])
+        return out
+
+    def invertible(self, q: np.ndarray) -> np.ndarray:
+        """(N,) bool: pixels in triangles whose ground image has an area.
+
+        Three clicked points on one grid row are collinear on the ground but not
+        in the fisheye image; pixels in such a triangle map onto a line, so no
+        inverse can give them back.
+        """
+        s = self.tri.find_simplex(np.asarray(q, float).reshape(-1, 2), tol=1e-9)
+        ainv, _ = self._inverse_tables
+        good = np.isfinite(ainv[:, 0, 0])
+        return (s >= 0) & good[np.maximum(s, 0)]
+
+    @cached_property
+    def _inverse_tables(self) -> tuple[np.ndarray, np.ndarray]:
+        g = self.xy[self.tri.simplices]  # (T, 3, 2)
+        a = np.stack([g[:, 0] - g[:, 2], g[:, 1] - g[:, 2]], axis=2)  # (T, 2, 2)
+        det = np.linalg.det(a)
+        ainv = np.full_like(a, np.nan)
+        scale = np.max(np.abs(a).reshape(len(a), -1), axis=1) ** 2
+        good = np.abs(det) > 1e-9 * np.maximum(scale, 1e-30)
+        ainv[good] = np.linalg.inv(a[good])
+        return ainv, g[:, 2]
+
+    def inverse(self, q: np.ndarray) -> np.ndarray:
+        q = np.asarray(q, float).reshape(-1, 2)
+        ainv, origin = self._inverse_tables
+        b = np.einsum("tij,ntj->nti", ainv, q[:, None, :] - origin[None])  # (N, T, 2)
+        bary = np.concatenate([b, 1.0 - b.sum(axis=2, keepdims=True)], axis=2)
+        inside = (bary >= -1e-9).all(axis=2)
+        out = np.full((len(q), 2), np.nan)
+        hit = inside.any(axis=1)
+        if hit.any():
+            t = np.argmax(inside[hit], axis=1)
+            bb = bary[hit, t]
+            verts = self.tri.simplices[t]
+            out[hit] = np.einsum("nk,nkd->nd", bb, self.uv[verts])
+        return out
+
+
+# --------------------------------------------------------------------------- calibration
+
+
+def _pixel_grid(image_size: tuple[int, int]) -> np.ndarray:
+    w, h = image_size
+    u, v = np.meshgrid(np.arange(w, dtype=float), np.arange(h, dtype=float))
+    return np.stack([u.ravel(), v.ravel()], axis=1)
+
+
+@dataclass(frozen=True, eq=False)
+class Calibration:
+    """A camera's pixel-to-ground mapping, with its gripper masks.
+
+    Attributes
+    ----------
+    image_size : (int, int)
+        ``(width, height)``.
+    method : str
+        ``"model"`` or ``"griddata"``.
+    lut : (H, W, 2) float32
+        Ground point (metres, robot frame) per pixel; NaN where the pixel does
+        not see the floor, including pixels the gripper body hides.
+    gripper_body : (H, W) bool
+        Pixels hidden by the robot's own gripper.
+    gripper_hole : (H, W) bool
+        Pixels where a carried puck shows.
+    clicks_uv, clicks_xy_m : (N, 2) float64
+        The clicked points the calibration was fitted to.
+    inliers : (N,) bool
+        The points the fit kept (all of them for ``griddata``).
+    camera : FisheyeCamera or None
+        The fitted camera (``model`` only).
+    max_range_m : float
+        Valid-region limit of the ``model`` method.
+    source : str
+        Where the clicked points came from.
+    """
+
+    image_size: tuple[int, int]
+    method: str
+    lut: np.ndarray
+    gripper_body: np.ndarray
+    gripper_hole: np.ndarray
+    clicks_uv: np.ndarray
+    clicks_xy_m: np.ndarray
+    inliers: np.ndarray
+    camera: FisheyeCamera | None = None
+    max_range_m: float = DEFAULT_MAX_RANGE_M
+    source: str = ""
+    _tri: _Triangulation | None = field(default=None, repr=False)
+
+    # ---- derived tables
+    @cached_property
+    def valid(self) -> np.ndarray:
+        """(H, W) bool: pixels that see the floor (not hidden by the gripper body)."""
+        return np.isfinite(self.lut[..., 0])
+
+    @cached_property
+    def hole(self) -> np.ndarray:
+        """(H, W) bool: gripper-hole pixels that see the floor."""
+        return self.gripper_hole & self.valid
+
+    @property
+    def n_valid(self) -> int:
+        return int(self.valid.sum())
+
+    def _visible_pixels(self, uv: np.ndarray) -> np.ndarray:
+        w, h = self.image_size
+        iu = np.floor(uv[:, 0] + 0.5)
+        iv = np.floor(uv[:, 1] + 0.5)
+        inside = np.isfinite(uv).all(axis=1) & (iu >= 0) & (iv >= 0) & (iu < w) & (iv < h)
+        ok = np.zeros(len(uv), bool)
+        ok[inside] = ~self.gripper_body[iv[inside].astype(int), iu[inside].astype(int)]
+        return ok
+
+    # ---- the mapping
+    def pixel_to_ground(self, uv: np.ndarray) -> np.ndarray:
+        """Ground points seen by pixels.
+
+        Parameters
+        ----------
+        uv : (N, 2) float
+            Pixel coordinates ``(column, row)``; sub-pixel values are fine.
+
+        Returns
+        -------
+        (N, 2) float64
+            Metres, robot frame; NaN where the pixel does not see the floor.
+        """
+        q = np.asarray(uv, float).reshape(-1, 2)
+        if self.method == "model":
+            assert self.camera is not None
+            out = self.camera.floor_points(q, max_range_m=self.max_range_m)
+        else:
+            assert self._tri is not None
+            out = self._tri.forward(q)
+        out[~self._visible_pixels(q)] = np.nan
+        return out
+
+    def ground_to_pixel(self, xy_m: np.ndarray) -> np.ndarray:
+        """Pixels that see ground points.
+
+        Parameters
+        ----------
+        xy_m : (N, 2) float
+            Metres, robot frame.
+
+        Returns
+        -------
+        (N, 2) float64
+            Pixels; NaN where the point is not visible.
+        """
+        q = np.asarray(xy_m, float).reshape(-1, 2)
+        if self.method == "model":
+            assert self.camera is not None
+            out = self.camera.project(np.c_[q, np.zeros(len(q))])
+            far = np.hypot(q[:, 0], q[:, 1]) > self.max_range_m
+            out[far] = np.nan
+        else:
+            assert self._tri is not None
+            out = self._tri.inverse(q)
+        out[~self._visible_pixels(out)] = np.nan
+        return out
+
+    def sample_lut(self, uv: np.ndarray) -> np.ndarray:
+        """Bilinear lookup in ``lut`` at sub-pixel positions ``(N, 2)``; cheap for few points.
+
+        A corner outside the valid region makes the result NaN.
+        """
+        q = np.asarray(uv, float).reshape(-1, 2)
+        w, h = self.image_size
+        u = np.clip(q[:, 0], 0, w - 1)
+        v = np.clip(q[:, 1], 0, h - 1)
+        u0 = np.minimum(np.floor(u).astype(int), w - 2)
+        v0 = np.minimum(np.floor(v).astype(int), h - 2)
+        fu = (u - u0)[:, None]
+        fv = (v - v0)[:, None]
+        lut = self.lut
+        a = lut[v0, u0] * (1 - fu) + lut[v0, u0 + 1] * fu
+        b = lut[v0 + 1, u0] * (1 - fu) + lut[v0 + 1, u0 + 1] * fu
+        out = (a * (1 - fv) + b * fv).astype(float)
+        # Exact pixel centres must not inherit NaN from an unused neighbour.
+        exact_u = fu[:, 0] == 0
+        exact_v = fv[:, 0] == 0
+        both = exact_u & exact_v
+        out[both] = lut[v0[both], u0[both]]
+        eu = exact_u & ~exact_v
+        out[eu] = lut[v0[eu], u0[eu]] * (1 - fv[eu]) + lut[v0[eu] + 1, u0[eu]] * fv[eu]
+        ev = exact_v & ~exact_u
+        out[ev] = lut[v0[ev], u0[ev]] * (1 - fu[ev]) + lut[v0[ev], u0[ev] + 1] * fu[ev]
+        return out
+
+    # ---- persistence
+    def metadata(self) -> dict:
+        return {
+            "format": "cachecons-calibration",
+            "version": FORMAT_VERSION,
+            "image_size": list(self.image_size),
+            "method": self.method,
+            "max_range_m": self.max_range_m,
+            "source": self.source,
+            "camera": self.camera.to_dict() if self.camera is not None else None,
+        }
+
+    def save(self, path: str | Path) -> None:
+        """Write a ``.npz`` file with the tables and JSON metadata (no pickles), atomically."""
+        p = Path(path)
+        arrays = {
+            "lut": self.lut.astype(np.float32),
+            "gripper_body": self.gripper_body.astype(bool),
+            "gripper_hole": self.gripper_hole.astype(bool),
+            "clicks_uv": self.clicks_uv,
+            "clicks_xy_m": self.clicks_xy_m,
+            "inliers": self.inliers,
+            "metadata": np.array(json.dumps(self.metadata(), sort_keys=True)),
+        }
+        p.parent.mkdir(parents=True, exist_ok=True)
+        tmp = p.with_name(p.name + ".tmp")
+        with open(tmp, "wb") as fh:
+            np.savez_compressed(fh, **arrays)  # type: ignore[arg-type]
+        tmp.replace(p)
+
+    def export_phase2(self, path: str | Path) -> int:
+        """Write the dense table in the original ``phase2`` CSV form (cm); return the row count.
+
+        One row ``xi,yi,Xr,Yr`` per pixel that sees the floor, row by row; other
+        pixels are absent, which old tools read as hidden.
+        """
+        vv, uu = np.nonzero(self.valid)
+        g = (self.lut[vv, uu].astype(float) * 100.0).tolist()
+        rows = ["xi,yi,Xr,Yr"]
+        rows += [
+            f"{u},{v},{x!r},{y!r}" for u, v, (x, y) in zip(uu.tolist(), vv.tolist(), g, strict=True)
+        ]
+        _atomic_write_text(Path(path), "\n".join(rows) + "\n")
+        return len(uu)
+
+    # ---- quality
+    def residual_px(self) -> np.ndarray:
+        """(N,) reprojection error of the clicked points, pixels.
+
+        Purely geometric: the gripper masks do not hide points here.  Zero for
+        ``griddata``, which interpolates its nodes exactly.
+        """
+        xy = self.clicks_xy_m
+        if self.method == "model":
+            assert self.camera is not None
+            pred = self.camera.project(np.c_[xy, np.zeros(len(xy))])
+        else:
+            assert self._tri is not None
+            pred = self._tri.inverse(xy)
+        return np.linalg.norm(pred - self.clicks_uv, axis=1)
+
+
+def _atomic_write_text(path: Path, text: str) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(text)
+    tmp.replace(path)
+
+
+def _check_mask(mask: np.ndarray | None, name: str, size: tuple[int, int]) -> np.ndarray:
+    w, h = size
+    if mask is None:
+        return np.zeros((h, w), bool)
+    m = np.asarray(mask)
+    if m.shape != (h, w):
+        raise ValueError(f"{name} must have shape (height, width) = {(h, w)}, got {m.shape}")
+    return m.astype(bool)
+
+
+def fit(
+    pixels_uv: np.ndarray,
+    ground_xy_m: np.ndarray,
+    image_size: tuple[int, int],
+    method: str = "model",
+    *,
+    gripper_body: np.ndarray | None = None,
+    gripper_hole: np.ndarray | None = None,
+    max_range_m: float = DEFAULT_MAX_RANGE_M,
+    options: ModelOptions | None = None,
+    source: str = "<arrays>",
+) -> Calibration:
+    """Fit a calibration to clicked points.
+
+    Parameters
+    ----------
+    pixels_uv : (N, 2) float
+        Clicked pixels ``(column, row)``.
+    ground_xy_m : (N, 2) float
+        Their ground points, metres, robot frame.
+    image_size : (int, int)
+        ``(width, height)``.
+    method : {"model", "griddata"}
+    gripper_body, gripper_hole : (H, W) bool, optional
+        Gripper masks; body pixels are hidden, hole pixels show a carried puck.
+    max_range_m : float
+        ``model`` only: pixels whose floor point is further than this are invalid.
+    options : ModelOptions, optional
+        ``model`` only.
+    source : str
+        Name of the input, for messages and metadata.
+
+    Returns
+    -------
+    Calibration
+    """
+    size = _check_image_size(image_size)
+    if method not in METHODS:
+        raise ValueError(f"method must be one of {METHODS}, got {method!r}")
+    if not max_range_m > 0:
+        raise ValueError(f"max_range_m must be > 0, got {max_range_m}")
+    uv, xy = validate_clicks(pixels_uv, ground_xy_m, image_size=size, source=source)
+    body = _check_mask(gripper_body, "gripper_body", size)
+    hole = _check_mask(gripper_hole, "gripper_hole", size)
+    w, h = size
+    grid = _pixel_grid(size)
+    cam: FisheyeCamera | None = None
+    tri: _Triangulation | None = None
+    if method == "model":
+        mf = fit_camera(uv, xy, image_size=size, options=options)
+        cam, inliers = mf.camera, mf.inliers
+        lut = cam.floor_points(grid, max_range_m=max_range_m)
+        log.info(
+            "model fit of %s: %d/%d inliers, camera height %.2f cm",
+            source,
+            inliers.sum(),
+            len(uv),
+            cam.position_m[2] * 100,
+        )
+    else:
+        tri = _Triangulation.build(uv, xy)
+        inliers = np.ones(len(uv), bool)
+        lut = tri.forward(grid)
+    lut = lut.reshape(h, w, 2).astype(np.float32)
+    lut[body] = np.nan
+    return Calibration(
+        image_size=size,
+        method=method,
+        lut=lut,
+        gripper_body=body,
+        gripper_hole=hole,
+        clicks_uv=uv,
+        clicks_xy_m=xy,
+        inliers=inliers,
+        camera=cam,
+        max_range_m=float(max_range_m),
+        source=source,
+        _tri=tri,
+    )
+
+
+def load(path: str | Path) -> Calibration:
+    """Read a calibration written by :meth:`Calibration.save`.
+
+    Raises
+    ------
+    CalibrationInputError
+        If the file is missing, truncated, or not a cachecons calibration.
+    """
+    p = Path(path)
+    try:
+        with open(p, "rb") as fh, np.load(fh, allow_pickle=False) as z:
+            data = {k: z[k] for k in z.files}
+    except FileNotFoundError:
+        raise CalibrationInputError(f"{p}: no such file") from None
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile, KeyError) as e:
+        raise CalibrationInputError(f"{p}: not a readable calibration file ({e})") from None
+    need = {
+        "lut",
+        "gripper_body",
+        "gripper_hole",
+        "clicks_uv",
+        "clicks_xy_m",
+        "inliers",
+        "metadata",
+    }
+    missing = need - set(data)
+    if missing:
+        raise CalibrationInputError(f"{p}: missing arrays {sorted(missing)}")
+    meta = json.loads(str(data["metadata"]))
+    if meta.get("format") != "cachecons-calibration":
+        raise CalibrationInputError(f"{p}: metadata.format is not 'cachecons-calibration'")
+    if meta.get("version") != FORMAT_VERSION:
+        raise CalibrationInputError(
+            f"{p}: metadata.version {meta.get('version')!r} is not supported "
+            f"(expected {FORMAT_VERSION})"
+        )
+    size = (int(meta["image_size"][0]), int(meta["image_size"][1]))
+    cam = FisheyeCamera.from_dict(meta["camera"]) if meta.get("camera") else None
+    uv, xy = data["clicks_uv"].astype(float), data["clicks_xy_m"].astype(float)
+    tri = _Triangulation.build(uv, xy) if meta["method"] == "griddata" else None
+    lut = data["lut"].astype(np.float32)
+    if lut.shape != (size[1], size[0], 2):
+        raise CalibrationInputError(
+            f"{p}: lut has shape {lut.shape}, expected {(size[1], size[0], 2)}"
+        )
+    return Calibration(
+        image_size=size,
+        method=str(meta["method"]),
+        lut=lut,
+        gripper_body=data["gripper_body"].astype(bool),
+        gripper_hole=data["gripper_hole"].astype(bool),
+        clicks_uv=uv,
+        clicks_xy_m=xy,
+        inliers=data["inliers"].astype(bool),
+        camera=cam,
+        max_range_m=float(meta["max_range_m"]),
+        source=str(meta.get("source", "")),
+        _tri=tri,
+    )
+
+
+def load_phase2(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
+    """Read an original dense ``phase2`` table: ``(pixels (N, 2) int, ground (N, 2) m)``."""
+    p = Path(path)
+    with open(p) as fh:
+        header = fh.readline().strip().lower()
+    if header.lstrip("#").strip() != "xi,yi,xr,yr":
+        raise CalibrationInputError(f"{p}: line 1: wrong header, expected xi,yi,Xr,Yr")
+    a = np.loadtxt(p, delimiter=",", skiprows=1, ndmin=2)
+    return a[:, :2].astype(int), a[:, 2:] / 100.0
+
+
+def leave_one_out(
+    pixels_uv: np.ndarray,
+    ground_xy_m: np.ndarray,
+    image_size: tuple[int, int],
+    method: str = "model",
+    *,
+    options: ModelOptions | None = None,
+) -> np.ndarray:
+    """Leave-one-out ground error of each clicked point.
+
+    Each point in turn is left out, the calibration is fitted to the others, and
+    the left-out pixel is mapped to the ground.
+
+    Returns
+    -------
+    (N,) float64
+        Ground error in metres; NaN where the method cannot predict the point
+        (``griddata`` outside the convex hull of the others).
+    """
+    size = _check_image_size(image_size)
+    if method not in METHODS:
+        raise ValueError(f"method must be one of {METHODS}, got {method!r}")
+    uv, xy = validate_clicks(pixels_uv, ground_xy_m, image_size=size)
+    n = len(uv)
+    err = np.full(n, np.nan)
+    full = (
+        fit_camera(uv, xy, image_size=size, options=options).camera if method == "model" else None
+    )
+    for i in range(n):
+        keep = np.arange(n) != i
+        if keep.sum() < MIN_POINTS:
+            continue
+        if method == "model":
+            # Warm start from the full fit: removing one point moves the optimum little.
+            cam = fit_camera(
+                uv[keep], xy[keep], image_size=size, options=options, start=full
+            ).camera
+            pred = cam.floor_points(uv[i : i + 1])
+        else:
+            pred = _Triangulation.build(uv[keep], xy[keep]).forward(uv[i : i + 1])
+        err[i] = float(np.linalg.norm(pred[0] - xy[i]))
+    return err
