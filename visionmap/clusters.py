@@ -1,0 +1,166 @@
+"""Puck-graph clustering (paper section 2.2) and the S_j, L_j, S, L selectors (equations 1-4).
+
+An edge joins two pucks of the same colour closer than the link distance, 1.5
+puck diameters (9.45 cm); clusters are the connected components of that graph.
+The same code serves the robots' local maps and the global map of the arena.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Sequence
+
+import numpy as np
+
+from visionmap.types import Cluster
+
+PUCK_DIAMETER_M = 0.063
+LINK_DISTANCE_M = 1.5 * PUCK_DIAMETER_M
+"""The paper's cluster link distance: 1.5 puck diameters, 9.45 cm."""
+
+
+def _components(n: int, edges: list[tuple[int, int]]) -> tuple[list[int], list[int]]:
+    """Connected components and node degrees of a graph on ``n`` nodes.
+
+    A tiny union-find: for the handful of pucks a robot sees this is much
+    cheaper than building a scipy sparse graph.  Each node gets the lowest
+    index in its component as the component's number.
+    """
+    parent = list(range(n))
+    degree = [0] * n
+    for a, b in edges:
+        degree[a] += 1
+        degree[b] += 1
+        while parent[a] != a:
+            a = parent[a]
+        while parent[b] != b:
+            b = parent[b]
+        if a != b:
+            parent[max(a, b)] = min(a, b)
+    comp = [0] * n
+    for k in range(n):
+        r = k
+        while parent[r] != r:
+            r = parent[r]
+        comp[k] = r
+    return comp, degree
+
+
+def find_clusters(
+    xy_m: np.ndarray,
+    colour_index: np.ndarray,
+    *,
+    colours: Sequence[str],
+    link_distance_m: float = LINK_DISTANCE_M,
+    gripper: np.ndarray | None = None,
+) -> tuple[Cluster, ...]:
+    """Cluster pucks per colour.
+
+    Parameters
+    ----------
+    xy_m : (N, 2) float
+        Puck positions, metres (robot or world frame).
+    colour_index : (N,) int
+        Palette colour index of each puck.
+    colours : sequence of str
+        Colour names by index.
+    link_distance_m : float
+        Two pucks closer than this are linked (default 9.45 cm).
+    gripper : (N,) bool, optional
+        Marks the puck in the robot's own gripper.
+
+    Returns
+    -------
+    tuple of Cluster
+        Ordered by colour index, then by lowest member index.
+
+    Examples
+    --------
+    >>> xy = np.array([[0.0, 0.0], [0.09, 0.0], [0.5, 0.5]])
+    >>> [c.size for c in find_clusters(xy, np.array([0, 0, 0]), colours=["red"])]
+    [2, 1]
+    """
+    xy = np.asarray(xy_m, dtype=float).reshape(-1, 2)
+    ci = np.asarray(colour_index, dtype=int).reshape(-1)
+    if len(ci) != len(xy):
+        raise ValueError(
+            f"colour_index must have one entry per puck, got {len(ci)} for {len(xy)} pucks"
+        )
+    if not link_distance_m > 0:
+        raise ValueError(f"link_distance_m must be > 0, got {link_distance_m}")
+    n = len(xy)
+    if n == 0:
+        return ()
+    grip = [False] * n if gripper is None else np.asarray(gripper, bool).tolist()
+    cl = ci.tolist()
+    if n <= 24:
+        pts = xy.tolist()
+        r2 = link_distance_m * link_distance_m
+        edges = [
+            (i, j)
+            for i in range(n)
+            for j in range(i + 1, n)
+            if cl[i] == cl[j] and (pts[i][0] - pts[j][0]) ** 2 + (pts[i][1] - pts[j][1]) ** 2 < r2
+        ]
+    else:
+        d = xy[:, None, :] - xy[None, :, :]
+        adj = (np.einsum("ijk,ijk->ij", d, d) < link_distance_m * link_distance_m) & (
+            ci[:, None] == ci[None, :]
+        )
+        ii, jj = np.nonzero(np.triu(adj, 1))
+        edges = list(zip(ii.tolist(), jj.tolist(), strict=True))
+        pts = xy.tolist()
+    comp, degree = _components(n, edges)
+    groups: dict[int, list[int]] = {}
+    for k in range(n):
+        groups.setdefault(comp[k], []).append(k)
+    # Components are numbered by their lowest member; order by colour, then that.
+    order = sorted(groups, key=lambda c: (cl[groups[c][0]], c))
+    out: list[Cluster] = []
+    for c in order:
+        members = groups[c]
+        m = len(members)
+        k = cl[members[0]]
+        out.append(
+            Cluster(
+                colour=colours[k],
+                colour_index=k,
+                size=m,
+                centroid_m=(
+                    sum(pts[i][0] for i in members) / m,
+                    sum(pts[i][1] for i in members) / m,
+                ),
+                members=tuple(members),
+                degrees=tuple(degree[i] for i in members),
+                contains_gripper=any(grip[i] for i in members),
+            )
+        )
+    return tuple(out)
+
+
+def _pick(clusters: Iterable[Cluster], colour: str | None, largest: bool) -> Cluster | None:
+    best: Cluster | None = None
+    for c in clusters:
+        if colour is not None and c.colour != colour:
+            continue
+        if best is None:
+            best = c
+            continue
+        better = c.size > best.size if largest else c.size < best.size
+        # Ties go to the cluster closer to straight ahead (smaller |y|), as the original did.
+        tie = c.size == best.size and abs(c.centroid_m[1]) < abs(best.centroid_m[1])
+        if better or tie:
+            best = c
+    return best
+
+
+def smallest_cluster(clusters: Iterable[Cluster], colour: str | None = None) -> Cluster | None:
+    """S_j (equation 1) for ``colour``, or S (equation 3) when ``colour`` is None.
+
+    Ties on size go to the smaller ``|centroid y|``.  Returns None when there is no cluster.
+    """
+    return _pick(clusters, colour, largest=False)
+
+
+def largest_cluster(clusters: Iterable[Cluster], colour: str | None = None) -> Cluster | None:
+    """L_j (equation 2) for ``colour``, or L (equation 4) when ``colour`` is None."""
+    return _pick(clusters, colour, largest=True)
