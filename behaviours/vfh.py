@@ -1,0 +1,697 @@
+"""VFH+ obstacle avoidance on the occupancy grid (Ulrich and Borenstein 1998).
+
+This follows the original simulator's ``VFHPlus`` (REFERENCE section 5):
+
+1. **Sectors.**  ``N = 73`` sectors of ``alpha = 2.5`` degrees, from +90 degrees
+   (index 0, left) to -90 degrees (index 72, right).  ``angle(k) = (36 - k) alpha``
+   and ``index(a) = trunc((pi/2 - a) / alpha)`` (truncation towards zero, as
+   Java's ``(int)``).
+2. **Primary histogram.**  Every obstacle cell at distance ``d`` and bearing
+   ``beta`` has magnitude ``m = max(0, 1 - d**2 / R**2)`` with ``R = 100/sqrt(3)``
+   cm (the original's ``d**2 / 3333.3`` in cm) and enlargement
+   ``gamma = asin(r / d)`` with the robot radius ``r = 2`` cm.  Sectors
+   ``index(beta + gamma) .. index(beta - gamma) + 1`` take ``H = max(H, m)``
+   (max, not the paper's sum).
+3. **Binary histogram with hysteresis.**  ``1`` where ``H > 0.85``, ``0`` where
+   ``H < 0.70``, otherwise the value of the previous call (state kept between
+   calls).
+4. **Masks.**  Turning circles centred at ``(-6.5, +-12.5)`` cm with safety
+   radius 17.5 cm.  Each side's limit is the bearing of the obstacle cell with
+   the smallest ``|beta|`` inside that side's circle (``0 < beta < pi/2`` on
+   the left, ``-pi/2 < beta < 0`` on the right); free sectors beyond a limit
+   are blocked.
+5. **Candidates.**  For every opening (run of free sectors) of width < 8 its
+   middle; otherwise ``left + 4``, ``right - 4`` and the target sector if it lies
+   inside.
+6. **Cost.**  ``5 |angle - target| + 2 |angle| + 3 |angle - last choice|``; the
+   first minimum wins.  No candidate: no direction is safe (``None``).
+
+Fast path
+---------
+Everything that depends only on the grid geometry (per-cell distance, bearing,
+magnitude, enlargement, sector interval, mask limits) is computed once per
+``(shape, cell_m, x_min_m, y_max_m)`` and cached in the :class:`VFHPlus`
+instance.  A call then selects the obstacle cells with a 256-entry label
+look-up table and needs no per-sector ``max``: only the two thresholds matter
+after step 3, so each cell carries three precomputed sector bit sets (sectors
+it covers with ``m >= tau_low``, with ``m > tau_high``, and sectors its
+turning-circle mask blocks).  One ``take`` and one ``bitwise_or.reduce`` over
+the obstacle cells give "is any such cell covering sector k" for every sector;
+hysteresis, masking and the opening scan are then a few Python integer bit
+operations on 73-bit sets (bit k = sector k).
+
+Decisions on the original's bugs and edge cases (REFERENCE section 8)
+---------------------------------------------------------------------
+* **Bug 2** (the chosen angle is multiplied by pi/2 before the motion law):
+  the evident intent is to command the chosen direction itself, so
+  :func:`vfh_command` uses ``turn_rad = turn_gain * angle`` with
+  ``VFHParams.turn_gain = 1.0``.  It matters (with pi/2 the turn saturates at
+  0.5 rad instead of pi/4, and forward speed drops sooner), so it is a
+  parameter: ``turn_gain=math.pi / 2`` reproduces the original.  The angle
+  returned by :meth:`VFHPlus.choose_angle` is always the raw sector angle
+  (BHD compares it with pi/4, as the original does).
+* **Bug 5** (two different turning-circle centres): the masks here and
+  :func:`behaviours.movement.is_reachable` share one default,
+  ``behaviours.movement.TURN_CENTRE_X_M = -6.5`` cm (see that module).
+* The target angle is wrapped to [-pi, pi] before its sector is computed; the
+  original indexes the raw value, so e.g. a target of ``2 pi - 0.1`` never
+  counts as lying inside an opening.  Callers normally pass wrapped angles,
+  so this changes nothing for them.
+* Cells closer than the robot radius (``d <= r``) get ``gamma = pi/2``; the
+  original computes ``asin(r/d) = NaN`` and, through Java's ``(int) NaN == 0``,
+  marks only sectors 0 and 1.  Such cells are never filled by the real camera.
+* Sector indices are computed with a 1e-9 sector tolerance so that an exact
+  sector angle maps back to its own sector despite rounding.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable
+from dataclasses import dataclass, field
+from typing import NamedTuple
+
+import numpy as np
+
+from behaviours.contract import Command
+from behaviours.movement import TURN_CENTRE_X_M, TURN_RADIUS_M
+from visionmap import labels as L
+from visionmap.types import OccupancyGrid
+
+SECTOR_COUNT = 73
+"""Default number of sectors: 72 intervals over [-90, +90] degrees, odd so that 0 is a sector."""
+
+WALL_ROBOT_LABELS: frozenset[int] = frozenset({L.OBSTACLE, L.ROBOT})
+"""BHD's obstacles: walls and other robots (pucks are invisible to its VFH+)."""
+
+ALL_PUCK_LABELS: frozenset[int] = frozenset(L.PUCK_BASE + k for k in range(L.MAX_PUCK_COLOURS))
+
+_INDEX_TOLERANCE = 1e-9
+_GEOMETRY_CACHE_SIZE = 8
+_LUT_CACHE_SIZE = 64
+
+
+def obstacle_label_set(
+    *, pucks: bool = True, exclude_colour_index: int | None = None
+) -> frozenset[int]:
+    """Return the grid labels that VFH+ treats as obstacles.
+
+    Parameters
+    ----------
+    pucks : bool
+        Include puck labels.  False gives BHD's set (walls and robots only);
+        True gives ProbSeek's and CacheCons' set (walls, robots, all pucks).
+    exclude_colour_index : int, optional
+        Leave out this puck colour (0-7): CacheCons HOMING ignores the colour it
+        carries, so that it does not avoid its own cache cluster.
+
+    Returns
+    -------
+    frozenset of int
+
+    Examples
+    --------
+    >>> sorted(obstacle_label_set(pucks=False))
+    [1, 2]
+    >>> L.puck_label(1) in obstacle_label_set(exclude_colour_index=1)
+    False
+    """
+    if exclude_colour_index is not None and not (0 <= exclude_colour_index < L.MAX_PUCK_COLOURS):
+        raise ValueError(
+            f"exclude_colour_index must be in 0..{L.MAX_PUCK_COLOURS - 1} or None, "
+            f"got {exclude_colour_index}"
+        )
+    if not pucks:
+        return WALL_ROBOT_LABELS
+    out = WALL_ROBOT_LABELS | ALL_PUCK_LABELS
+    if exclude_colour_index is not None:
+        out = out - {L.puck_label(exclude_colour_index)}
+    return out
+
+
+def freer_side(grid: OccupancyGrid) -> int:
+    """Return +1 if the left half of the grid is at least as free as the right, else -1.
+
+    Counts OBSTACLE and ROBOT cells (pucks are ignored) in rows
+    ``0 .. rows//2 - 1`` (left) and ``rows//2 .. rows - 1`` (right), as the
+    original ``LocalMap.getFreeerSide``; with an odd row count the middle row
+    belongs to the right half.  Ties turn left.
+
+    Parameters
+    ----------
+    grid : OccupancyGrid
+
+    Returns
+    -------
+    int
+        +1 (turn left, CCW) or -1 (turn right).
+
+    Examples
+    --------
+    >>> labels = np.zeros((4, 3), np.uint8)
+    >>> labels[0, 0] = L.OBSTACLE
+    >>> freer_side(OccupancyGrid(labels, 0.01, 0.0, 0.015))
+    -1
+    """
+    lab = np.asarray(grid.labels)
+    if lab.ndim != 2:
+        raise ValueError(f"grid.labels must be a 2-D array, got shape {lab.shape}")
+    half = lab.shape[0] // 2
+    solid = (lab == L.OBSTACLE) | (lab == L.ROBOT)
+    left = int(np.count_nonzero(solid[:half]))
+    right = int(np.count_nonzero(solid[half:]))
+    return 1 if left <= right else -1
+
+
+@dataclass(frozen=True)
+class VFHParams:
+    """Parameters of VFH+ (defaults: the original's, converted from cm to m).
+
+    Attributes
+    ----------
+    sector_count : int
+        Number of sectors over [+pi/2, -pi/2], odd, >= 3 (73: 2.5 degree sectors).
+    magnitude_range_m : float
+        Distance at which a cell's magnitude falls to 0: ``m = max(0, 1 - d**2 /
+        magnitude_range_m**2)``; 100/sqrt(3) cm (the original's ``d**2/3333.3``).
+    enlargement_m : float
+        Robot radius used for the enlargement angle ``asin(r / d)``, 2 cm.
+    tau_low, tau_high : float
+        Hysteresis thresholds of the binary histogram, 0 <= low <= high.
+    turn_centre_x_m, turn_centre_y_m : float
+        Turning-circle centres ``(x, +-y)`` of the masks, (-6.5, 12.5) cm.
+    mask_radius_m : float
+        Safety radius of the masks: turning radius + 5 cm = 17.5 cm.
+    wide_opening_sectors : int
+        Openings this wide or wider get two border candidates offset by half
+        this value (8 and 4), and the target sector; narrower ones their middle.
+    weight_target, weight_straight, weight_last : float
+        Cost weights mu1, mu2, mu3 (5, 2, 3), >= 0.
+    turn_gain : float
+        Factor from the chosen angle to ``Command.turn_rad`` (bug 2; 1.0 is the
+        evident intent, ``math.pi / 2`` the original).
+    blocked_forward : float
+        Forward drive when no direction is free (0.5), with a turn of pi/2
+        towards the freer side.
+    """
+
+    sector_count: int = SECTOR_COUNT
+    magnitude_range_m: float = 1.0 / math.sqrt(3.0)
+    enlargement_m: float = 0.02
+    tau_low: float = 0.70
+    tau_high: float = 0.85
+    turn_centre_x_m: float = TURN_CENTRE_X_M
+    turn_centre_y_m: float = TURN_RADIUS_M
+    mask_radius_m: float = TURN_RADIUS_M + 0.05
+    wide_opening_sectors: int = 8
+    weight_target: float = 5.0
+    weight_straight: float = 2.0
+    weight_last: float = 3.0
+    turn_gain: float = 1.0
+    blocked_forward: float = 0.5
+
+    def __post_init__(self) -> None:
+        n = self.sector_count
+        if not isinstance(n, int) or n < 3 or n % 2 == 0:
+            raise ValueError(f"sector_count must be an odd int >= 3, got {n!r}")
+        for name in ("magnitude_range_m", "mask_radius_m"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0.0):
+                raise ValueError(f"{name} must be finite and > 0, got {v}")
+        if not (math.isfinite(self.enlargement_m) and self.enlargement_m >= 0.0):
+            raise ValueError(f"enlargement_m must be finite and >= 0, got {self.enlargement_m}")
+        if not (0.0 <= self.tau_low <= self.tau_high):
+            raise ValueError(
+                "tau_low and tau_high must satisfy 0 <= tau_low <= tau_high, "
+                f"got {self.tau_low} and {self.tau_high}"
+            )
+        for name in ("turn_centre_x_m", "turn_centre_y_m", "turn_gain"):
+            v = getattr(self, name)
+            if not math.isfinite(v):
+                raise ValueError(f"{name} must be finite, got {v}")
+        w = self.wide_opening_sectors
+        if not isinstance(w, int) or w < 1:
+            raise ValueError(f"wide_opening_sectors must be an int >= 1, got {w!r}")
+        for name in ("weight_target", "weight_straight", "weight_last"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0.0):
+                raise ValueError(f"{name} must be finite and >= 0, got {v}")
+        if not 0.0 <= self.blocked_forward <= 1.0:
+            raise ValueError(f"blocked_forward must be in [0, 1], got {self.blocked_forward}")
+
+    @property
+    def sector_width_rad(self) -> float:
+        """Angular width of one sector, radians (pi/72 by default)."""
+        return math.pi / (self.sector_count - 1)
+
+    def sector_angles_rad(self) -> np.ndarray:
+        """Return ``(sector_count,) float64``: ``angle(k) = (centre - k) * alpha``."""
+        half = (self.sector_count - 1) // 2
+        return (half - np.arange(self.sector_count)) * self.sector_width_rad
+
+    def sector_of(self, angle_rad: float) -> int:
+        """Return ``trunc((pi/2 - angle_rad) / alpha)``; may lie outside ``0..N-1``."""
+        half = (self.sector_count - 1) // 2
+        return math.trunc(half - angle_rad / self.sector_width_rad + _INDEX_TOLERANCE)
+
+
+def _unpack(bits: int, n: int) -> np.ndarray:
+    """Return ``(n,) bool``: bit ``k`` of ``bits`` as element ``k``."""
+    raw = np.frombuffer(bits.to_bytes((n + 7) // 8, "little"), dtype=np.uint8)
+    return np.unpackbits(raw, bitorder="little")[:n].astype(bool)
+
+
+@dataclass
+class VFHState:
+    """The mutable part of VFH+, carried from one call to the next.
+
+    Attributes
+    ----------
+    binary_bits : int
+        Binary histogram of the previous call (hysteresis memory): bit ``k`` is
+        set when sector ``k`` was blocked.
+    last_sector : int
+        Sector chosen by the last call that found a direction (initially the
+        straight-ahead sector, angle 0).
+    """
+
+    binary_bits: int
+    last_sector: int
+
+    def binary(self, sector_count: int = SECTOR_COUNT) -> np.ndarray:
+        """Return the binary histogram as ``(sector_count,) bool`` (True = blocked)."""
+        return _unpack(self.binary_bits, sector_count)
+
+
+@dataclass(frozen=True, eq=False)
+class VFHResult:
+    """Everything one VFH+ call computed, for diagnostics and tests.
+
+    Attributes
+    ----------
+    angle_rad : float or None
+        Chosen direction (raw sector angle, radians), or None if no direction is free.
+    sector : int or None
+        Its sector index.
+    target_sector : int
+        Sector of the (wrapped) target angle; may lie outside ``0..N-1``.
+    primary : (N,) float64
+        Primary polar histogram ``H``.
+    binary : (N,) bool
+        Binary histogram after hysteresis (True = blocked).
+    masked : (N,) bool
+        Masked histogram (True = blocked).
+    mask_left_end : int
+        Sectors ``0 .. mask_left_end - 1`` are blocked by the left turning circle.
+    mask_right_start : int
+        Sectors ``mask_right_start .. N-1`` are blocked by the right turning circle.
+    candidates : tuple of int
+        Candidate sectors, in evaluation order.
+    costs : tuple of float
+        Their costs.
+    """
+
+    angle_rad: float | None
+    sector: int | None
+    target_sector: int
+    primary: np.ndarray
+    binary: np.ndarray
+    masked: np.ndarray
+    mask_left_end: int
+    mask_right_start: int
+    candidates: tuple[int, ...] = field(default=())
+    costs: tuple[float, ...] = field(default=())
+
+
+@dataclass(frozen=True, eq=False)
+class _Geometry:
+    """Per-grid-geometry precomputation, indexed by flat C-order cell index.
+
+    ``bits`` holds, per cell, three sector bit sets of ``words`` uint64 words
+    each: sectors the cell covers with ``m >= tau_low``, with ``m > tau_high``,
+    and sectors its turning-circle mask blocks.  The remaining arrays serve
+    :meth:`VFHPlus.evaluate` only.
+    """
+
+    words: int
+    bits: np.ndarray  # (3 * words, cells) uint64, C-contiguous
+    magnitude: np.ndarray  # (cells,) float64
+    first: np.ndarray  # (cells,) intp, first covered sector (clipped)
+    last: np.ndarray  # (cells,) intp, last covered sector (clipped)
+    covers: np.ndarray  # (cells,) bool, interval not empty
+    left_end: np.ndarray  # (cells,) intp, the cell blocks sectors 0..left_end-1
+    right_start: np.ndarray  # (cells,) intp, the cell blocks sectors right_start..N-1
+
+
+def _pack_rows(sets: np.ndarray, words: int) -> np.ndarray:
+    """Pack ``(cells, N) bool`` into ``(words, cells) uint64`` (bit k = sector k)."""
+    cells, n = sets.shape
+    padded = np.zeros((cells, 64 * words), dtype=bool)
+    padded[:, :n] = sets
+    packed = np.packbits(padded, axis=1, bitorder="little")  # (cells, 8 * words) uint8
+    return packed.view("<u8").astype(np.uint64).T
+
+
+def _build_geometry(
+    shape: tuple[int, int], cell_m: float, x_min_m: float, y_max_m: float, p: VFHParams
+) -> _Geometry:
+    rows, cols = shape
+    if not (math.isfinite(cell_m) and cell_m > 0.0):
+        raise ValueError(f"grid.cell_m must be finite and > 0, got {cell_m}")
+    if not (math.isfinite(x_min_m) and math.isfinite(y_max_m)):
+        raise ValueError(f"grid.x_min_m and grid.y_max_m must be finite, got {x_min_m}, {y_max_m}")
+    n = p.sector_count
+    half = (n - 1) // 2
+    alpha = p.sector_width_rad
+    x = np.broadcast_to(x_min_m + np.arange(cols) * cell_m, (rows, cols)).ravel()
+    y = np.broadcast_to((y_max_m - np.arange(rows) * cell_m)[:, None], (rows, cols)).ravel()
+    d2 = x * x + y * y
+    d = np.sqrt(d2)
+    beta = np.arctan2(y, x)
+    magnitude = np.maximum(0.0, 1.0 - d2 / (p.magnitude_range_m * p.magnitude_range_m))
+    # Fix: cells within the robot radius block the whole half-plane around beta
+    # (the original's asin(r/d) is NaN there; see the module docstring).
+    ratio = np.ones_like(d)
+    outside = d > p.enlargement_m
+    ratio[outside] = p.enlargement_m / d[outside]
+    gamma = np.arcsin(ratio)
+    first = np.trunc(half - (beta + gamma) / alpha + _INDEX_TOLERANCE).astype(np.intp)
+    last = np.trunc(half - (beta - gamma) / alpha + _INDEX_TOLERANCE).astype(np.intp) + 1
+    first = np.maximum(first, 0)
+    last = np.minimum(last, n - 1)
+    covers = first <= last
+
+    # Masks.  Left: free sectors with angle > beta are blocked, i.e. the first
+    # #{k : angle(k) > beta} sectors.  Right: those with angle < beta, the last
+    # #{k : angle(k) < beta}.  Only cells strictly inside the circle with
+    # 0 < beta < pi/2 (left) or -pi/2 < beta < 0 (right) count.
+    increasing = p.sector_angles_rad()[::-1]
+    r2 = p.mask_radius_m * p.mask_radius_m
+    dx = x - p.turn_centre_x_m
+    dyl = y - p.turn_centre_y_m
+    dyr = y + p.turn_centre_y_m
+    in_left = (dx * dx + dyl * dyl < r2) & (beta > 0.0) & (beta < math.pi / 2)
+    in_right = (dx * dx + dyr * dyr < r2) & (beta < 0.0) & (beta > -math.pi / 2)
+    left_end = np.where(in_left, n - np.searchsorted(increasing, beta, side="right"), 0)
+    right_start = np.where(in_right, n - np.searchsorted(increasing, beta, side="left"), n)
+
+    k = np.arange(n)
+    cover = covers[:, None] & (first[:, None] <= k) & (k <= last[:, None])
+    lo = cover & (magnitude >= p.tau_low)[:, None]
+    hi = cover & (magnitude > p.tau_high)[:, None]
+    mask = (k < left_end[:, None]) | (k >= right_start[:, None])
+    words = (n + 63) // 64
+    bits = np.ascontiguousarray(
+        np.concatenate([_pack_rows(lo, words), _pack_rows(hi, words), _pack_rows(mask, words)])
+    )
+    return _Geometry(
+        words=words,
+        bits=bits,
+        magnitude=magnitude,
+        first=first,
+        last=last,
+        covers=covers,
+        left_end=left_end.astype(np.intp),
+        right_start=right_start.astype(np.intp),
+    )
+
+
+class VFHPlus:
+    """VFH+ with its hysteresis memory: one instance per robot.
+
+    Parameters
+    ----------
+    params : VFHParams, optional
+        Defaults to the original's parameters.
+
+    Notes
+    -----
+    The binary histogram and the last chosen sector are kept between calls in
+    :attr:`state`; :meth:`reset` restores the state after construction.  The
+    per-geometry precomputation is cached in the instance (up to 8 geometries).
+
+    Examples
+    --------
+    >>> labels = np.zeros((62, 37), np.uint8)
+    >>> grid = OccupancyGrid(labels, 0.01, 0.0, 0.3048)
+    >>> vfh = VFHPlus()
+    >>> round(vfh.choose_angle(grid, 0.3, obstacle_labels=WALL_ROBOT_LABELS), 4)  # 7 sectors
+    0.3054
+    >>> labels[:, 5:] = L.OBSTACLE  # a wall 5 cm ahead across the whole view
+    >>> vfh.choose_angle(grid, 0.0, obstacle_labels=WALL_ROBOT_LABELS) is None
+    True
+    >>> vfh.steer(grid, 0.0, obstacle_labels=WALL_ROBOT_LABELS)
+    Command(forward=0.5, turn_rad=1.5707963267948966)
+    """
+
+    def __init__(self, params: VFHParams | None = None) -> None:
+        self.params = VFHParams() if params is None else params
+        if not isinstance(self.params, VFHParams):
+            raise ValueError(f"params must be a VFHParams, got {type(self.params).__name__}")
+        p = self.params
+        self._n = p.sector_count
+        self._full = (1 << p.sector_count) - 1
+        self._half = (p.sector_count - 1) // 2
+        self._alpha = p.sector_width_rad
+        self._angles = p.sector_angles_rad().tolist()
+        self._geometries: dict[tuple[int, int, float, float, float], _Geometry] = {}
+        self._luts: dict[frozenset[int], np.ndarray] = {}
+        self.state = VFHState(binary_bits=0, last_sector=self._half)
+
+    def reset(self) -> None:
+        """Forget the hysteresis memory and the last choice (the state after construction)."""
+        self.state = VFHState(binary_bits=0, last_sector=self._half)
+
+    # -- caches --------------------------------------------------------------
+
+    def _geometry(self, grid: OccupancyGrid, lab: np.ndarray) -> _Geometry:
+        rows, cols = lab.shape
+        key = (rows, cols, grid.cell_m, grid.x_min_m, grid.y_max_m)
+        geo = self._geometries.get(key)
+        if geo is None:
+            geo = _build_geometry(
+                (rows, cols),
+                float(grid.cell_m),
+                float(grid.x_min_m),
+                float(grid.y_max_m),
+                self.params,
+            )
+            if len(self._geometries) >= _GEOMETRY_CACHE_SIZE:
+                del self._geometries[next(iter(self._geometries))]
+            self._geometries[key] = geo
+        return geo
+
+    def _lut(self, obstacle_labels: Iterable[int]) -> np.ndarray:
+        key = (
+            obstacle_labels
+            if isinstance(obstacle_labels, frozenset)
+            else frozenset(obstacle_labels)
+        )
+        lut = self._luts.get(key)
+        if lut is None:
+            values = [int(v) for v in key]
+            if any(not 0 <= v <= 255 for v in values):
+                raise ValueError(f"obstacle_labels must be labels in 0..255, got {sorted(values)}")
+            lut = np.zeros(256, dtype=bool)
+            lut[values] = True
+            if len(self._luts) >= _LUT_CACHE_SIZE:
+                del self._luts[next(iter(self._luts))]
+            self._luts[key] = lut
+        return lut
+
+    # -- the algorithm -----------------------------------------------------
+
+    def _run(
+        self, grid: OccupancyGrid, target_rad: float, obstacle_labels: Iterable[int]
+    ) -> _Decision:
+        lab = grid.labels
+        if lab.ndim != 2 or lab.dtype != np.uint8:
+            raise ValueError(
+                f"grid.labels must be a 2-D uint8 array, got {lab.dtype} with shape {lab.shape}"
+            )
+        if not math.isfinite(target_rad):
+            raise ValueError(f"target_rad must be finite, got {target_rad}")
+        geo = self._geometry(grid, lab)
+        cells = np.flatnonzero(self._lut(obstacle_labels).take(lab))
+
+        # Steps 2-4 as bit sets over sectors: OR the per-cell sets of the obstacle cells.
+        w = geo.words
+        ors = np.bitwise_or.reduce(geo.bits.take(cells, axis=1), axis=1).tolist()
+        if w == 2:
+            lo = ors[0] | (ors[1] << 64)
+            hi = ors[2] | (ors[3] << 64)
+            mask = ors[4] | (ors[5] << 64)
+        else:
+            lo = hi = mask = 0
+            for i in range(w):
+                lo |= ors[i] << (64 * i)
+                hi |= ors[w + i] << (64 * i)
+                mask |= ors[2 * w + i] << (64 * i)
+        binary = hi | (lo & self.state.binary_bits)  # hysteresis
+        free = self._full & ~(binary | mask)
+
+        # Step 5: openings (runs of free sectors, left to right) and their candidates.
+        target = math.remainder(target_rad, 2.0 * math.pi)
+        target_sector = math.trunc(self._half - target / self._alpha + _INDEX_TOLERANCE)
+        p = self.params
+        wide = p.wide_opening_sectors
+        off = wide // 2
+        candidates: list[int] = []
+        while free:
+            left = (free & -free).bit_length() - 1
+            run = free >> left
+            width = (~run & (run + 1)).bit_length() - 1
+            free ^= ((1 << width) - 1) << left
+            right = left + width - 1
+            if width < wide:
+                candidates.append((left + right) // 2)
+            else:
+                candidates.append(left + off)
+                candidates.append(right - off)
+                if left <= target_sector <= right:
+                    candidates.append(target_sector)
+
+        # Step 6: cost; the first minimum wins.
+        angles = self._angles
+        last_angle = angles[self.state.last_sector]
+        wt, ws, wl = p.weight_target, p.weight_straight, p.weight_last
+        costs: list[float] = []
+        best: int | None = None
+        best_cost = math.inf
+        for k in candidates:
+            a = angles[k]
+            dt = abs(a - target)
+            if dt > math.pi:
+                dt = 2.0 * math.pi - dt
+            c = wt * dt + ws * abs(a) + wl * abs(a - last_angle)
+            costs.append(c)
+            if c < best_cost:
+                best_cost = c
+                best = k
+
+        self.state.binary_bits = binary
+        if best is not None:
+            self.state.last_sector = best
+        return _Decision(best, target_sector, binary, mask, candidates, costs, cells)
+
+    def choose_angle(
+        self, grid: OccupancyGrid, target_rad: float, *, obstacle_labels: Iterable[int]
+    ) -> float | None:
+        """Run VFH+ once and return the chosen direction, or None if none is free.
+
+        Updates :attr:`state` (hysteresis and last choice).
+
+        Parameters
+        ----------
+        grid : OccupancyGrid
+            The robot's occupancy grid (uint8 labels, robot frame).
+        target_rad : float
+            Desired direction relative to the heading, radians, CCW positive.
+        obstacle_labels : set of int
+            Grid labels that count as obstacles (see :func:`obstacle_label_set`).
+            A frozenset is fastest.
+
+        Returns
+        -------
+        float or None
+            The chosen sector's angle in [-pi/2, pi/2], radians (not scaled by
+            ``turn_gain``), or None.
+        """
+        best = self._run(grid, target_rad, obstacle_labels).sector
+        return None if best is None else self._angles[best]
+
+    def evaluate(
+        self, grid: OccupancyGrid, target_rad: float, *, obstacle_labels: Iterable[int]
+    ) -> VFHResult:
+        """Like :meth:`choose_angle`, but return every intermediate result.
+
+        Updates :attr:`state` exactly as :meth:`choose_angle` does.  Slower: it
+        also builds the primary histogram, which the decision does not need.
+        """
+        dec = self._run(grid, target_rad, obstacle_labels)
+        geo = self._geometry(grid, grid.labels)
+        cells = dec.cells
+        k = np.arange(self._n)
+        cov = (geo.first[cells, None] <= k) & (k <= geo.last[cells, None]) & geo.covers[cells, None]
+        primary = np.where(cov, geo.magnitude[cells, None], 0.0).max(axis=0, initial=0.0)
+        binary = _unpack(dec.binary_bits, self._n)
+        masked = _unpack(dec.binary_bits | dec.mask_bits, self._n)
+        for arr in (primary, binary, masked):
+            arr.setflags(write=False)
+        return VFHResult(
+            angle_rad=None if dec.sector is None else self._angles[dec.sector],
+            sector=dec.sector,
+            target_sector=dec.target_sector,
+            primary=primary,
+            binary=binary,
+            masked=masked,
+            mask_left_end=int(geo.left_end[cells].max(initial=0)),
+            mask_right_start=int(geo.right_start[cells].min(initial=self._n)),
+            candidates=tuple(dec.candidates),
+            costs=tuple(dec.costs),
+        )
+
+    def steer(
+        self, grid: OccupancyGrid, target_rad: float, *, obstacle_labels: Iterable[int]
+    ) -> Command:
+        """Run VFH+ and turn the result into a Command (:func:`vfh_command`).
+
+        With no free direction the robot creeps forward and turns towards
+        :func:`freer_side` of ``grid``.
+        """
+        angle = self.choose_angle(grid, target_rad, obstacle_labels=obstacle_labels)
+        p = self.params
+        side = 1 if angle is not None else freer_side(grid)
+        return vfh_command(
+            angle, free_side=side, turn_gain=p.turn_gain, blocked_forward=p.blocked_forward
+        )
+
+
+class _Decision(NamedTuple):
+    sector: int | None
+    target_sector: int
+    binary_bits: int
+    mask_bits: int
+    candidates: list[int]
+    costs: list[float]
+    cells: np.ndarray
+
+
+def vfh_command(
+    angle_rad: float | None,
+    *,
+    free_side: int,
+    turn_gain: float = 1.0,
+    blocked_forward: float = 0.5,
+) -> Command:
+    """Turn a VFH+ decision into a movement command (original ``MovementUtils.applyVFH``).
+
+    Parameters
+    ----------
+    angle_rad : float or None
+        The direction chosen by :meth:`VFHPlus.choose_angle`, or None.
+    free_side : {+1, -1}
+        Side to turn to when ``angle_rad`` is None (:func:`freer_side`).
+    turn_gain : float
+        ``turn_rad = turn_gain * angle_rad``.  1.0 commands the chosen direction
+        (bug 2 fixed); ``math.pi / 2`` reproduces the original.
+    blocked_forward : float
+        Forward drive in [0, 1] when ``angle_rad`` is None.
+
+    Returns
+    -------
+    Command
+        ``(1, turn_gain * angle_rad)``, or ``(blocked_forward, free_side * pi/2)``.
+
+    Examples
+    --------
+    >>> vfh_command(0.2, free_side=1)
+    Command(forward=1.0, turn_rad=0.2)
+    >>> vfh_command(None, free_side=-1)
+    Command(forward=0.5, turn_rad=-1.5707963267948966)
+    """
+    if free_side not in (-1, 1):
+        raise ValueError(f"free_side must be +1 (left) or -1 (right), got {free_side!r}")
+    if angle_rad is None:
+        return Command(blocked_forward, free_side * (math.pi / 2.0))
+    return Command(1.0, turn_gain * angle_rad)
