@@ -599,7 +599,7 @@ class _Triangulation:
         ainv, origin = self._inverse_tables
         b = np.einsum("tij,ntj->nti", ainv, q[:, None, :] - origin[None])  # (N, T, 2)
         bary = np.concatenate([b, 1.0 - b.sum(axis=2, keepdims=True)], axis=2)
-        inside = (bary >= -1e-9).all(axis=2)
+        inside: np.ndarray = np.all(bary >= -1e-9, axis=2)
         out = np.full((len(q), 2), np.nan)
         hit = inside.any(axis=1)
         if hit.any():

@@ -262,5 +262,5 @@ class FisheyeCamera:
             aspect=float(d.get("aspect", 0.0)),
             rotvec=tuple(float(k) for k in d.get("rotvec", (0.0, 0.0, 0.0))),  # type: ignore[arg-type]
             position_m=tuple(float(k) for k in d["position_m"]),  # type: ignore[arg-type]
-            theta_max_rad=float(d.get("theta_max_rad", np.deg2rad(100.0))),
+            theta_max_rad=float(d.get("theta_max_rad") or np.deg2rad(100.0)),
         )

@@ -154,9 +154,11 @@ def segment(image_bgr: np.ndarray, palette: Palette) -> np.ndarray:
     lin, area = palette.scale((w, h))
     out = np.zeros((h, w), np.uint8)
     for cls in reversed(palette.classes()):  # lowest precedence first
-        mask = np.zeros((h, w), np.uint8)
+        mask: np.ndarray = np.zeros((h, w), np.uint8)
         for lo, hi in cls.hsv_ranges:
-            mask |= cv2.inRange(hsv, np.array(lo, np.uint8), np.array(hi, np.uint8))
+            mask = cv2.bitwise_or(
+                mask, cv2.inRange(hsv, np.array(lo, np.uint8), np.array(hi, np.uint8))
+            )
         mask = erode_mask(mask, radius_px=round(cls.erode_px * lin))
         min_area = cls.min_area_px * area
         if min_area > 1 and not L.is_puck_label(cls.label):
@@ -514,9 +516,9 @@ def perceive_labels_batch(
     seen[:, :hr] = np.where(t.valid, stack[:, t.rows], np.uint8(L.UNSEEN))
     flat = seen.reshape(nr, -1)
 
-    grids = np.full((nr, t.grid_shape[0] * t.grid_shape[1]), L.UNSEEN, np.uint8)
-    grids[:, t.grid_cell] = flat[:, t.grid_pix]
-    grids = grids.reshape(nr, *t.grid_shape)
+    cells = np.full((nr, t.grid_shape[0] * t.grid_shape[1]), L.UNSEEN, np.uint8)
+    cells[:, t.grid_cell] = flat[:, t.grid_pix]
+    grids = cells.reshape(nr, *t.grid_shape)
     holes = flat[:, t.hole_pix]
 
     lin_scale = w / (palette.reference_size[0] if palette is not None else 160)
