@@ -21,9 +21,9 @@ import numpy as np
 
 from visionmap import labels as L
 from visionmap.calibration import Calibration
-from visionmap.clusters import LINK_DISTANCE_M, find_clusters
+from visionmap.clusters import LINK_DISTANCE_M, _components
 from visionmap.palette import Palette
-from visionmap.types import LocalMap, OccupancyGrid, Puck
+from visionmap.types import Cluster, LocalMap, OccupancyGrid, Puck
 
 
 @dataclass(frozen=True)
@@ -80,17 +80,22 @@ DEFAULT_PARAMS = PerceptionParams()
 
 @dataclass(frozen=True, eq=False)
 class _Tables:
-    """Per-calibration lookup tables, built once."""
+    """Per-calibration lookup tables, built once.
+
+    "Samples" are the labels of the pixels that see the floor, in the order of
+    ``np.flatnonzero(cal.valid)``.
+    """
 
     rows: slice  # image rows that hold seeing pixels
-    valid: np.ndarray  # (h', w) bool, cropped to rows
-    grid_pix: np.ndarray  # flat indices (cropped image) of pixels that fill the grid
+    valid_pix: np.ndarray  # flat full-image indices of the seeing pixels
+    valid_cropped: np.ndarray  # their flat indices in the cropped view
+    grid_sample: np.ndarray  # samples that fill the grid (not in the hole)
     grid_cell: np.ndarray  # their flat grid-cell indices
     grid_shape: tuple[int, int]
     x_min_m: float
     y_max_m: float
-    hole_pix: np.ndarray  # flat indices (cropped image) of hole pixels
-    hole_mask: np.ndarray  # (h', w) bool
+    hole_sample: np.ndarray  # samples in the gripper hole
+    hole_mask: np.ndarray  # (h', w) bool, cropped
     lut: np.ndarray  # (h', w, 2) float32, cropped
 
 
@@ -105,30 +110,31 @@ def tables(cal: Calibration, cell_m: float) -> _Tables:
     if len(rows_any) == 0:
         raise ValueError(f"calibration {cal.source!r} has no pixel that sees the floor")
     rows = slice(int(rows_any[0]), int(rows_any[-1]) + 1)
-    v = valid[rows]
-    lut = cal.lut[rows]
-    hole = cal.hole[rows]
-    fill = v & ~hole
-    g = lut[fill].astype(float)
-    x_min = np.floor(np.nanmin(lut[v][:, 0]) / cell_m) * cell_m
-    x_max = np.ceil(np.nanmax(lut[v][:, 0]) / cell_m) * cell_m
-    y_min = np.floor(np.nanmin(lut[v][:, 1]) / cell_m) * cell_m
-    y_max = np.ceil(np.nanmax(lut[v][:, 1]) / cell_m) * cell_m
+    w = cal.image_size[0]
+    valid_pix = np.flatnonzero(valid.ravel())
+    g = cal.lut.reshape(-1, 2)[valid_pix].astype(float)
+    in_hole = cal.hole.ravel()[valid_pix]
+    fill = np.flatnonzero(~in_hole)
+    x_min = np.floor(g[:, 0].min() / cell_m) * cell_m
+    x_max = np.ceil(g[:, 0].max() / cell_m) * cell_m
+    y_min = np.floor(g[:, 1].min() / cell_m) * cell_m
+    y_max = np.ceil(g[:, 1].max() / cell_m) * cell_m
     cols = round((x_max - x_min) / cell_m) + 1
     nrows = round((y_max - y_min) / cell_m) + 1
-    j = np.floor(0.5 + (g[:, 0] - x_min) / cell_m).astype(np.int64)
-    i = np.floor(0.5 + (y_max - g[:, 1]) / cell_m).astype(np.int64)
+    j = np.floor(0.5 + (g[fill, 0] - x_min) / cell_m).astype(np.int64)
+    i = np.floor(0.5 + (y_max - g[fill, 1]) / cell_m).astype(np.int64)
     t = _Tables(
         rows=rows,
-        valid=v,
-        grid_pix=np.flatnonzero(fill),
+        valid_pix=valid_pix,
+        valid_cropped=valid_pix - rows.start * w,
+        grid_sample=fill,
         grid_cell=i * cols + j,
         grid_shape=(nrows, cols),
         x_min_m=float(x_min),
         y_max_m=float(y_max),
-        hole_pix=np.flatnonzero(hole),
-        hole_mask=hole,
-        lut=lut,
+        hole_sample=np.flatnonzero(in_hole),
+        hole_mask=cal.hole[rows],
+        lut=cal.lut[rows],
     )
     cache[cell_m] = t
     return t
@@ -272,13 +278,14 @@ def _blobs(
     """
     h, w = seen.shape
     flat = seen.ravel()
-    pix = np.flatnonzero((flat >= L.PUCK_BASE) & (flat < L.PUCK_BASE + n_colours))
+    is_puck = (flat >= L.PUCK_BASE) & (flat < L.PUCK_BASE + n_colours)
+    pix = np.flatnonzero(is_puck)
     if len(pix) == 0:
         z = np.zeros(0, np.int64)
         return z, z, np.zeros((0, 2)), z, z
-    mask = np.zeros(h * w, np.uint8)
-    mask[pix] = 1
-    n, comp = cv2.connectedComponents(mask.reshape(h, w), connectivity=8, ltype=cv2.CV_32S)
+    n, comp = cv2.connectedComponents(
+        is_puck.view(np.uint8).reshape(h, w), connectivity=8, ltype=cv2.CV_32S
+    )
     blob = comp.ravel()[pix].astype(np.intp) - 1
     lab = flat[pix].astype(float)
     nb = n - 1
@@ -286,15 +293,19 @@ def _blobs(
     s1 = np.bincount(blob, lab, nb)
     mixed = np.flatnonzero(np.bincount(blob, lab * lab, nb) * area != s1 * s1)
     if len(mixed):
-        # Relabel the pixels of mixed components colour by colour.
+        # Relabel the pixels of mixed components colour by colour, in the rows they span.
         bad = np.isin(blob, mixed)
+        rows = pix[bad] // w
+        r0, r1 = int(rows.min()), int(rows.max()) + 1
         nxt = nb
         for k in np.unique(lab[bad]).tolist():
             sel = bad & (lab == k)
-            m = np.zeros(h * w, np.uint8)
-            m[pix[sel]] = 1
-            nk, ck = cv2.connectedComponents(m.reshape(h, w), connectivity=8, ltype=cv2.CV_32S)
-            blob[sel] = ck.ravel()[pix[sel]] - 1 + nxt
+            m = np.zeros(((r1 - r0) * w), np.uint8)
+            m[pix[sel] - r0 * w] = 1
+            nk, ck = cv2.connectedComponents(
+                m.reshape(r1 - r0, w), connectivity=8, ltype=cv2.CV_32S
+            )
+            blob[sel] = ck.ravel()[pix[sel] - r0 * w] - 1 + nxt
             nxt += nk - 1
         _, blob = np.unique(blob, return_inverse=True)
         nb = int(blob.max()) + 1
@@ -307,136 +318,26 @@ def _blobs(
     return lo - L.PUCK_BASE, area, cent, pix, blob
 
 
-def _lookup(lut: np.ndarray, u: float, v: float) -> tuple[float, float]:
-    """Bilinear ground lookup at a sub-pixel point; the nearest pixel where a neighbour is NaN."""
-    h, w = lut.shape[:2]
-    u = min(max(u, 0.0), w - 1.0)
-    v = min(max(v, 0.0), h - 1.0)
-    u0 = min(int(u), w - 2)
-    v0 = min(int(v), h - 2)
-    fu, fv = u - u0, v - v0
-    q = lut[v0 : v0 + 2, u0 : u0 + 2].tolist()
-    (a, b), (c, d) = q
-    x = (a[0] * (1 - fu) + b[0] * fu) * (1 - fv) + (c[0] * (1 - fu) + d[0] * fu) * fv
-    if x == x:  # not NaN
-        y = (a[1] * (1 - fu) + b[1] * fu) * (1 - fv) + (c[1] * (1 - fu) + d[1] * fu) * fv
-        return x, y
-    p = lut[int(v + 0.5), int(u + 0.5)].tolist()
-    return p[0], p[1]
+def _bilinear_all(lut: np.ndarray, cent: np.ndarray) -> np.ndarray:
+    """Bilinear ground lookup ``(B, 2)`` at sub-pixel points; where a neighbour does not
+    see the floor, the nearest pixel's value (NaN when that does not see it either)."""
+    mx = np.ascontiguousarray(cent[:, 0], dtype=np.float32).reshape(1, -1)
+    my = np.ascontiguousarray(cent[:, 1], dtype=np.float32).reshape(1, -1)
+    out = cv2.remap(lut, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    out = out.reshape(-1, 2).astype(float)
+    bad = np.isnan(out[:, 0])
+    if bad.any():
+        near = cv2.remap(lut, mx, my, cv2.INTER_NEAREST, borderMode=cv2.BORDER_REPLICATE)
+        out[bad] = near.reshape(-1, 2)[bad]
+    return out
 
 
-def _assemble(
-    t: _Tables,
-    params: PerceptionParams,
-    names: tuple[str, ...],
-    grid: np.ndarray,
-    hole_labels: np.ndarray,
-    col: list[int],
-    area: list[int],
-    cent: list[list[float]],
-    near: list[bool],
-    previous_carried: str | None,
-    v_offset: int,
-) -> LocalMap:
-    """Turn one image's blobs into its local map (plain Python: a robot sees a handful)."""
-    lut = t.lut
-    hole = t.hole_mask
-    n = len(col)
-    xy: list[tuple[float, float]] = []
-    keep: list[bool] = []
-    in_hole: list[bool] = []
-    for u, v in cent:
-        g = _lookup(lut, u, v)
-        xy.append(g)
-        keep.append(g[0] == g[0])  # blobs centred where the floor is not seen are dropped
-        in_hole.append(bool(hole[int(v + 0.5), int(u + 0.5)]))
-    # Fragments: a blob next to a much larger blob of its own colour is part of that puck.
-    fr2 = params.fragment_m**2
-    ratio = params.fragment_area_ratio
-    if params.fragment_m > 0 and n > 1:
-        frag = [False] * n
-        for i in range(n):
-            if not keep[i]:
-                continue
-            xi, yi = xy[i]
-            for j in range(n):
-                if (
-                    j != i
-                    and keep[j]
-                    and col[j] == col[i]
-                    and area[j] >= ratio * area[i]
-                    and (xy[j][0] - xi) ** 2 + (xy[j][1] - yi) ** 2 < fr2
-                ):
-                    frag[i] = True
-                    break
-        keep = [k and not f for k, f in zip(keep, frag, strict=True)]
-    gripper = -1
-    cands = [i for i in range(n) if keep[i] and in_hole[i]]
-    if cands:
-        gripper = max(cands, key=lambda i: area[i])
-        gx, gy = xy[gripper]
-        r2 = params.gripper_fragment_m**2
-        for i in range(n):
-            if (
-                i != gripper
-                and keep[i]
-                and (in_hole[i] or (xy[i][0] - gx) ** 2 + (xy[i][1] - gy) ** 2 < r2)
-            ):
-                keep[i] = False
-    removed = 0
-    for i in range(n):
-        if keep[i] and near[i] and i != gripper:  # our own gripper puck is never another's
-            keep[i] = False
-            removed += 1
-
-    # Carried colour, with hysteresis (fixes the original's bug 4: the hold test
-    # uses the previous step's state and colour, so no other colour can take over).
-    n_col = len(names)
-    nh = len(hole_labels)
-    if nh:
-        counts = np.bincount(hole_labels, minlength=L.PUCK_BASE + n_col)
-        frac = (counts[L.PUCK_BASE : L.PUCK_BASE + n_col] / nh).tolist()
-    else:
-        frac = [0.0] * n_col
-    best = max(range(n_col), key=frac.__getitem__)
-    carried: str | None = None
-    if (
-        previous_carried is not None
-        and previous_carried in names
-        and frac[names.index(previous_carried)] > params.carry_hold_fraction
-    ):
-        carried = previous_carried
-    if carried is None and frac[best] > params.carry_on_fraction:
-        carried = names[best]
-
-    idx = [i for i in range(n) if keep[i]]
-    pucks = tuple(
-        Puck(
-            xy_m=xy[i],
-            colour=names[col[i]],
-            colour_index=col[i],
-            uv_px=(cent[i][0], cent[i][1] + v_offset),
-            area_px=area[i],
-            in_gripper=i == gripper,
-        )
-        for i in idx
-    )
-    clusters = find_clusters(
-        np.array([xy[i] for i in idx], float).reshape(-1, 2),
-        np.array([col[i] for i in idx], int),
-        colours=names,
-        link_distance_m=params.link_distance_m,
-        gripper=np.array([i == gripper for i in idx], bool),
-    )
-    return LocalMap(
-        grid=OccupancyGrid(labels=grid, cell_m=params.cell_m, x_min_m=t.x_min_m, y_max_m=t.y_max_m),
-        pucks=pucks,
-        clusters=clusters,
-        carried=carried,
-        hole_fraction=float(frac[best]),
-        removed_near_robot=removed,
-        colours=tuple(names),
-    )
+def _new(cls: type, values: dict) -> object:
+    """Build a frozen dataclass without running its ``__init__`` (hot path only: for
+    result types that have no validation of their own)."""
+    o = object.__new__(cls)
+    o.__dict__.update(values)
+    return o
 
 
 def perceive_labels(
@@ -479,6 +380,26 @@ def perceive_labels(
     )[0]
 
 
+def _flat(
+    t: _Tables, name: str, nr: int, stride_in: int, stride_out: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """Absolute flat indices for a batch of ``nr``: the ``(source, target)`` index pairs of
+    table ``name`` repeated per robot with the given strides (cached per batch size)."""
+    key = (name, nr, stride_in, stride_out)
+    cache = t.__dict__.setdefault("_flat_cache", {})
+    got = cache.get(key)
+    if got is None:
+        src, dst = {
+            "valid": (t.valid_pix, np.arange(len(t.valid_pix))),
+            "seen": (np.arange(len(t.valid_pix)), t.valid_cropped),
+            "grid": (t.grid_sample, t.grid_cell),
+        }[name]
+        r = np.arange(nr)[:, None]
+        got = ((src[None, :] + r * stride_in).ravel(), (dst[None, :] + r * stride_out).ravel())
+        cache[key] = got
+    return got
+
+
 def perceive_labels_batch(
     label_images: np.ndarray,
     cal: Calibration,
@@ -490,8 +411,9 @@ def perceive_labels_batch(
 ) -> list[LocalMap]:
     """Perceive the label images of several robots that share one calibration.
 
-    The same result as calling ``perceive_labels`` on each image, but the
-    masking, the grid fill and the blob labelling run once over the stack.
+    The same result as calling ``perceive_labels`` on each image, but every
+    step runs once over the stack: masking, the grid fill, one labelling pass,
+    and the per-blob rules vectorised over all robots' blobs together.
 
     Parameters
     ----------
@@ -503,63 +425,220 @@ def perceive_labels_batch(
     if stack.dtype != np.uint8 or stack.ndim != 3:
         raise ValueError(f"label_images must be (R, H, W) uint8, got {stack.shape} {stack.dtype}")
     _check_size(stack[0], cal, "label_images")
-    nr = stack.shape[0]
+    t = tables(cal, params.cell_m)
+    nr, h, w = stack.shape
+    src, _ = _flat(t, "valid", nr, h * w, len(t.valid_pix))
+    samples = stack.reshape(-1)[src].reshape(nr, -1)
+    return _perceive_samples(samples, t, cal, palette, params, previous_carried, colours)
+
+
+def perceive_samples_batch(
+    samples: np.ndarray,
+    cal: Calibration,
+    palette: Palette | None = None,
+    *,
+    params: PerceptionParams = DEFAULT_PARAMS,
+    previous_carried: list[str | None] | None = None,
+    colours: tuple[str, ...] | None = None,
+) -> list[LocalMap]:
+    """Like ``perceive_labels_batch``, for label cameras that sample only the pixels
+    that see the floor: ``samples`` is ``(R, n)`` uint8, the labels of the pixels
+    ``np.flatnonzero(cal.valid)``, in that order."""
+    t = tables(cal, params.cell_m)
+    s = np.asarray(samples)
+    if s.dtype != np.uint8 or s.ndim != 2 or s.shape[1] != len(t.valid_pix):
+        raise ValueError(
+            f"samples must be (R, {len(t.valid_pix)}) uint8 (one label per floor pixel), got "
+            f"{s.shape} {s.dtype}"
+        )
+    return _perceive_samples(s, t, cal, palette, params, previous_carried, colours)
+
+
+def _perceive_samples(
+    samples: np.ndarray,
+    t: _Tables,
+    cal: Calibration,
+    palette: Palette | None,
+    params: PerceptionParams,
+    previous_carried: list[str | None] | None,
+    colours: tuple[str, ...] | None,
+) -> list[LocalMap]:
+    nr = samples.shape[0]
     prev = previous_carried if previous_carried is not None else [None] * nr
     if len(prev) != nr:
         raise ValueError(f"previous_carried must have {nr} entries, got {len(prev)}")
-    names = palette.colours if palette is not None else (colours or L.DEFAULT_PUCK_COLOURS)
-    t = tables(cal, params.cell_m)
+    names = tuple(palette.colours if palette is not None else (colours or L.DEFAULT_PUCK_COLOURS))
+    n_col = len(names)
     w = cal.image_size[0]
     hr = t.rows.stop - t.rows.start
-    # Crop to the rows that see the floor; a blank separator row keeps robots apart.
-    seen = np.full((nr, hr + 1, w), L.UNSEEN, np.uint8)
-    seen[:, :hr] = np.where(t.valid, stack[:, t.rows], np.uint8(L.UNSEEN))
-    flat = seen.reshape(nr, -1)
-
-    cells = np.full((nr, t.grid_shape[0] * t.grid_shape[1]), L.UNSEEN, np.uint8)
-    cells[:, t.grid_cell] = flat[:, t.grid_pix]
+    band = (hr + 1) * w  # each robot's cropped view plus a blank separator row
+    ns = samples.shape[1]
+    flat_s = samples.reshape(-1)
+    # Pixels that do not see the floor stay 0 here: only puck and robot labels are read.
+    seen = np.zeros(nr * band, np.uint8)
+    _, dst = _flat(t, "seen", nr, ns, band)
+    seen[dst] = flat_s
+    n_cells = t.grid_shape[0] * t.grid_shape[1]
+    cells = np.full(nr * n_cells, L.UNSEEN, np.uint8)
+    src, dst = _flat(t, "grid", nr, ns, n_cells)
+    cells[dst] = flat_s[src]
     grids = cells.reshape(nr, *t.grid_shape)
-    holes = flat[:, t.hole_pix]
+    holes = samples[:, t.hole_sample]
 
     lin_scale = w / (palette.reference_size[0] if palette is not None else 160)
     big_view = seen.reshape(nr * (hr + 1), w)
-    col, area, cent, pix, blob = _blobs(big_view, len(names))
-    near = np.zeros(len(col), bool)
-    if len(col) and params.robot_clearance_px > 0:
+    col, area, cent, pix, blob = _blobs(big_view, n_col)
+    nb = len(col)
+    near = np.zeros(nb, bool)
+    if nb and params.robot_clearance_px > 0:
         robot = (big_view == L.ROBOT).view(np.uint8)
         if robot.any():
             r = max(1, round(params.robot_clearance_px * lin_scale))
             grown = cv2.dilate(robot, np.ones((2 * r + 1, 2 * r + 1), np.uint8))
             near[np.unique(blob[grown.ravel()[pix] > 0])] = True
-    if palette is not None and len(col):
+    keep = np.ones(nb, bool)
+    if palette is not None and nb:
         min_area = np.array([c.min_area_px for c in palette.pucks]) * lin_scale**2
-        ok = area >= min_area[col]
-        col, area, cent, near = col[ok], area[ok], cent[ok], near[ok]
-    which = (cent[:, 1] // (hr + 1)).astype(int)
-    cent[:, 1] -= which * (hr + 1)
-    col_l, area_l, cent_l, near_l, which_l = (
-        col.tolist(),
-        area.tolist(),
-        cent.tolist(),
-        near.tolist(),
-        which.tolist(),
-    )
-    out = []
+        keep &= area >= min_area[col]
+    which = (cent[:, 1] // (hr + 1)).astype(np.intp)
+    local = cent.copy()
+    local[:, 1] -= which * (hr + 1)
+    xy = _bilinear_all(t.lut, local) if nb else np.zeros((0, 2))
+    iu = np.minimum((local[:, 0] + 0.5).astype(np.intp), w - 1)
+    iv = np.minimum((local[:, 1] + 0.5).astype(np.intp), hr - 1)
+    in_hole = t.hole_mask[iv, iu] if nb else np.zeros(0, bool)
+    keep &= ~np.isnan(xy[:, 0])  # blobs centred where the floor is not seen are dropped
+
+    gripper = np.zeros(nb, bool)
+    dxy = xy[:, None, :] - xy[None, :, :]
+    d2 = np.einsum("ijk,ijk->ij", dxy, dxy)
+    if nb > 1 and params.fragment_m > 0:
+        # A blob next to a much larger blob of its colour is part of that puck.
+        frag = (
+            (which[:, None] == which[None, :])
+            & keep[None, :]
+            & (col[:, None] == col[None, :])
+            & (area[None, :] >= params.fragment_area_ratio * area[:, None])
+            & (d2 < params.fragment_m**2)
+        ).any(axis=1)
+        keep &= ~frag
+    cand = np.flatnonzero(keep & in_hole)
+    if len(cand):
+        for r in np.unique(which[cand]).tolist():
+            cr = cand[which[cand] == r]
+            g = int(cr[np.argmax(area[cr])])
+            gripper[g] = True
+            others = (which == r) & keep
+            others[g] = False
+            d = (xy[:, 0] - xy[g, 0]) ** 2 + (xy[:, 1] - xy[g, 1]) ** 2
+            keep &= ~(others & (in_hole | (d < params.gripper_fragment_m**2)))
+        near &= ~gripper  # our own gripper puck is never held by another robot
+    removed = np.bincount(which[keep & near], minlength=nr)
+    keep &= ~near
+
+    # Carried colour, with hysteresis (fixes the original's bug 4: the hold test
+    # uses the previous step's state and colour, so no other colour can take over).
+    nh = holes.shape[1]
+    if nh:
+        top = L.PUCK_BASE + n_col
+        frac = np.stack([np.bincount(h, minlength=top)[L.PUCK_BASE : top] for h in holes]) / nh
+    else:
+        frac = np.zeros((nr, n_col))
+    best = frac.argmax(axis=1).tolist()
+    frac_l = frac.tolist()
+    carried: list[str | None] = []
     for r in range(nr):
-        sel = [i for i, k in enumerate(which_l) if k == r]
-        out.append(
-            _assemble(
-                t,
-                params,
-                tuple(names),
-                grids[r],
-                holes[r],
-                [col_l[i] for i in sel],
-                [area_l[i] for i in sel],
-                [cent_l[i] for i in sel],
-                [near_l[i] for i in sel],
-                prev[r],
-                t.rows.start,
+        c: str | None = None
+        pc = prev[r]
+        if (
+            pc is not None
+            and pc in names
+            and frac_l[r][names.index(pc)] > params.carry_hold_fraction
+        ):
+            c = pc
+        if c is None and frac_l[r][best[r]] > params.carry_on_fraction:
+            c = names[best[r]]
+        carried.append(c)
+
+    # Clusters of the kept pucks of every robot at once.
+    idx = np.flatnonzero(keep)
+    k_xy = xy[idx]
+    k_col = col[idx]
+    k_which = which[idx]
+    n = len(idx)
+    if n:
+        adj = (
+            (d2[np.ix_(idx, idx)] < params.link_distance_m**2)
+            & (k_col[:, None] == k_col[None, :])
+            & (k_which[:, None] == k_which[None, :])
+        )
+        ii, jj = np.nonzero(adj)
+        up = ii < jj
+        comp, degree = _components(n, list(zip(ii[up].tolist(), jj[up].tolist(), strict=True)))
+    else:
+        comp, degree = [], []
+    xy_l = k_xy.tolist()
+    col_l = k_col.tolist()
+    which_l = k_which.tolist()
+    uv_l = local[idx].tolist()
+    area_l = area[idx].tolist()
+    grip_l = gripper[idx].tolist()
+    off = float(t.rows.start)
+    per_pucks: list[list] = [[] for _ in range(nr)]
+    local_index = [0] * n
+    for k in range(n):
+        r = which_l[k]
+        local_index[k] = len(per_pucks[r])
+        x, y = xy_l[k]
+        u, v = uv_l[k]
+        per_pucks[r].append(
+            _new(
+                Puck,
+                {
+                    "xy_m": (x, y),
+                    "colour": names[col_l[k]],
+                    "colour_index": col_l[k],
+                    "uv_px": (u, v + off),
+                    "area_px": area_l[k],
+                    "in_gripper": grip_l[k],
+                },
             )
         )
-    return out
+    groups: dict[int, list[int]] = {}
+    for k in range(n):
+        groups.setdefault(comp[k], []).append(k)
+    per_clusters: list[list] = [[] for _ in range(nr)]
+    # Components are numbered by their lowest member: order by robot, colour, then that.
+    for root in sorted(groups, key=lambda g: (which_l[g], col_l[g], g)):
+        mem = groups[root]
+        m = len(mem)
+        kc = col_l[root]
+        per_clusters[which_l[root]].append(
+            _new(
+                Cluster,
+                {
+                    "colour": names[kc],
+                    "colour_index": kc,
+                    "size": m,
+                    "centroid_m": (
+                        sum(xy_l[i][0] for i in mem) / m,
+                        sum(xy_l[i][1] for i in mem) / m,
+                    ),
+                    "members": tuple(local_index[i] for i in mem),
+                    "degrees": tuple(degree[i] for i in mem),
+                    "contains_gripper": any(grip_l[i] for i in mem),
+                },
+            )
+        )
+    return [
+        LocalMap(
+            OccupancyGrid(grids[r], params.cell_m, t.x_min_m, t.y_max_m),
+            tuple(per_pucks[r]),
+            tuple(per_clusters[r]),
+            carried[r],
+            frac_l[r][best[r]],
+            int(removed[r]),
+            names,
+        )
+        for r in range(nr)
+    ]
