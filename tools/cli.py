@@ -12,7 +12,7 @@ from visionmap.palette import PaletteError
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from tools import calibrate, synth
+    from tools import calibrate, sim_calibrate, synth, trial
 
     p = argparse.ArgumentParser(
         prog="cachecons",
@@ -22,6 +22,8 @@ def build_parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
     calibrate.add_parser(sub)
     synth.add_parser(sub)
+    sim_calibrate.add_parser(sub)
+    trial.add_parser(sub)
     return p
 
 

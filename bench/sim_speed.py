@@ -1,0 +1,125 @@
+"""Simulator speed: control steps per second for the standard configuration.
+
+40 pucks, 2 colours, 4 robots.  For each camera it runs robots that only
+wander (VFH+ towards a random direction each step, as PU_SCAN does) and, with
+the projected camera, the whole trial loop with CACHECONS.  It prints steps
+per second with a breakdown into physics, camera, perception and the rest
+(behaviours and the loop), and a reference workload timed in the same run, so
+that figures compare across machines: "ref units" is steps/s times the
+reference's milliseconds.
+
+Targets (issues 3 and 4): projected >= 1000 steps/s wandering and >= 700 with
+CACHECONS; rendered >= 70.  The authors' Java simulator does about 70 steps/s
+on this machine.
+
+Run:  python bench/sim_speed.py [--steps N]
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import time
+
+import numpy as np
+
+from behaviours import BehaviourContext, make_behaviour
+from behaviours.movement import wander_angle
+from behaviours.vfh import VFHPlus, obstacle_label_set
+from platforms.pybullet_sim import PyBulletSim
+
+ORIGINAL_STEPS_PER_S = 70.0
+
+
+class Wander:
+    """The stub behaviour: wander with VFH+ (what PU_SCAN does every step)."""
+
+    def __init__(self) -> None:
+        self.vfh = VFHPlus()
+        self.labels = obstacle_label_set(pucks=True)
+
+    def step(self, obs, rng):
+        return self.vfh.steer(obs.local_map.grid, wander_angle(rng), obstacle_labels=self.labels)
+
+
+def reference_ms(repeats: int = 5) -> float:
+    """A fixed CPU workload (numpy and Python), best of ``repeats``, in ms."""
+    rng = np.random.default_rng(0)
+    a = rng.random((200, 200))
+    best = np.inf
+    for _ in range(repeats):
+        t = time.perf_counter()
+        for _ in range(20):
+            b = a @ a
+            np.sort(b, axis=1)
+        s = 0
+        for i in range(200_000):
+            s += i * i % 7
+        best = min(best, time.perf_counter() - t)
+    return best * 1e3
+
+
+def run(camera: str, behaviour: str, steps: int, seed: int = 0) -> dict:
+    sim = PyBulletSim(n_robots=4, n_pucks=40, n_colours=2, camera=camera, seed=seed)
+    if behaviour == "wander":
+        bs = [Wander() for _ in range(4)]
+    else:
+        bs = [
+            make_behaviour(behaviour, context=BehaviourContext(sim.colours, robot_index=i))
+            for i in range(4)
+        ]
+    rngs = [np.random.default_rng([seed, i]) for i in range(4)]
+    warm = min(50, steps // 10)
+    for _ in range(warm):
+        obs = sim.observe_all()
+        for i, b in enumerate(bs):
+            sim.act(i, b.step(obs[i], rngs[i]))
+        sim.step()
+    for k in sim.timings:
+        sim.timings[k] = 0.0
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        obs = sim.observe_all()
+        for i, b in enumerate(bs):
+            sim.act(i, b.step(obs[i], rngs[i]))
+        sim.step()
+    wall = time.perf_counter() - t0
+    faults = sim.faults.total
+    sim.close()
+    per = {k: v / steps * 1e3 for k, v in sim.timings.items()}
+    per["rest"] = wall / steps * 1e3 - sum(per.values())
+    return {"steps_per_s": steps / wall, "ms": per, "faults": faults}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--steps", type=int, default=3000, help="steps for the projected camera")
+    ap.add_argument("--rendered-steps", type=int, default=300)
+    args = ap.parse_args()
+    logging.getLogger("platforms.pybullet_sim.physics").setLevel(logging.ERROR)
+    ref = reference_ms()
+    print(f"reference workload: {ref:.1f} ms (best of 5)")
+    print(
+        f"{'camera':>10} {'behaviour':>10} {'steps/s':>8} {'x orig':>7} {'ref units':>9} | "
+        f"{'physics':>8} {'camera':>8} {'percept':>8} {'rest':>8} ms/step | faults"
+    )
+    for camera, behaviour, steps in (
+        ("projected", "wander", args.steps),
+        ("projected", "cachecons", args.steps),
+        ("rendered", "wander", args.rendered_steps),
+        ("rendered", "cachecons", args.rendered_steps),
+    ):
+        r = run(camera, behaviour, steps)
+        m = r["ms"]
+        print(
+            f"{camera:>10} {behaviour:>10} {r['steps_per_s']:8.0f} "
+            f"{r['steps_per_s'] / ORIGINAL_STEPS_PER_S:7.1f} "
+            f"{r['steps_per_s'] * ref / 1000:9.1f} | "
+            f"{m['physics']:8.3f} {m['camera']:8.3f} {m['perception']:8.3f} {m['rest']:8.3f}"
+            f"         | {r['faults']}"
+        )
+    print("targets: projected >= 1000 (wander) and >= 700 (cachecons); rendered >= 70 steps/s")
+
+
+if __name__ == "__main__":
+    main()

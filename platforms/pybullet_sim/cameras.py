@@ -1,0 +1,491 @@
+"""The simulator's two cameras and the region a robot sees.
+
+``projected``
+    The paper's own simulator camera (the original GridCamera): every
+    calibrated pixel reports what lies on the floor at its ground point.  A
+    world label raster is drawn once per control step and sampled for all
+    robots in one remap.  The result is a label image for
+    ``visionmap.perceive_labels``.
+``rendered``
+    The design's camera: pybullet's TinyRenderer draws the faces of a level
+    cube map around the camera, and one precomputed remap turns them into an
+    equidistant fisheye image (187 degrees across, BGR).  It is perceived
+    exactly as a real robot's image is, with the sim palette.
+
+Both cameras use the simulator's stored calibration (``calib_data/sim``),
+made by the same procedure as a real robot's (``cachecons sim-calibrate``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+import pybullet as p
+
+from visionmap import labels as L
+from visionmap.calibration import Calibration
+from visionmap.camera import FisheyeCamera
+
+RASTER_CELL_M = 0.003
+"""Cell size of the projected camera's world label raster."""
+
+
+@dataclass(frozen=True)
+class ViewRegion:
+    """Which calibrated pixels a simulated robot senses.
+
+    ``mode="paper"`` (the default, for reproducing the paper) keeps the
+    pixels whose ground point lies in the original simulator's calibrated
+    region: ``x_min_m <= x <= x_max_m`` ahead and ``|y| <= y_abs_max_m`` to
+    the sides (2.5-35.6 cm and +-30.5 cm).  ``mode="range"`` keeps every pixel
+    whose ground point is within ``max_range_m`` of the robot, as far as the
+    calibration reaches (the model calibration sees much further).
+
+    Attributes
+    ----------
+    mode : {"paper", "range"}
+    x_min_m, x_max_m, y_abs_max_m : float
+    max_range_m : float
+    """
+
+    mode: str = "paper"
+    x_min_m: float = 0.0252
+    x_max_m: float = 0.3557
+    y_abs_max_m: float = 0.3048
+    max_range_m: float = 0.6
+
+    def __post_init__(self) -> None:
+        if self.mode not in ("paper", "range"):
+            raise ValueError(f"view mode must be 'paper' or 'range', got {self.mode!r}")
+        if not self.max_range_m > 0:
+            raise ValueError(f"view max_range_m must be > 0, got {self.max_range_m}")
+        if not self.x_max_m > self.x_min_m:
+            raise ValueError(
+                f"view x_max_m must exceed x_min_m, got {self.x_min_m}..{self.x_max_m}"
+            )
+        if not self.y_abs_max_m > 0:
+            raise ValueError(f"view y_abs_max_m must be > 0, got {self.y_abs_max_m}")
+
+    def mask(self, cal: Calibration) -> np.ndarray:
+        """(H, W) bool: the pixels of ``cal`` that this region senses (the hole always)."""
+        g = cal.lut.astype(float)
+        ok = cal.valid.copy()
+        with np.errstate(invalid="ignore"):
+            if self.mode == "paper":
+                inside = (
+                    (g[..., 0] >= self.x_min_m)
+                    & (g[..., 0] <= self.x_max_m)
+                    & (np.abs(g[..., 1]) <= self.y_abs_max_m)
+                )
+            else:
+                inside = np.hypot(g[..., 0], g[..., 1]) <= self.max_range_m
+        return ok & (inside | cal.hole)
+
+    def reach_m(self) -> float:
+        """How far from the robot anything it senses can be."""
+        if self.mode == "paper":
+            return math.hypot(self.x_max_m, self.y_abs_max_m)
+        return self.max_range_m
+
+
+def restrict(cal: Calibration, view: ViewRegion) -> Calibration:
+    """A copy of ``cal`` whose lut is NaN outside ``view``."""
+    from dataclasses import replace
+
+    lut = cal.lut.copy()
+    lut[~view.mask(cal)] = np.nan
+    return replace(cal, lut=lut)
+
+
+# --------------------------------------------------------------------------- projected
+
+
+def _hull_polygon_m() -> np.ndarray:
+    from platforms.pybullet_sim.physics import ROBOT_HULL_XY_M
+
+    return np.asarray(ROBOT_HULL_XY_M, dtype=float)
+
+
+class ProjectedCamera:
+    """The original GridCamera: each pixel looks up the floor at its ground point.
+
+    Parameters
+    ----------
+    cal : Calibration
+        The camera's calibration, already restricted to the view region.
+    half_width_m, corner_radius_m : float
+        The arena's rounded square; outside it a pixel sees ``OBSTACLE``.
+    cell_m : float
+        Raster cell size.
+    """
+
+    def __init__(
+        self,
+        cal: Calibration,
+        *,
+        half_width_m: float,
+        corner_radius_m: float,
+        cell_m: float = RASTER_CELL_M,
+    ) -> None:
+        self.cal = cal
+        self.cell_m = cell_m
+        self.half_width_m = half_width_m
+        w, h = cal.image_size
+        self.shape = (h, w)
+        sense = cal.valid
+        self.pix = np.flatnonzero(sense.ravel())
+        pts = cal.lut.reshape(-1, 2)[self.pix].astype(np.float64)
+        # The robot's own hull is never seen from its own camera (the original
+        # skipped its own body); those pixels see what lies below: floor.
+        hull = _hull_polygon_m()
+        inside_own = _points_in_convex_polygon(pts, hull)
+        self.own = inside_own
+        self._pts_h = np.vstack([pts.T, np.ones(len(pts))]).astype(np.float32)
+        margin = 0.05
+        n = math.ceil(2 * (half_width_m + margin) / cell_m)
+        self.raster_n = n
+        self.origin_m = half_width_m + margin
+        # Base raster: the arena floor, walls outside it.
+        c = (np.arange(n) + 0.5) * cell_m - self.origin_m
+        xx, yy = np.meshgrid(c, -c)
+        from platforms.pybullet_sim.physics import rounded_square_sdf
+
+        sdf = rounded_square_sdf(
+            np.c_[xx.ravel(), yy.ravel()],
+            half_width_m=half_width_m,
+            corner_radius_m=corner_radius_m,
+        ).reshape(n, n)
+        self.base = np.where(sdf > 0, L.OBSTACLE, L.FLOOR).astype(np.uint8)
+        self.raster = self.base.copy()
+        self._hull = _hull_polygon_m()
+
+    def to_raster(self, xy_m: np.ndarray) -> np.ndarray:
+        """Raster ``(col, row)`` float coordinates of world points ``(N, 2)``."""
+        xy = np.asarray(xy_m, dtype=float)
+        return np.stack(
+            [(xy[:, 0] + self.origin_m) / self.cell_m, (self.origin_m - xy[:, 1]) / self.cell_m],
+            axis=1,
+        )
+
+    def draw(
+        self,
+        puck_xy_m: np.ndarray,
+        puck_colour: np.ndarray,
+        robot_poses: np.ndarray,
+        *,
+        disc_radius_m: float,
+    ) -> None:
+        """Redraw the world raster: visible puck discs and robot hulls."""
+        r = self.raster
+        np.copyto(r, self.base)
+        xy = np.asarray(puck_xy_m, dtype=np.float64).reshape(-1, 2)
+        n = self.raster_n
+        inv = 1.0 / self.cell_m
+        if len(xy):
+            # Stamp every disc at once: precomputed cell offsets of a disc, placed at
+            # each puck's cell (3 mm cells, a third of a pixel's footprint at 20 cm).
+            off = self._stamp(disc_radius_m)
+            cell = ((self.origin_m - xy[:, 1]) * inv).astype(np.intp) * n + (
+                (xy[:, 0] + self.origin_m) * inv
+            ).astype(np.intp)
+            idx = np.clip(cell[:, None] + off[None, :], 0, n * n - 1)
+            lab = (L.PUCK_BASE + np.asarray(puck_colour, np.intp)).astype(np.uint8)
+            r.reshape(-1)[idx.ravel()] = np.repeat(lab, off.size)
+        poses = np.asarray(robot_poses, dtype=np.float64).reshape(-1, 3)
+        if len(poses):
+            hull = self._hull
+            co = np.cos(poses[:, 2])[:, None]
+            si = np.sin(poses[:, 2])[:, None]
+            wx = poses[:, 0:1] + co * hull[None, :, 0] - si * hull[None, :, 1]
+            wy = poses[:, 1:2] + si * hull[None, :, 0] + co * hull[None, :, 1]
+            px = np.stack(
+                [(wx + self.origin_m) * inv - 0.5, (self.origin_m - wy) * inv - 0.5], axis=2
+            )
+            pts = np.round(px * 16.0).astype(np.int32)  # 4 bits of sub-cell precision
+            cv2.fillPoly(r, list(pts), L.ROBOT, cv2.LINE_8, 4)
+
+    def _stamp(self, radius_m: float) -> np.ndarray:
+        """Flat raster offsets of the cells a disc of ``radius_m`` covers."""
+        st = self.__dict__.setdefault("_stamps", {})
+        got = st.get(radius_m)
+        if got is None:
+            k = math.ceil(radius_m / self.cell_m) + 1
+            off = np.arange(-k, k + 1)
+            dr, dc = np.meshgrid(off, off, indexing="ij")
+            inside = (dr**2 + dc**2) * self.cell_m**2 <= radius_m**2
+            got = (dr[inside] * self.raster_n + dc[inside]).astype(np.intp)
+            st[radius_m] = got
+        return got
+
+    def samples(self, robot_poses: np.ndarray) -> np.ndarray:
+        """What every sensing pixel of every robot sees: ``(R, n) uint8`` labels of the
+        pixels ``np.flatnonzero(cal.valid)``, from the current raster (one remap)."""
+        poses = np.asarray(robot_poses, dtype=np.float64).reshape(-1, 3)
+        nr = len(poses)
+        inv = 1.0 / self.cell_m
+        c = np.cos(poses[:, 2])
+        s = np.sin(poses[:, 2])
+        # Raster coordinates are an affine map of the robot-frame points: one matmul.
+        m = np.empty((2 * nr, 3), np.float32)
+        m[0::2, 0] = c * inv
+        m[0::2, 1] = -s * inv
+        m[0::2, 2] = (poses[:, 0] + self.origin_m) * inv - 0.5
+        m[1::2, 0] = -s * inv
+        m[1::2, 1] = -c * inv
+        m[1::2, 2] = (self.origin_m - poses[:, 1]) * inv - 0.5
+        xyz = self._pts_h
+        q = m @ xyz  # (2R, n)
+        got = cv2.remap(
+            self.raster,
+            np.ascontiguousarray(q[0::2]).reshape(1, -1),
+            np.ascontiguousarray(q[1::2]).reshape(1, -1),
+            cv2.INTER_NEAREST,
+            borderMode=cv2.BORDER_CONSTANT,
+            borderValue=L.OBSTACLE,
+        ).reshape(nr, -1)
+        got[:, self.own] = L.FLOOR
+        return got
+
+    def images(self, samples: np.ndarray) -> np.ndarray:
+        """Full label images ``(R, H, W)`` from ``samples`` (UNSEEN where a pixel sees no floor)."""
+        nr = samples.shape[0]
+        h, w = self.shape
+        flat = self.__dict__.setdefault("_flat_pix", {})
+        idx = flat.get(nr)
+        if idx is None:
+            idx = (self.pix[None, :] + h * w * np.arange(nr)[:, None]).ravel()
+            flat[nr] = idx
+        out = np.full(nr * h * w, L.UNSEEN, np.uint8)
+        out[idx] = samples.reshape(-1)
+        return out.reshape(nr, h, w)
+
+    def labels(self, robot_poses: np.ndarray) -> np.ndarray:
+        """Label images ``(R, H, W) uint8`` of all robots, from the current raster."""
+        return self.images(self.samples(robot_poses))
+
+
+def _points_in_convex_polygon(pts: np.ndarray, poly: np.ndarray) -> np.ndarray:
+    """(N,) bool: points inside a convex polygon given counter-clockwise or clockwise."""
+    n = len(poly)
+    a = poly
+    b = np.roll(poly, -1, axis=0)
+    cross = (b[None, :, 0] - a[None, :, 0]) * (pts[:, None, 1] - a[None, :, 1]) - (
+        b[None, :, 1] - a[None, :, 1]
+    ) * (pts[:, None, 0] - a[None, :, 0])
+    del n
+    return np.all(cross >= 0, axis=1) | np.all(cross <= 0, axis=1)
+
+
+# --------------------------------------------------------------------------- rendered
+
+
+def _place(atlas: np.ndarray, img: np.ndarray, x0: int) -> None:
+    """Put a face image at column ``x0``, row 1 of the atlas, with a 1-pixel border
+    that repeats its edge pixels."""
+    h, w = img.shape[:2]
+    atlas[1 : h + 1, x0 : x0 + w] = img
+    atlas[0, x0 : x0 + w] = img[0]
+    atlas[h + 1, x0 : x0 + w] = img[-1]
+    atlas[0 : h + 2, x0 - 1] = atlas[0 : h + 2, x0]
+    atlas[0 : h + 2, x0 + w] = atlas[0 : h + 2, x0 + w - 1]
+
+
+# Cube faces in the robot frame: (forward, up) unit vectors.  The cube turns
+# with the robot's heading but stays level.
+FACES = {
+    "front": ((1.0, 0.0, 0.0), (0.0, 0.0, 1.0)),
+    "left": ((0.0, 1.0, 0.0), (0.0, 0.0, 1.0)),
+    "right": ((0.0, -1.0, 0.0), (0.0, 0.0, 1.0)),
+    "down": ((0.0, 0.0, -1.0), (1.0, 0.0, 0.0)),
+    "up": ((0.0, 0.0, 1.0), (-1.0, 0.0, 0.0)),
+    "back": ((-1.0, 0.0, 0.0), (0.0, 0.0, 1.0)),
+}
+
+
+@dataclass(frozen=True)
+class _Face:
+    name: str
+    forward: np.ndarray
+    up: np.ndarray
+    right: np.ndarray
+    size: int
+    lower_only: bool
+    x0: int  # column offset in the atlas
+
+
+class RenderedCamera:
+    """A fisheye view rendered with TinyRenderer from a level cube map.
+
+    Parameters
+    ----------
+    client : int
+        pybullet client id.
+    camera : FisheyeCamera
+        The simulated lens and its mount on the robot (robot frame).
+    face_px : int
+        Resolution of the front cube face (square, 90 degrees).  The side faces
+        get ``side_fraction`` of it and the down face, which sees only the
+        gripper, ``down_fraction``.
+    floor_only : bool
+        Render only what lies below the horizon (the lower halves of the
+        side faces, and the down face): everything perception uses, at about
+        half the cost.  The rest of the image is a flat grey.
+    cull : callable, optional
+        Called before each robot's render as ``cull(robot_index)`` to hide
+        shapes that cannot appear in its view.
+    """
+
+    SKY_BGR = (150, 150, 150)
+
+    def __init__(
+        self,
+        client: int,
+        camera: FisheyeCamera,
+        *,
+        face_px: int = 80,
+        floor_only: bool = True,
+        side_fraction: float = 0.75,
+        down_fraction: float = 0.5,
+        near_m: float = 0.004,
+        far_m: float = 3.0,
+    ) -> None:
+        if not 8 <= face_px <= 512:
+            raise ValueError(f"face_px must be in 8..512, got {face_px}")
+        self.client = client
+        self.camera = camera
+        self.near_m = near_m
+        self.far_m = far_m
+        self.floor_only = floor_only
+        self.interpolation = cv2.INTER_LINEAR
+        w, h = camera.image_size
+        self.image_size = (w, h)
+        u, v = np.meshgrid(np.arange(w, dtype=float), np.arange(h, dtype=float))
+        rays = camera.rays(np.c_[u.ravel(), v.ravel()])  # robot frame
+        names = ["front", "left", "right", "down"] + ([] if floor_only else ["up", "back"])
+        faces: list[_Face] = []
+        x0 = 0
+        for nm in names:
+            f, up = (np.array(a) for a in FACES[nm])
+            lower = floor_only and nm in ("front", "left", "right", "back")
+            frac = {"front": 1.0, "down": down_fraction}.get(nm, side_fraction)
+            size = max(8, 2 * round(face_px * frac / 2))
+            # Each face sits in the atlas with a 1-pixel border that repeats its own
+            # edge, so that interpolation at a face's edge never reads its neighbour.
+            faces.append(_Face(nm, f, up, np.cross(f, up), size, lower, x0 + 1))
+            x0 += size + 2
+        self.faces = faces
+        self.atlas_w = x0
+        self.atlas_h = max(fc.size for fc in faces) + 2
+        # For every output pixel, the face whose axis is closest to its ray.
+        mx = np.full(len(rays), -1.0, np.float32)
+        my = np.full(len(rays), -1.0, np.float32)
+        ok = np.isfinite(rays).all(axis=1)
+        best = np.full(len(rays), -np.inf)
+        for fc in faces:
+            dot = rays @ fc.forward
+            take = ok & (dot > best)
+            best[take] = dot[take]
+        for fc in faces:
+            dot = rays @ fc.forward
+            sel = ok & (dot >= best - 1e-12) & (dot > 0)
+            tx = (rays[sel] @ fc.right) / dot[sel]
+            ty = (rays[sel] @ fc.up) / dot[sel]
+            # TinyRenderer samples pixel (i, j) at viewport coordinate (i, j), not
+            # (i + 0.5, j + 0.5), and flips rows as size - 1 - y (measured).
+            col = (tx + 1.0) * 0.5 * fc.size + fc.x0  # x0 includes the border
+            if fc.lower_only:
+                row = -ty * (fc.size // 2)  # the size/2 rows cover ty in [0, -1] (+1 border)
+                sel_idx = np.flatnonzero(sel)
+                above = ty > 0
+                row[above] = -1.0  # above the horizon: not rendered
+                col[above] = -1.0
+                mx[sel_idx] = col
+                my[sel_idx] = row
+            else:
+                row = (1.0 - ty) * 0.5 * fc.size  # (-1, +1 border)
+                mx[sel] = col
+                my[sel] = row
+        self.map_x = mx.reshape(h, w)
+        self.map_y = my.reshape(h, w)
+        self._proj_full = p.computeProjectionMatrix(
+            -near_m, near_m, -near_m, near_m, near_m, far_m, physicsClientId=client
+        )
+        self._proj_lower = p.computeProjectionMatrix(
+            -near_m, near_m, -near_m, 0.0, near_m, far_m, physicsClientId=client
+        )
+
+    def render(self, pose: tuple[float, float, float]) -> np.ndarray:
+        """The BGR fisheye image ``(H, W, 3) uint8`` of a robot at ``pose`` (arena frame)."""
+        x, y, th = pose
+        c, s = math.cos(th), math.sin(th)
+        rot = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+        eye_r = np.asarray(self.camera.position_m, float)
+        eye = np.array([x, y, 0.0]) + rot @ eye_r
+        atlas = np.empty((self.atlas_h, self.atlas_w, 3), np.uint8)
+        atlas[:] = self.SKY_BGR
+        for fc in self.faces:
+            fwd = rot @ fc.forward
+            up = rot @ fc.up
+            view = p.computeViewMatrix(
+                eye.tolist(), (eye + fwd).tolist(), up.tolist(), physicsClientId=self.client
+            )
+            hpx = fc.size // 2 if fc.lower_only else fc.size
+            proj = self._proj_lower if fc.lower_only else self._proj_full
+            _, _, rgba, _, _ = p.getCameraImage(
+                fc.size,
+                hpx,
+                view,
+                proj,
+                renderer=p.ER_TINY_RENDERER,
+                flags=p.ER_NO_SEGMENTATION_MASK,
+                shadow=0,
+                lightDirection=[0.3, 0.2, 1.0],
+                lightAmbientCoeff=0.75,
+                lightDiffuseCoeff=0.3,
+                lightSpecularCoeff=0.0,
+                physicsClientId=self.client,
+            )
+            img = np.asarray(rgba, np.uint8).reshape(hpx, fc.size, 4)
+            _place(atlas, img[:, :, 2::-1], fc.x0)
+        return cv2.remap(
+            atlas,
+            self.map_x,
+            self.map_y,
+            self.interpolation,
+            borderMode=cv2.BORDER_CONSTANT,
+            borderValue=self.SKY_BGR,
+        )
+
+    def segmentation(self, pose: tuple[float, float, float]) -> np.ndarray:
+        """The pybullet body id seen by every fisheye pixel ``(H, W) int32`` (-1: none)."""
+        x, y, th = pose
+        c, s = math.cos(th), math.sin(th)
+        rot = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+        eye = np.array([x, y, 0.0]) + rot @ np.asarray(self.camera.position_m, float)
+        atlas = np.full((self.atlas_h, self.atlas_w), -1, np.int32)
+        for fc in self.faces:
+            fwd = rot @ fc.forward
+            up = rot @ fc.up
+            view = p.computeViewMatrix(
+                eye.tolist(), (eye + fwd).tolist(), up.tolist(), physicsClientId=self.client
+            )
+            hpx = fc.size // 2 if fc.lower_only else fc.size
+            proj = self._proj_lower if fc.lower_only else self._proj_full
+            _, _, _, _, seg = p.getCameraImage(
+                fc.size, hpx, view, proj, renderer=p.ER_TINY_RENDERER, physicsClientId=self.client
+            )
+            seg = np.asarray(seg, np.int32).reshape(hpx, fc.size)
+            body = np.where(seg >= 0, seg & ((1 << 24) - 1), -1)
+            _place(atlas, body, fc.x0)
+        out = cv2.remap(
+            atlas.astype(np.float32),
+            self.map_x,
+            self.map_y,
+            cv2.INTER_NEAREST,
+            borderMode=cv2.BORDER_CONSTANT,
+            borderValue=-1,
+        )
+        return out.astype(np.int32)

@@ -1,0 +1,393 @@
+"""``PyBulletSim``: the simulated platform every experiment runs on.
+
+It joins the physical world (:mod:`platforms.pybullet_sim.physics`), the two
+cameras (:mod:`platforms.pybullet_sim.cameras`) and perception
+(:mod:`visionmap`) behind the platform interface.  All robots are sensed in
+one batch the first time any of them is observed in a control step, as the
+original sensed every robot on the same physics step.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from types import TracebackType
+
+import numpy as np
+
+from behaviours.contract import Command, Observation
+from platforms.pybullet_sim.cameras import ProjectedCamera, RenderedCamera, ViewRegion, restrict
+from platforms.pybullet_sim.physics import (
+    PUCK_COLOURS_RGB,
+    PUCK_DOT_RADIUS_M,
+    FaultCounts,
+    PhysicsWorld,
+)
+from visionmap import calibration as C
+from visionmap.palette import Palette, builtin_palette_path, load_palette
+from visionmap.perceive import PerceptionParams, perceive, perceive_batch, perceive_samples_batch
+from visionmap.synthetic import reference_camera
+from visionmap.types import LocalMap
+
+log = logging.getLogger(__name__)
+
+CAMERAS = ("projected", "rendered")
+IMAGE_SIZE = (160, 120)
+SIM_CAMERA = reference_camera(IMAGE_SIZE, x_m=0.02, height_m=0.066, pitch_deg=4.0)
+"""The simulated lens and mount: equidistant, 187 degrees across, 6.6 cm above the
+floor, pitched 4 degrees down and 2 cm ahead of the robot-frame origin, as the fits
+of the real robots' clicked points place their cameras."""
+
+
+def default_calibration_path() -> Path:
+    """The simulator's stored calibration (``calib_data/sim``).
+
+    ``cachecons sim-calibrate`` makes it."""
+    import calib_data
+
+    return Path(calib_data.__file__).parent / "sim" / "calibration_160x120.npz"
+
+
+@dataclass(frozen=True, eq=False)
+class WorldState:
+    """The world as the trial loop sees it (never given to behaviours).
+
+    Attributes
+    ----------
+    puck_xy_m : (N, 2) float64
+    puck_colour : (N,) int
+    robot_poses : (R, 3) float64
+        ``(x, y, theta)`` of each robot-frame origin, arena frame.
+    carrying : (R,) bool
+        Whether each robot's perception reports a carried puck (at the last observation).
+    step : int
+    """
+
+    puck_xy_m: np.ndarray
+    puck_colour: np.ndarray
+    robot_poses: np.ndarray
+    carrying: np.ndarray
+    step: int
+
+
+class PyBulletSim:
+    """The pybullet arena with SRV-1 robots, pucks and a camera per robot.
+
+    Parameters
+    ----------
+    n_robots, n_pucks, n_colours : int
+    arena_scale : float
+        The arena is 1.87 m square times this.
+    camera : {"projected", "rendered"}
+    seed : int
+    view : ViewRegion or {"paper", "range"}
+        Which calibrated pixels a robot senses (the paper's region by default).
+    max_range_m : float
+        With ``view="range"``: how far a robot sees.
+    calibration : path or Calibration, optional
+        Defaults to the stored ``calib_data/sim`` calibration.
+    palette : Palette, optional
+        For the rendered camera; defaults to ``calib_data/palettes/sim.yaml``.
+    perception : PerceptionParams
+    face_px : int
+        Cube-face resolution of the rendered camera.
+    modified_puck_placement : bool
+        Colour 0 in x < 0, the others in x > 0 (an option of the original).
+    physics : dict, optional
+        Extra keyword arguments for :class:`PhysicsWorld`.
+    """
+
+    def __init__(
+        self,
+        n_robots: int = 4,
+        n_pucks: int = 40,
+        n_colours: int = 2,
+        arena_scale: float = 1.0,
+        camera: str = "projected",
+        seed: int = 0,
+        *,
+        view: ViewRegion | str = "paper",
+        max_range_m: float = 0.6,
+        calibration: str | Path | C.Calibration | None = None,
+        palette: Palette | None = None,
+        perception: PerceptionParams | None = None,
+        face_px: int = 64,
+        modified_puck_placement: bool = False,
+        physics: dict | None = None,
+    ) -> None:
+        if camera not in CAMERAS:
+            raise ValueError(f"camera must be one of {CAMERAS}, got {camera!r}")
+        if not (isinstance(arena_scale, int | float) and arena_scale > 0):
+            raise ValueError(f"arena_scale must be > 0, got {arena_scale!r}")
+        self.camera_type = camera
+        self.view = (
+            view if isinstance(view, ViewRegion) else ViewRegion(mode=view, max_range_m=max_range_m)
+        )
+        cal = (
+            calibration
+            if isinstance(calibration, C.Calibration)
+            else C.load(calibration or default_calibration_path())
+        )
+        if cal.image_size != IMAGE_SIZE:
+            raise ValueError(
+                f"calibration is {cal.image_size}, the simulated camera is {IMAGE_SIZE}"
+            )
+        self.calibration = restrict(cal, self.view)
+        base_palette = palette or load_palette(builtin_palette_path("sim"))
+        if n_colours > len(base_palette.pucks):
+            raise ValueError(
+                f"n_colours must be in 1..{len(base_palette.pucks)} (colours of the palette), "
+                f"got {n_colours}"
+            )
+        self.palette = base_palette.with_colours(n_colours)
+        self.colours = self.palette.colours
+        self.perception = perception or PerceptionParams()
+        self.world = PhysicsWorld(
+            n_robots=n_robots,
+            n_pucks=n_pucks,
+            n_colours=n_colours,
+            arena_scale=float(arena_scale),
+            seed=seed,
+            modified_puck_placement=modified_puck_placement,
+            **(physics or {}),
+        )
+        self.n_robots = n_robots
+        self.arena_half_width_m = self.world.arena_half_width_m
+        self.arena_corner_radius_m = self.world.arena_corner_radius_m
+        self._projected: ProjectedCamera | None = None
+        self._rendered: RenderedCamera | None = None
+        if camera == "projected":
+            self._projected = ProjectedCamera(
+                self.calibration,
+                half_width_m=self.arena_half_width_m,
+                corner_radius_m=self.arena_corner_radius_m,
+            )
+        else:
+            self._rendered = RenderedCamera(self.world.client_id, SIM_CAMERA, face_px=face_px)
+            self._setup_culling()
+        self._commands = [Command()] * n_robots
+        self._cache: list[Observation] | None = None
+        self._carried: list[str | None] = [None] * n_robots
+        self.timings = {"physics": 0.0, "camera": 0.0, "perception": 0.0}
+        self._step = 0
+
+    # ------------------------------------------------------------------ interface
+    def reset(self, seed: int) -> None:
+        """Place pucks and robots anew from ``seed``."""
+        self.world.reset(seed)
+        if self._rendered is not None:
+            self._setup_culling()  # the rebuilt world shows every shape again
+        self._commands = [Command()] * self.n_robots
+        self._cache = None
+        self._carried = [None] * self.n_robots
+        self._step = 0
+
+    def observe(self, robot_id: int) -> Observation:
+        """Robot ``robot_id``'s image (BGR, or labels for ``projected``), pose and local map."""
+        self._check_robot(robot_id)
+        return self.observe_all()[robot_id]
+
+    def observe_all(self) -> list[Observation]:
+        """Every robot's observation for this step (sensed once per step, in one batch)."""
+        if self._cache is None:
+            self._cache = self._sense()
+        return self._cache
+
+    def act(self, robot_id: int, command: Command) -> None:
+        """Set robot ``robot_id``'s command for the next step."""
+        self._check_robot(robot_id)
+        if not isinstance(command, Command):
+            raise TypeError(f"command must be a Command, got {type(command).__name__}")
+        self._commands[robot_id] = command
+
+    def step(self) -> None:
+        """Advance one control step (0.214 s)."""
+        t = time.perf_counter()
+        for i, c in enumerate(self._commands):
+            self.world.set_command(i, c.forward, c.turn_rad)
+        self.world.step_control()
+        self.timings["physics"] += time.perf_counter() - t
+        self._cache = None
+        self._step += 1
+
+    def close(self) -> None:
+        """Disconnect the simulator."""
+        self.world.close()
+
+    def __enter__(self) -> PyBulletSim:
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        self.close()
+
+    # ------------------------------------------------------------------ world side
+    @property
+    def faults(self) -> FaultCounts:
+        """Counts of escapes, flips and overlaps found (and corrected) so far."""
+        return self.world.faults
+
+    @property
+    def step_count(self) -> int:
+        return self._step
+
+    def world_state(self) -> WorldState:
+        """Puck positions and colours, robot poses: for metrics, never for behaviours."""
+        return WorldState(
+            puck_xy_m=self.world.puck_positions_m(),
+            puck_colour=self.world.puck_colours,
+            robot_poses=self.world.robot_poses(),
+            carrying=np.array([c is not None for c in self._carried]),
+            step=self._step,
+        )
+
+    def colour_rgb(self) -> list[tuple[float, float, float]]:
+        """Display colour of each puck colour (0-1 RGB)."""
+        return [tuple(PUCK_COLOURS_RGB[k]) for k in range(len(self.colours))]  # type: ignore[misc]
+
+    def shift_pucks(self, distance_m: float, rng: np.random.Generator) -> None:
+        """Cluster shift (REFERENCE section 6): move every puck ``distance_m`` along
+        ``-(sum of positions) / |sum|``; pucks that land outside the arena or on a robot
+        are placed randomly instead."""
+        xy = self.world.puck_positions_m()
+        s = xy.sum(axis=0)
+        n = float(np.hypot(*s))
+        d = -s / n if n > 1e-9 else np.array([1.0, 0.0])
+        new = xy + distance_m * d
+        ok = self.world.inside_arena(new, clearance_m=0.0315) & ~self._near_robots(new, 0.063)
+        self.world.set_puck_positions_m(new[ok], indices=np.flatnonzero(ok))
+        bad = np.flatnonzero(~ok)
+        if len(bad):
+            self.world.relocate_pucks_randomly(bad.tolist(), rng)
+        self._cache = None
+
+    def reinsert_pucks(self, rng: np.random.Generator) -> None:
+        """Random reinsertion: re-place every puck uniformly (REFERENCE section 6, shuffle)."""
+        self.world.relocate_pucks_randomly(list(range(self.world.n_pucks)), rng)
+        self._cache = None
+
+    def _near_robots(self, xy: np.ndarray, dist_m: float) -> np.ndarray:
+        poses = self.world.robot_poses()
+        if len(poses) == 0:
+            return np.zeros(len(xy), bool)
+        d = np.hypot(xy[:, None, 0] - poses[None, :, 0], xy[:, None, 1] - poses[None, :, 1])
+        return (d < dist_m + 0.1).any(axis=1)
+
+    # ------------------------------------------------------------------ sensing
+    def _check_robot(self, robot_id: int) -> None:
+        if not (isinstance(robot_id, int) and 0 <= robot_id < self.n_robots):
+            raise ValueError(f"robot_id must be in 0..{self.n_robots - 1}, got {robot_id!r}")
+
+    def _sense(self) -> list[Observation]:
+        poses = self.world.robot_poses()
+        if self.n_robots == 0:
+            return []
+        t0 = time.perf_counter()
+        if self._projected is not None:
+            self._projected.draw(
+                self.world.puck_positions_m(),
+                self.world.puck_colours,
+                poses,
+                disc_radius_m=PUCK_DOT_RADIUS_M,
+            )
+            samples = self._projected.samples(poses)
+            images = list(self._projected.images(samples))
+            t1 = time.perf_counter()
+            maps = perceive_samples_batch(
+                samples,
+                self.calibration,
+                self.palette,
+                params=self.perception,
+                previous_carried=self._carried,
+            )
+        else:
+            assert self._rendered is not None
+            images = []
+            self.world.sync_visuals()
+            for r in range(self.n_robots):
+                self._cull_for(r, poses)
+                images.append(self._rendered.render(tuple(poses[r])))
+            t1 = time.perf_counter()
+            maps = perceive_batch(
+                np.stack(images),
+                self.calibration,
+                self.palette,
+                params=self.perception,
+                previous_carried=self._carried,
+            )
+        t2 = time.perf_counter()
+        self.timings["camera"] += t1 - t0
+        self.timings["perception"] += t2 - t1
+        self._carried = [m.carried for m in maps]
+        return [
+            Observation(
+                image=img,
+                pose_m_rad=(float(pose[0]), float(pose[1]), float(pose[2])),
+                step=self._step,
+                local_map=lm,
+            )
+            for img, pose, lm in zip(images, poses, maps, strict=True)
+        ]
+
+    # ------------------------------------------------------------------ culling
+    def _setup_culling(self) -> None:
+        """Prepare rendering: TinyRenderer skips fully transparent shapes and otherwise
+        pays for every visual shape in every face, so before each robot's render the
+        pucks (white bodies and their dot bodies) it cannot see are made transparent.
+        The floor is white like the renderer's background and is left out of every render."""
+        import pybullet as p
+
+        ids = self.world.body_ids()
+        cid = self.world.client_id
+        self._rgba: dict[int, list[float]] = {}
+        parts = [b for pair in ids.robot_parts for b in pair]
+        for b in (*ids.pucks, *ids.dots, *ids.robots, *parts):
+            self._rgba[b] = list(p.getVisualShapeData(b, physicsClientId=cid)[0][7])
+        p.changeVisualShape(ids.floor, -1, rgbaColor=[1.0, 1.0, 1.0, 0.0], physicsClientId=cid)
+        self._visible = np.ones(len(ids.pucks), bool)
+        self._robot_visible = np.ones(len(ids.robots), bool)
+        self._reach = self.view.reach_m() + 0.12
+
+    def _set_visible(self, k: int, on: bool) -> None:
+        ids = self.world.body_ids()
+        self._show((ids.pucks[k], ids.dots[k]), on)
+
+    def _show(self, bodies: tuple[int, ...], on: bool) -> None:
+        import pybullet as p
+
+        cid = self.world.client_id
+        for b in bodies:
+            rgba = self._rgba[b]
+            p.changeVisualShape(
+                b, -1, rgbaColor=[*rgba[:3], rgba[3] if on else 0.0], physicsClientId=cid
+            )
+
+    def _cull_for(self, r: int, poses: np.ndarray) -> None:
+        """Show exactly the pucks that robot ``r`` could see (within reach, not behind it)."""
+        x, y, th = poses[r]
+        c, s = math.cos(th), math.sin(th)
+        pucks = self.world.puck_positions_m()
+        dx, dy = pucks[:, 0] - x, pucks[:, 1] - y
+        fwd = c * dx + s * dy
+        want = (np.hypot(dx, dy) < self._reach) & (fwd > -0.1)
+        for k in np.flatnonzero(want != self._visible).tolist():
+            self._set_visible(k, bool(want[k]))
+        self._visible = want
+        ids = self.world.body_ids()
+        rdx, rdy = poses[:, 0] - x, poses[:, 1] - y
+        rwant = (np.hypot(rdx, rdy) < self._reach + 0.15) & (c * rdx + s * rdy > -0.2)
+        rwant[r] = True
+        for j in np.flatnonzero(rwant != self._robot_visible).tolist():
+            self._show((ids.robots[j], *ids.robot_parts[j]), bool(rwant[j]))
+        self._robot_visible = rwant
+
+    def perceive_image(self, image: np.ndarray, robot_id: int = 0) -> LocalMap:
+        """Perceive a colour image with this simulator's calibration and palette."""
+        return perceive(image, self.calibration, self.palette, params=self.perception)

@@ -1,0 +1,71 @@
+"""World-side metrics and overhead pictures."""
+
+import numpy as np
+import pytest
+
+from tools.metrics import (
+    cache_point_variance,
+    global_clusters,
+    percentage_completion,
+    steps_to_completion,
+    time_weighted_completion,
+)
+from tools.snapshot import draw_frame, draw_snapshot
+
+
+def test_percentage_completion_uses_the_largest_cluster_per_colour():
+    # colour 0: a chain of 3 (links < 9.45 cm) and a single; colour 1: two singles
+    xy = np.array([[0, 0], [0.09, 0], [0.18, 0], [0.5, 0.5], [-0.5, 0.5], [-0.5, -0.5]], float)
+    col = np.array([0, 0, 0, 0, 1, 1])
+    pc, largest = percentage_completion(xy, col, n_colours=2)
+    assert largest.tolist() == [3, 1]
+    assert pc == pytest.approx(100 * 4 / 6)
+    assert [c.size for c in global_clusters(xy, col, colours=("a", "b"))] == [3, 1, 1, 1]
+    # 9.5 cm apart is just over the link distance: the chain breaks after the first.
+    xy2 = xy.copy()
+    xy2[1, 0] = 0.095
+    assert percentage_completion(xy2, col, n_colours=2)[1].tolist() == [2, 1]
+
+
+def test_stc_and_twc():
+    steps = [0, 100, 200, 300]
+    pc = [10.0, 40.0, 60.0, 45.0]
+    assert steps_to_completion(steps, pc) == 200
+    assert steps_to_completion(steps, [1.0, 2.0, 3.0, 4.0]) == -1
+    twc = time_weighted_completion(steps, pc)
+    assert twc == pytest.approx((100 * 40 + 200 * 60 + 300 * 45) / 100 / 600)
+    assert time_weighted_completion([0, 1], [100.0, 100.0]) == pytest.approx(1.0)
+
+
+def test_cache_point_variance():
+    cp = np.full((4, 2, 2), np.nan)
+    cp[:, 0] = [[0, 0], [0, 0], [0, 0], [0, 0]]  # converged
+    cp[0, 1], cp[1, 1] = [1, 0], [-1, 0]  # two robots, symmetric
+    v = cache_point_variance(cp)
+    assert v[0] == 0.0
+    assert v[1] == pytest.approx(0.0)  # both 1 m from the centroid
+    cp[2, 1] = [0, 0]
+    assert cache_point_variance(cp)[1] > 0
+    assert np.isnan(cache_point_variance(np.full((3, 1, 2), np.nan))[0])
+    with pytest.raises(ValueError, match="robots, colours, 2"):
+        cache_point_variance(np.zeros((3, 2)))
+
+
+def test_snapshot_and_frame(tmp_path):
+    kw = dict(
+        puck_xy_m=np.array([[0.1, 0.2], [-0.3, 0.4]]),
+        puck_colour=np.array([0, 1]),
+        colour_rgb=[(1, 0, 0), (0, 1, 0)],
+        robot_poses=np.array([[0.0, 0.0, 0.5], [0.5, -0.5, 2.0]]),
+        carrying=[True, False],
+        cache_points_m=np.array([[[0.2, 0.2], [np.nan, np.nan]], [[0.3, 0.1], [-0.4, 0.4]]]),
+        half_width_m=0.935,
+        corner_radius_m=0.155,
+    )
+    p = draw_snapshot(tmp_path / "s.png", title="t", **kw)
+    assert p.stat().st_size > 2000
+    img = draw_frame(240, text="step 1", **kw)
+    assert img.shape == (240, 240, 3)
+    # A red puck and a green cache square are drawn.
+    assert ((img[..., 2] > 200) & (img[..., 1] < 80)).sum() > 5
+    assert ((img[..., 1] > 200) & (img[..., 2] < 80)).sum() > 5

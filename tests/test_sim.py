@@ -1,0 +1,229 @@
+"""The simulated platform: conformance, invariants, cameras, calibration, determinism."""
+
+import logging
+
+import numpy as np
+import pytest
+
+from behaviours import BehaviourContext, Command, make_behaviour
+from platforms import PLATFORMS, make_platform
+from platforms.conformance import check_platform
+from platforms.pybullet_sim import PyBulletSim
+from visionmap import labels as L
+
+logging.getLogger("platforms.pybullet_sim.physics").setLevel(logging.ERROR)
+
+
+@pytest.mark.parametrize("name", PLATFORMS.names())
+@pytest.mark.parametrize("camera", ["projected", "rendered"])
+def test_platform_conformance(name, camera):
+    check_platform(
+        lambda: make_platform(name, n_robots=2, n_pucks=10, camera=camera), steps=6, name=name
+    )
+
+
+def test_importing_platforms_does_not_import_pybullet():
+    import subprocess
+    import sys
+
+    code = "import sys, platforms, behaviours, visionmap; print('pybullet' in sys.modules)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False"
+
+
+@pytest.mark.parametrize("camera", ["projected", "rendered"])
+def test_observation_shapes(camera):
+    with PyBulletSim(n_robots=4, n_pucks=40, n_colours=2, camera=camera, seed=0) as sim:
+        obs = sim.observe(0)
+        if camera == "rendered":
+            assert obs.image.shape == (120, 160, 3)
+        else:
+            assert obs.image.shape == (120, 160)
+            assert set(np.unique(obs.image)) <= {L.FLOOR, L.OBSTACLE, L.ROBOT, L.UNSEEN, 3, 4}
+        assert obs.image.dtype == np.uint8
+        assert len(obs.pose_m_rad) == 3
+        assert obs.local_map is not None
+        sim.act(0, Command(forward=1.0, turn_rad=0.2))
+        sim.step()
+        st = sim.world_state()
+        assert st.puck_xy_m.shape == (40, 2) and st.robot_poses.shape == (4, 3)
+        assert np.bincount(st.puck_colour).tolist() == [20, 20]
+        assert sim.faults.as_dict() == {"escapes": 0, "flips": 0, "overlaps": 0}
+
+
+def _run(sim, steps, seed=0):
+    colours = sim.colours
+    bs = [
+        make_behaviour("cachecons", context=BehaviourContext(colours, robot_index=i))
+        for i in range(sim.n_robots)
+    ]
+    rngs = [np.random.default_rng([seed, i]) for i in range(sim.n_robots)]
+    poses = []
+    for _ in range(steps):
+        obs = sim.observe_all()
+        for i, b in enumerate(bs):
+            sim.act(i, b.step(obs[i], rngs[i]))
+        sim.step()
+        poses.append(sim.world_state().robot_poses.copy())
+    return np.array(poses)
+
+
+def test_invariants_hold_over_a_sorting_run():
+    with PyBulletSim(n_robots=4, n_pucks=40, n_colours=2, seed=3) as sim:
+        _run(sim, 2500)
+        assert sim.faults.as_dict() == {"escapes": 0, "flips": 0, "overlaps": 0}
+        st = sim.world_state()
+        inside = sim.world.inside_arena(st.puck_xy_m)
+        assert inside.all()
+        # The swarm sorts: the largest cluster of each colour has grown.
+        from tools.metrics import percentage_completion
+
+        assert percentage_completion(st.puck_xy_m, st.puck_colour, n_colours=2)[0] > 40
+
+
+def test_same_seed_same_trajectory():
+    runs = []
+    for _ in range(2):
+        with PyBulletSim(n_robots=4, n_pucks=40, n_colours=2, seed=11) as sim:
+            runs.append(_run(sim, 300))
+    assert np.array_equal(runs[0], runs[1])
+    with PyBulletSim(n_robots=4, n_pucks=40, n_colours=2, seed=12) as sim:
+        other = _run(sim, 300)
+    assert not np.array_equal(runs[0], other)
+
+
+def test_same_seed_same_rendered_images():
+    imgs = []
+    for _ in range(2):
+        with PyBulletSim(n_robots=2, n_pucks=20, n_colours=2, camera="rendered", seed=5) as sim:
+            for _ in range(5):
+                for i in range(2):
+                    sim.act(i, Command(1.0, 0.3))
+                sim.step()
+            imgs.append(np.stack([o.image for o in sim.observe_all()]))
+    assert np.array_equal(imgs[0], imgs[1])
+
+
+def test_rendered_and_projected_cameras_agree():
+    """For random scenes, pucks both cameras report match within 2 cm.
+
+    Compared in the part of the view where neither camera is at an edge: 7.5-32 cm
+    ahead and within 26 cm to the sides.  Outside it, pucks cut by the view's edge,
+    or hidden in 3-D by the robot's own treads (the projected camera, like the
+    original's, simulates no occlusion), are reported by one camera only.
+    """
+    rend = PyBulletSim(n_robots=4, n_pucks=40, n_colours=2, camera="rendered", seed=0)
+    proj = PyBulletSim(n_robots=4, n_pucks=40, n_colours=2, camera="projected", seed=0)
+    matched, unmatched, dist = 0, 0, []
+
+    def inner(p):
+        return 0.075 < p[0] < 0.32 and abs(p[1]) < 0.26
+
+    try:
+        for seed in range(12):
+            rend.reset(seed)
+            proj.reset(seed)
+            for a, b in zip(rend.observe_all(), proj.observe_all(), strict=True):
+                ra, pb = a.local_map.pucks_xy_m(), b.local_map.pucks_xy_m()
+                for src, dst in ((pb, ra), (ra, pb)):
+                    for q in src:
+                        if not inner(q):
+                            continue
+                        d = np.min(np.hypot(*(dst - q).T)) if len(dst) else np.inf
+                        if d < 0.02:
+                            matched += 1
+                            dist.append(d)
+                        else:
+                            unmatched += 1
+    finally:
+        rend.close()
+        proj.close()
+    assert matched > 100
+    assert unmatched / (matched + unmatched) < 0.06
+    assert np.median(dist) < 0.01
+
+
+def test_view_region_is_a_setting():
+    with (
+        PyBulletSim(n_robots=1, n_pucks=1, n_colours=1, seed=0) as paper,
+        PyBulletSim(
+            n_robots=1, n_pucks=1, n_colours=1, seed=0, view="range", max_range_m=0.8
+        ) as far,
+    ):
+        g = paper.calibration.lut.reshape(-1, 2)
+        ok = np.isfinite(g[:, 0])
+        assert g[ok, 0].max() < 0.36 and np.abs(g[ok, 1]).max() < 0.31
+        gf = far.calibration.lut.reshape(-1, 2)
+        okf = np.isfinite(gf[:, 0])
+        assert np.hypot(gf[okf, 0], gf[okf, 1]).max() > 0.6
+        assert okf.sum() > ok.sum()
+        for sim in (paper, far):
+            sim.world.set_robot_poses(np.array([[0.0, 0.0, 0.0]]))
+            sim.world.set_puck_positions_m(np.array([[0.40, 0.0]]))
+        assert len(paper.observe(0).local_map.pucks) == 0
+        assert len(far.observe(0).local_map.pucks) == 1
+
+
+def test_carrying_is_perceived():
+    with PyBulletSim(n_robots=1, n_pucks=1, n_colours=1, seed=0) as sim:
+        sim.world.set_robot_poses(np.array([[0.0, 0.0, 0.0]]))
+        sim.world.set_puck_positions_m(np.array([[0.3, 0.0]]))
+        carried = []
+        for _ in range(12):
+            sim.act(0, Command(1.0, 0.0))
+            sim.step()
+            carried.append(sim.observe(0).local_map.carried)
+        assert carried[-1] == "red"
+        for _ in range(8):
+            sim.act(0, Command(-1.0, 0.0))
+            sim.step()
+        assert sim.observe(0).local_map.carried is None
+
+
+def test_disturbances():
+    with PyBulletSim(n_robots=4, n_pucks=40, n_colours=1, seed=2) as sim:
+        rng = np.random.default_rng(0)
+        before = sim.world_state().puck_xy_m
+        sim.shift_pucks(1.0, rng)
+        after = sim.world_state().puck_xy_m
+        assert not np.allclose(before, after)
+        assert sim.world.inside_arena(after, clearance_m=0.03).all()
+        d = -before.sum(axis=0) / np.linalg.norm(before.sum(axis=0))
+        moved = np.linalg.norm(after - before, axis=1)
+        shifted = np.isclose(moved, 1.0, atol=1e-6)
+        assert shifted.any()
+        assert np.allclose((after - before)[shifted], d, atol=1e-6)
+        sim.reinsert_pucks(rng)
+        assert not np.allclose(after, sim.world_state().puck_xy_m)
+        sim.step()
+        assert sim.faults.total == 0
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [
+        ({"arena_scale": -1.0}, "arena_scale must be > 0"),
+        ({"n_pucks": 5000}, "pucks"),
+        ({"n_colours": 9}, "n_colours must be in 1..8"),
+        ({"camera": "fisheye"}, "camera must be one of"),
+        ({"view": "everything"}, "view mode must be 'paper' or 'range'"),
+    ],
+)
+def test_bad_configuration_values(kwargs, message):
+    with pytest.raises(ValueError, match=message):
+        PyBulletSim(**kwargs)
+
+
+def test_self_calibration_round_trip(tmp_path):
+    from tools.sim_calibrate import run_sim_calibrate
+
+    rep = run_sim_calibrate(tmp_path)
+    assert rep.found == 28
+    assert np.max(rep.loo_m) < 0.01  # leave-one-out under 1 cm
+    assert np.median(rep.lut_error_m) < 0.005  # against the simulator's true camera
+    assert rep.calibration.gripper_hole.sum() > 100 and rep.calibration.gripper_body.sum() > 500
+    from platforms.pybullet_sim.sim import default_calibration_path
+    from visionmap import calibration as C
+
+    stored = C.load(default_calibration_path())
+    assert np.allclose(stored.lut, rep.calibration.lut, equal_nan=True, atol=1e-5)

@@ -1,0 +1,203 @@
+"""``cachecons sim-calibrate``: calibrate the simulated camera exactly as a real one.
+
+It lays out the paper's 4x7 puck grid in front of a simulated robot (the
+gripper centred on the middle puck of the nearest row, which is green, as in
+the real grid pictures), renders the robot's fisheye view, finds the pucks
+with visionmap's segmentation and blobs, and writes what a person would after
+clicking: a clicked-point CSV in the original format (``clicks_160x120.csv``,
+ground in cm).  It also finds the gripper masks from the renderer's
+segmentation (the pixels that see the robot itself, and those that see a puck
+in the pocket), fits the ``model`` calibration and saves everything under
+``calib_data/sim/``.  Both simulated cameras use that calibration.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from visionmap import calibration as C
+from visionmap import synthetic as S
+from visionmap.palette import builtin_palette_path, load_palette
+from visionmap.perceive import segment
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class SimCalibrationReport:
+    """What ``run_sim_calibrate`` made and measured."""
+
+    calibration: C.Calibration
+    paths: dict[str, Path]
+    loo_m: np.ndarray
+    lut_error_m: np.ndarray  # against the simulator's true camera, per valid pixel
+    found: int
+
+
+def _grid_world(gripper_x_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """Grid puck positions (robot frame, far to near, left to right) and colours."""
+    xs = [gripper_x_m + k * 0.1016 for k in (3, 2, 1, 0)]
+    ys = S.GRID_Y_M
+    xy = np.array([(x, y) for x in xs for y in ys])
+    # Alternate colours; the near middle puck (in the gripper) is green (colour 1).
+    col = np.array([(i // 7 + i % 7 + 1) % 2 for i in range(28)])
+    return xy, col
+
+
+def run_sim_calibrate(
+    out_dir: str | Path, *, face_px: int = 128, max_range_m: float = 1.0, click_scale: int = 4
+) -> SimCalibrationReport:
+    """Make the simulator's calibration files in ``out_dir``; see the module docstring.
+
+    The pucks are found in a view rendered at ``click_scale`` times the camera's
+    resolution, as a careful person would click on a zoomed picture, so that
+    the clicks are sub-pixel exact at 160x120.
+    """
+    from platforms.pybullet_sim.cameras import RenderedCamera
+    from platforms.pybullet_sim.physics import GRIPPER_CENTRE_XY_M, PhysicsWorld
+    from platforms.pybullet_sim.sim import IMAGE_SIZE, SIM_CAMERA
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    xy, col = _grid_world(GRIPPER_CENTRE_XY_M[0])
+    pal = load_palette(builtin_palette_path("sim")).with_colours(2)
+    with PhysicsWorld(n_robots=1, n_pucks=29, n_colours=2, seed=0) as world:
+        world.set_robot_poses(np.array([[0.0, 0.0, 0.0]]))
+        colours = world.puck_colours
+        # Give every grid slot a puck of its colour; the spare puck goes far behind.
+        order = np.empty(28, int)
+        free = {k: list(np.flatnonzero(colours == k)) for k in (0, 1)}
+        for i in range(28):
+            order[i] = free[int(col[i])].pop(0)
+        spare = [k for v in free.values() for k in v]
+        world.set_puck_positions_m(xy, indices=order)
+        world.set_puck_positions_m(np.array([[-0.6, 0.6]] * len(spare)), indices=spare)
+        world.sync_visuals()
+        cam = RenderedCamera(world.client_id, SIM_CAMERA, face_px=face_px, floor_only=False)
+        image = cam.render((0.0, 0.0, 0.0))
+        seg = cam.segmentation((0.0, 0.0, 0.0))
+        big_size = (IMAGE_SIZE[0] * click_scale, IMAGE_SIZE[1] * click_scale)
+        big_cam = RenderedCamera(
+            world.client_id,
+            SIM_CAMERA.scaled(big_size),
+            face_px=min(512, face_px * click_scale),
+            floor_only=True,
+        )
+        big = big_cam.render((0.0, 0.0, 0.0))
+        ids = world.body_ids()
+        body = np.isin(seg, [ids.robots[0], *ids.robot_parts[0]])
+        # Hole: pixels that see a puck in the pocket, at the centre and pushed back.
+        hole = np.zeros_like(body)
+        grip_puck = order[27 - 3]  # nearest row, middle column
+        for dx in (0.0, -0.004, 0.004):
+            for dy in (-0.004, 0.0, 0.004):
+                world.set_puck_positions_m(
+                    np.array([[GRIPPER_CENTRE_XY_M[0] + dx, dy]]), indices=[grip_puck]
+                )
+                world.sync_visuals([grip_puck])
+                seg_h = cam.segmentation((0.0, 0.0, 0.0))
+                ids = world.body_ids()
+                hole |= (seg_h == ids.pucks[grip_puck]) | (seg_h == ids.dots[grip_puck])
+        hole &= ~body
+        world.set_puck_positions_m(xy[24:25], indices=[grip_puck])
+
+    # Find the pucks as a person would click them: blob centroids of the discs.
+    lab = segment(big, pal)
+    expect = SIM_CAMERA.project(np.c_[xy, np.full(28, S.PUCK_HEIGHT_M)])
+    uv = np.full((28, 2), np.nan)
+    for k in (0, 1):
+        n, _, stats, cents = cv2.connectedComponentsWithStats(
+            (lab == 3 + k).astype(np.uint8), connectivity=8
+        )
+        best_area = np.zeros(28)
+        for b in range(1, n):
+            area = stats[b, cv2.CC_STAT_AREA]
+            if area < 2 * click_scale:
+                continue
+            c = (cents[b] + 0.5) / click_scale - 0.5  # in 160x120 pixels
+            d = np.hypot(*(expect - c).T)
+            d[col != k] = np.inf
+            i = int(np.argmin(d))
+            if d[i] < 6.0 and area > best_area[i]:
+                uv[i] = c
+                best_area[i] = area
+    found = np.isfinite(uv[:, 0])
+    if found.sum() < 20:
+        raise RuntimeError(f"sim-calibrate found only {int(found.sum())} of 28 grid pucks")
+    uv_f, xy_f = uv[found], xy[found]
+    tag = f"{IMAGE_SIZE[0]}x{IMAGE_SIZE[1]}"
+    paths = {
+        "image": out / f"grid_{tag}.png",
+        "clicks": out / f"clicks_{tag}.csv",
+        "gripper_body": out / f"gripper_body_{tag}.png",
+        "gripper_hole": out / f"gripper_hole_{tag}.png",
+        "calibration": out / f"calibration_{tag}.npz",
+    }
+    cv2.imwrite(str(paths["image"]), image)
+    cv2.imwrite(str(paths["gripper_body"]), body.astype(np.uint8) * 255)
+    cv2.imwrite(str(paths["gripper_hole"]), hole.astype(np.uint8) * 255)
+    lines = ["xi,yi,Xr,Yr"] + [
+        f"{u:.3f},{v:.3f},{x * 100:.4f},{y * 100:.4f}"
+        for (u, v), (x, y) in zip(uv_f, xy_f, strict=True)
+    ]
+    paths["clicks"].write_text("\n".join(lines) + "\n")
+    uv2, xy2 = C.load_clicks(paths["clicks"], image_size=IMAGE_SIZE)
+    cal = C.fit(
+        uv2,
+        xy2,
+        IMAGE_SIZE,
+        "model",
+        gripper_body=body,
+        gripper_hole=hole,
+        max_range_m=max_range_m,
+        source=f"cachecons sim-calibrate ({paths['clicks'].name})",
+    )
+    cal.save(paths["calibration"])
+    loo = C.leave_one_out(uv2, xy2, IMAGE_SIZE, "model")
+    # Against the truth: the puck-top plane seen through the simulator's true camera.
+    w, h = IMAGE_SIZE
+    uu, vv = np.meshgrid(np.arange(w, dtype=float), np.arange(h, dtype=float))
+    truth = SIM_CAMERA.floor_points(np.c_[uu.ravel(), vv.ravel()], plane_z_m=S.PUCK_HEIGHT_M)
+    ours = cal.lut.reshape(-1, 2).astype(float)
+    both = np.isfinite(truth[:, 0]) & np.isfinite(ours[:, 0])
+    with np.errstate(invalid="ignore"):
+        near = np.hypot(ours[:, 0], ours[:, 1]) < 0.4
+    err = np.linalg.norm(ours[both & near] - truth[both & near], axis=1)
+    return SimCalibrationReport(cal, paths, loo, err, int(found.sum()))
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "sim-calibrate",
+        help="calibrate the simulated camera from a rendered view of the puck grid",
+    )
+    p.add_argument("-o", "--out", default=None, metavar="DIR", help="default: calib_data/sim")
+    p.add_argument("--face-px", type=int, default=128, help="cube-face resolution of the render")
+    p.add_argument(
+        "--click-scale", type=int, default=4, help="find the pucks in a view this much larger"
+    )
+    p.set_defaults(func=_main)
+
+
+def _main(args: argparse.Namespace) -> int:
+    import calib_data
+
+    out = args.out or Path(calib_data.__file__).parent / "sim"
+    rep = run_sim_calibrate(out, face_px=args.face_px, click_scale=args.click_scale)
+    e = rep.loo_m * 100
+    print(f"found {rep.found} of 28 grid pucks in the rendered view")
+    print(f"leave-one-out ground error: median {np.median(e):.2f} cm, max {np.max(e):.2f} cm")
+    le = rep.lut_error_m * 100
+    print(
+        f"calibration against the true camera within 40 cm: median {np.median(le):.2f} cm, "
+        f"95% {np.percentile(le, 95):.2f} cm, max {np.max(le):.2f} cm"
+    )
+    for k, v in rep.paths.items():
+        print(f"{k}: {v}")
+    return 0
