@@ -255,6 +255,39 @@ def perceive(
     )
 
 
+def perceive_batch(
+    images_bgr: np.ndarray,
+    cal: Calibration,
+    palette: Palette,
+    *,
+    params: PerceptionParams = DEFAULT_PARAMS,
+    previous_carried: list[str | None] | None = None,
+) -> list[LocalMap]:
+    """Perceive the colour images of several robots that share one calibration.
+
+    The same result as ``perceive`` on each image (up to erosion at the top and
+    bottom rows of the region that sees the floor), but the rows that see the
+    floor are cut out, stacked and segmented in one pass.
+
+    Parameters
+    ----------
+    images_bgr : (R, H, W, 3) uint8
+    """
+    imgs = np.asarray(images_bgr)
+    if imgs.dtype != np.uint8 or imgs.ndim != 4 or imgs.shape[3] != 3:
+        raise ValueError(f"images_bgr must be (R, H, W, 3) uint8, got {imgs.shape} {imgs.dtype}")
+    _check_size(imgs[0], cal, "images_bgr")
+    t = tables(cal, params.cell_m)
+    nr, _, w, _ = imgs.shape
+    hr = t.rows.stop - t.rows.start
+    # A grey separator row (no class matches it) keeps the robots' pixels apart.
+    stacked = np.full((nr, hr + 1, w, 3), 128, np.uint8)
+    stacked[:, :hr] = imgs[:, t.rows]
+    lab = segment(stacked.reshape(nr * (hr + 1), w, 3), palette).reshape(nr, -1)
+    cropped = lab[:, t.valid_cropped]
+    return _perceive_samples(cropped, t, cal, palette, params, previous_carried, None)
+
+
 def _check_size(img: np.ndarray, cal: Calibration, name: str) -> None:
     w, h = cal.image_size
     if img.shape[:2] != (h, w):
