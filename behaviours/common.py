@@ -1,0 +1,162 @@
+"""Pieces shared by the sorting behaviours: cluster filtering, targets and frames.
+
+The rules are the original simulator's (REFERENCE sections 3 and 4), with its
+bugs fixed where noted.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+
+from behaviours.movement import is_reachable
+from visionmap.clusters import LINK_DISTANCE_M
+from visionmap.types import Cluster, LocalMap, Puck
+
+TARGET_MATCH_M = 0.10
+"""A tracked target must reappear within this distance of where it was."""
+
+
+def to_world(pose: tuple[float, float, float], xy_m: tuple[float, float]) -> tuple[float, float]:
+    """Robot-frame point to the arena frame (``pose`` is the robot's ``(x, y, theta)``)."""
+    x, y, th = pose
+    c, s = math.cos(th), math.sin(th)
+    return (x + c * xy_m[0] - s * xy_m[1], y + s * xy_m[0] + c * xy_m[1])
+
+
+def to_robot(pose: tuple[float, float, float], xy_m: tuple[float, float]) -> tuple[float, float]:
+    """Arena-frame point to the robot frame."""
+    x, y, th = pose
+    c, s = math.cos(th), math.sin(th)
+    dx, dy = xy_m[0] - x, xy_m[1] - y
+    return (c * dx + s * dy, -s * dx + c * dy)
+
+
+def _reachable(xy: tuple[float, float]) -> bool:
+    return bool(is_reachable(xy))
+
+
+def filter_clusters(lm: LocalMap, *, link_distance_m: float = LINK_DISTANCE_M) -> list[Cluster]:
+    """The clusters a robot may target (REFERENCE section 3, "Filtering").
+
+    Removes the carried cluster, clusters whose centroid is unreachable, and,
+    while carrying, clusters of other colours and clusters that neighbour a
+    cluster of another colour.  Pucks next to other robots were already
+    removed by perception.
+    """
+    out: list[Cluster] = []
+    pucks = lm.pucks
+    carrying = lm.carried
+    r2 = link_distance_m * link_distance_m
+    for c in lm.clusters:
+        if c.contains_gripper or not _reachable(c.centroid_m):
+            continue
+        if carrying is not None:
+            if c.colour != carrying:
+                continue
+            if _neighbours_other_colour(c, pucks, r2):
+                continue
+        out.append(c)
+    return out
+
+
+def _neighbours_other_colour(c: Cluster, pucks: Sequence[Puck], r2: float) -> bool:
+    for i in c.members:
+        xi, yi = pucks[i].xy_m
+        for p in pucks:
+            if (
+                p.colour_index != c.colour_index
+                and (p.xy_m[0] - xi) ** 2 + (p.xy_m[1] - yi) ** 2 < r2
+            ):
+                return True
+    return False
+
+
+def pickup_puck(c: Cluster, pucks: Sequence[Puck]) -> Puck | None:
+    """The puck to take from cluster ``c``: the left- or right-most, whichever has the lower
+    degree (the left on a tie); None if it is unreachable."""
+    if not c.members:
+        return None
+    deg = dict(zip(c.members, c.degrees, strict=True)) if c.degrees else dict.fromkeys(c.members, 0)
+    left = max(c.members, key=lambda i: pucks[i].xy_m[1])
+    right = min(c.members, key=lambda i: pucks[i].xy_m[1])
+    pick = right if deg[right] < deg[left] else left
+    p = pucks[pick]
+    return p if _reachable(p.xy_m) else None
+
+
+def track_puck(lm: LocalMap, previous_xy_m: tuple[float, float]) -> tuple[float, float] | None:
+    """Where the tracked pick-up target is now: the closest puck of any colour, if it is
+    within ``TARGET_MATCH_M`` of the previous position and reachable (no ego-motion
+    correction, as in the original); None if lost."""
+    best = None
+    bd = TARGET_MATCH_M**2
+    px, py = previous_xy_m
+    for p in lm.pucks:
+        if p.in_gripper:
+            continue
+        d = (p.xy_m[0] - px) ** 2 + (p.xy_m[1] - py) ** 2
+        if d < bd:
+            bd, best = d, p.xy_m
+    if best is None or not _reachable(best):
+        return None
+    return best
+
+
+def track_cluster(lm: LocalMap, previous_xy_m: tuple[float, float]) -> tuple[float, float] | None:
+    """Where the tracked deposit target is now: the closest cluster centroid other than the
+    carried cluster, within ``TARGET_MATCH_M`` and reachable; None if lost."""
+    best = None
+    bd = TARGET_MATCH_M**2
+    px, py = previous_xy_m
+    for c in lm.clusters:
+        if c.contains_gripper:
+            continue
+        d = (c.centroid_m[0] - px) ** 2 + (c.centroid_m[1] - py) ** 2
+        if d < bd:
+            bd, best = d, c.centroid_m
+    if best is None or not _reachable(best):
+        return None
+    return best
+
+
+def contacted_cluster(lm: LocalMap) -> bool:
+    """True when the gripper puck is part of a cluster of more than one puck."""
+    c = lm.carried_cluster
+    return c is not None and c.size > 1
+
+
+def wrap_angle(a: float) -> float:
+    """Angle wrapped to [-pi, pi)."""
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
+def cluster_near_point(
+    lm: LocalMap,
+    pose: tuple[float, float, float],
+    colour: str,
+    point_world_m: tuple[float, float],
+    threshold_m: float,
+) -> Cluster | None:
+    """The cluster of ``colour`` closest to a world point with a puck within ``threshold_m``
+    of it (the paper's C_j, the robot's view of its cache cluster), or None."""
+    q = to_robot(pose, point_world_m)
+    best: Cluster | None = None
+    bd = threshold_m * threshold_m
+    for c in lm.clusters:
+        if c.colour != colour:
+            continue
+        for i in c.members:
+            x, y = lm.pucks[i].xy_m
+            d = (x - q[0]) ** 2 + (y - q[1]) ** 2
+            if d < bd:
+                bd, best = d, c
+    return best
+
+
+def random_generator_check(rng: object) -> np.random.Generator:
+    if not isinstance(rng, np.random.Generator):
+        raise TypeError(f"rng must be a numpy.random.Generator, got {type(rng).__name__}")
+    return rng

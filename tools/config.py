@@ -1,0 +1,315 @@
+"""Trial configuration: one YAML file, parsed once into typed frozen dataclasses.
+
+Every section has embedded defaults, so a file only says what differs::
+
+    behaviour:
+      name: cachecons
+      params: {separation: ignore}
+    pucks: {count: 40, colours: 2}
+    robots: {count: 4}
+    steps: 100000
+    seed: 0
+
+Errors name the YAML path and the allowed values; an unknown key gets a
+"did you mean".  Units: metres and steps.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import difflib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from visionmap.labels import DEFAULT_PUCK_COLOURS, MAX_PUCK_COLOURS
+
+
+class ConfigError(ValueError):
+    """A configuration value is missing, unknown or out of range; names the YAML path."""
+
+
+@dataclass(frozen=True)
+class ArenaConfig:
+    """``arena``: the rounded-square arena, 1.87 m times ``scale``."""
+
+    scale: float = 1.0
+
+
+@dataclass(frozen=True)
+class PuckConfig:
+    """``pucks``: how many, and how many colours (or their names, from the sim palette)."""
+
+    count: int = 40
+    colours: int = 2
+    modified_placement: bool = False
+
+
+@dataclass(frozen=True)
+class RobotConfig:
+    """``robots``: how many."""
+
+    count: int = 4
+
+
+@dataclass(frozen=True)
+class BehaviourConfig:
+    """``behaviour``: a registered behaviour and its parameters."""
+
+    name: str = "cachecons"
+    params: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class CameraConfig:
+    """``camera``: ``projected`` (the paper's) or ``rendered`` (pybullet fisheye images).
+
+    ``view`` is ``paper`` (the original's calibrated region, 2.5-35.6 cm ahead
+    and +-30.5 cm to the sides) or ``range`` (everything within ``max_range_m``).
+    """
+
+    type: str = "projected"
+    view: str = "paper"
+    max_range_m: float = 0.6
+    face_px: int = 64
+
+
+@dataclass(frozen=True)
+class DisturbanceConfig:
+    """``disturbances``: cluster shift and random reinsertion every N steps (0: off).
+
+    Unlike the original, neither fires at step 0.
+    """
+
+    shift_every: int = 0
+    shift_distance_m: float = 1.0
+    shuffle_every: int = 0
+
+
+@dataclass(frozen=True)
+class OutputConfig:
+    """``outputs``: what the trial writes."""
+
+    every: int = 100
+    snapshots: tuple[int, ...] = ()
+    video: bool = False
+    video_every: int = 20
+    progress: bool = True
+
+
+@dataclass(frozen=True)
+class TrialConfig:
+    """A whole trial."""
+
+    platform: str = "pybullet_sim"
+    seed: int = 0
+    steps: int = 100_000
+    arena: ArenaConfig = ArenaConfig()
+    pucks: PuckConfig = PuckConfig()
+    robots: RobotConfig = RobotConfig()
+    behaviour: BehaviourConfig = BehaviourConfig()
+    camera: CameraConfig = CameraConfig()
+    disturbances: DisturbanceConfig = DisturbanceConfig()
+    outputs: OutputConfig = OutputConfig()
+    description: str = ""
+
+    def to_dict(self) -> dict[str, Any]:
+        d = dataclasses.asdict(self)
+        d["outputs"]["snapshots"] = list(self.outputs.snapshots)
+        return d
+
+    def colour_names(self) -> tuple[str, ...]:
+        return tuple(DEFAULT_PUCK_COLOURS[: self.pucks.colours])
+
+
+_SECTIONS = {
+    "arena": ArenaConfig,
+    "pucks": PuckConfig,
+    "robots": RobotConfig,
+    "behaviour": BehaviourConfig,
+    "camera": CameraConfig,
+    "disturbances": DisturbanceConfig,
+    "outputs": OutputConfig,
+}
+
+
+def _unknown(path: str, key: str, allowed: list[str]) -> ConfigError:
+    hint = difflib.get_close_matches(key, allowed, n=1)
+    extra = f"; did you mean {hint[0]!r}?" if hint else ""
+    where = f"{path}.{key}" if path else key
+    return ConfigError(f"{where}: unknown key{extra} (allowed: {', '.join(sorted(allowed))})")
+
+
+def _typed(path: str, value: Any, want: str) -> Any:
+    if want == "bool":
+        if isinstance(value, bool):
+            return value
+    elif want == "int":
+        if isinstance(value, int) and not isinstance(value, bool):
+            return value
+    elif want == "float":
+        if isinstance(value, int | float) and not isinstance(value, bool):
+            return float(value)
+    elif want == "str":
+        if isinstance(value, str):
+            return value
+    elif want.startswith("tuple"):
+        if isinstance(value, list | tuple) and all(
+            isinstance(v, int) and not isinstance(v, bool) for v in value
+        ):
+            return tuple(value)
+        if isinstance(value, str):
+            try:
+                return tuple(int(v) for v in value.split(",") if v.strip())
+            except ValueError:
+                pass
+        raise ConfigError(f"{path}: must be a list of step numbers, got {value!r}")
+    elif want.startswith("dict"):
+        if isinstance(value, dict):
+            return dict(value)
+        raise ConfigError(f"{path}: must be a mapping, got {value!r}")
+    raise ConfigError(f"{path}: must be {want}, got {value!r}")
+
+
+def _section(path: str, cls: type, data: Any) -> Any:
+    if data is None:
+        return cls()
+    if not isinstance(data, dict):
+        raise ConfigError(f"{path}: must be a mapping, got {data!r}")
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    kw = {}
+    for k, v in data.items():
+        if k not in fields:
+            raise _unknown(path, str(k), list(fields))
+        kw[k] = _typed(f"{path}.{k}", v, str(fields[k].type))
+    return cls(**kw)
+
+
+def _check(ok: bool, path: str, msg: str, value: Any) -> None:
+    if not ok:
+        raise ConfigError(f"{path}: {msg}, got {value!r}")
+
+
+def validate(cfg: TrialConfig) -> TrialConfig:
+    """Range checks of a whole config; returns it unchanged."""
+    from behaviours import BEHAVIOURS, get_behaviour, params_from_dict
+    from platforms import PLATFORMS
+
+    if cfg.platform not in PLATFORMS:
+        names = PLATFORMS.names()
+        hint = difflib.get_close_matches(cfg.platform, names, n=1)
+        extra = f"; did you mean {hint[0]!r}?" if hint else ""
+        raise ConfigError(
+            f"platform: unknown platform {cfg.platform!r}{extra} (allowed: {', '.join(names)})"
+        )
+    _check(cfg.seed >= 0, "seed", "must be >= 0", cfg.seed)
+    _check(cfg.steps >= 0, "steps", "must be >= 0", cfg.steps)
+    _check(0 < cfg.arena.scale <= 16, "arena.scale", "must be in (0, 16]", cfg.arena.scale)
+    _check(0 <= cfg.pucks.count <= 5000, "pucks.count", "must be in 0..5000", cfg.pucks.count)
+    _check(
+        1 <= cfg.pucks.colours <= MAX_PUCK_COLOURS,
+        "pucks.colours",
+        f"must be in 1..{MAX_PUCK_COLOURS}",
+        cfg.pucks.colours,
+    )
+    _check(1 <= cfg.robots.count <= 256, "robots.count", "must be in 1..256", cfg.robots.count)
+    if cfg.behaviour.name not in BEHAVIOURS:
+        names = BEHAVIOURS.names()
+        hint = difflib.get_close_matches(cfg.behaviour.name, names, n=1)
+        extra = f"; did you mean {hint[0]!r}?" if hint else ""
+        raise ConfigError(
+            f"behaviour.name: unknown behaviour {cfg.behaviour.name!r}{extra} "
+            f"(allowed: {', '.join(names)})"
+        )
+    try:
+        params_from_dict(
+            get_behaviour(cfg.behaviour.name).Params, cfg.behaviour.params, where="behaviour.params"
+        )
+    except (ValueError, TypeError) as e:
+        raise ConfigError(str(e)) from None
+    _check(
+        cfg.camera.type in ("projected", "rendered"),
+        "camera.type",
+        "must be one of projected, rendered",
+        cfg.camera.type,
+    )
+    _check(
+        cfg.camera.view in ("paper", "range"),
+        "camera.view",
+        "must be one of paper, range",
+        cfg.camera.view,
+    )
+    _check(
+        0 < cfg.camera.max_range_m <= 5,
+        "camera.max_range_m",
+        "must be in (0, 5]",
+        cfg.camera.max_range_m,
+    )
+    _check(
+        16 <= cfg.camera.face_px <= 256, "camera.face_px", "must be in 16..256", cfg.camera.face_px
+    )
+    d = cfg.disturbances
+    _check(d.shift_every >= 0, "disturbances.shift_every", "must be >= 0 (0: off)", d.shift_every)
+    _check(
+        d.shuffle_every >= 0, "disturbances.shuffle_every", "must be >= 0 (0: off)", d.shuffle_every
+    )
+    _check(
+        0 < d.shift_distance_m <= 10,
+        "disturbances.shift_distance_m",
+        "must be in (0, 10]",
+        d.shift_distance_m,
+    )
+    o = cfg.outputs
+    _check(o.every >= 1, "outputs.every", "must be >= 1", o.every)
+    _check(o.video_every >= 1, "outputs.video_every", "must be >= 1", o.video_every)
+    for s in o.snapshots:
+        _check(0 <= s <= cfg.steps, "outputs.snapshots", f"steps must be in 0..{cfg.steps}", s)
+    return cfg
+
+
+def config_from_dict(data: Any, *, source: str = "<config>") -> TrialConfig:
+    """Parse and validate plain data into a :class:`TrialConfig`."""
+    if data is None:
+        data = {}
+    if not isinstance(data, dict):
+        raise ConfigError(f"{source}: the top level must be a mapping")
+    top = {f.name: f for f in dataclasses.fields(TrialConfig)}
+    kw: dict[str, Any] = {}
+    for k, v in data.items():
+        if k not in top:
+            raise _unknown("", str(k), list(top))
+        if k in _SECTIONS:
+            kw[k] = _section(k, _SECTIONS[k], v)
+        else:
+            kw[k] = _typed(k, v, str(top[k].type))
+    return validate(TrialConfig(**kw))
+
+
+def load_config(path: str | Path, *, overrides: dict[str, Any] | None = None) -> TrialConfig:
+    """Read a trial config YAML file (``yaml.safe_load``), apply ``overrides`` and validate.
+
+    ``overrides`` maps dotted paths to values, e.g. ``{"steps": 500, "camera.type": "rendered"}``.
+    """
+    p = Path(path)
+    if not p.is_file():
+        raise ConfigError(f"{p}: no such file")
+    try:
+        data = yaml.safe_load(p.read_text()) or {}
+    except yaml.YAMLError as e:
+        raise ConfigError(f"{p}: not valid YAML: {e}") from None
+    if not isinstance(data, dict):
+        raise ConfigError(f"{p}: the top level must be a mapping")
+    for dotted, value in (overrides or {}).items():
+        node = data
+        parts = dotted.split(".")
+        for part in parts[:-1]:
+            node = node.setdefault(part, {})
+            if not isinstance(node, dict):
+                raise ConfigError(f"{dotted}: cannot set inside a non-mapping")
+        node[parts[-1]] = value
+    try:
+        return config_from_dict(data, source=str(p))
+    except ConfigError as e:
+        raise ConfigError(f"{p}: {e}") from None

@@ -1,0 +1,470 @@
+"""``cachecons trial``: run one sorting trial from a YAML config.
+
+The trial loop owns the world side: it builds the platform and one behaviour
+per robot, steps them, and records metrics, robot states and cache points
+every ``outputs.every`` steps, snapshots at chosen steps and, on request, an
+MP4.  Results go to one directory:
+
+``config.yaml``
+    the resolved config, with its seed and the package version;
+``metrics.csv``
+    step, PC, the largest cluster per colour, the cache-point variance per
+    colour and its mean, and the invariant fault counts;
+``robots.csv``
+    step, robot, pose, state, carrying, and its cache points and sizes;
+``pucks.csv``
+    step, puck, position and colour;
+``summary.json``
+    final PC, STC, TWC, wall time, steps/s, fault counts, and whether the
+    trial is complete;
+``snapshots/step_NNNNNNN.png`` and ``video.mp4``.
+
+Files are written atomically (a temporary file renamed into place), at least
+every few seconds and when the trial ends.  Ctrl-C leaves a consistent partial
+result marked incomplete; ``--resume`` continues it: the trial is replayed
+deterministically up to the last recorded step (checking that it reproduces
+the recorded metrics) and goes on from there.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import io
+import json
+import logging
+import math
+import time
+from dataclasses import dataclass, field
+from importlib import metadata
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from behaviours import BehaviourContext, make_behaviour
+from tools.config import ConfigError, TrialConfig, config_from_dict, load_config
+from tools.metrics import (
+    cache_point_variance,
+    percentage_completion,
+    steps_to_completion,
+    time_weighted_completion,
+)
+
+log = logging.getLogger(__name__)
+
+FLUSH_EVERY_S = 5.0
+
+
+def package_version() -> str:
+    try:
+        return metadata.version("cachecons")
+    except metadata.PackageNotFoundError:
+        return "unknown"
+
+
+def _atomic_write(path: Path, text: str) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(text)
+    tmp.replace(path)
+
+
+def _csv_text(header: list[str], rows: list[list[Any]]) -> str:
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(header)
+    w.writerows(rows)
+    return buf.getvalue()
+
+
+class ReplayMismatch(RuntimeError):
+    """A resumed trial did not reproduce its recorded metrics."""
+
+
+@dataclass
+class TrialResult:
+    """The outcome of ``run_trial``."""
+
+    out_dir: Path
+    summary: dict[str, Any]
+    steps: list[int] = field(default_factory=list)
+    pc: list[float] = field(default_factory=list)
+
+
+def make_platform_for(cfg: TrialConfig) -> Any:
+    """Build the platform a config asks for."""
+    from platforms import make_platform
+
+    kw: dict[str, Any] = {
+        "n_robots": cfg.robots.count,
+        "n_pucks": cfg.pucks.count,
+        "n_colours": cfg.pucks.colours,
+        "arena_scale": cfg.arena.scale,
+        "camera": cfg.camera.type,
+        "seed": cfg.seed,
+        "view": cfg.camera.view,
+        "max_range_m": cfg.camera.max_range_m,
+        "face_px": cfg.camera.face_px,
+        "modified_puck_placement": cfg.pucks.modified_placement,
+    }
+    return make_platform(cfg.platform, **kw)
+
+
+class _Recorder:
+    """Holds the recorded rows and writes the result files atomically."""
+
+    def __init__(
+        self, out: Path, cfg: TrialConfig, colours: tuple[str, ...], n_robots: int
+    ) -> None:
+        self.out = out
+        self.cfg = cfg
+        self.colours = colours
+        self.metrics_header = (
+            ["step", "pc"]
+            + [f"largest_{c}" for c in colours]
+            + [f"cache_var_{c}" for c in colours]
+            + ["cache_var_mean", "escapes", "flips", "overlaps"]
+        )
+        self.robots_header = ["step", "robot", "x_m", "y_m", "theta_rad", "state", "carrying"]
+        for c in colours:
+            self.robots_header += [f"cache_x_{c}", f"cache_y_{c}", f"cache_size_{c}"]
+        self.pucks_header = ["step", "puck", "x_m", "y_m", "colour"]
+        self.metrics: list[list[Any]] = []
+        self.robots: list[list[Any]] = []
+        self.pucks: list[list[Any]] = []
+        self.last_flush = time.monotonic()
+
+    def flush(self, summary: dict[str, Any]) -> None:
+        _atomic_write(self.out / "metrics.csv", _csv_text(self.metrics_header, self.metrics))
+        _atomic_write(self.out / "robots.csv", _csv_text(self.robots_header, self.robots))
+        _atomic_write(self.out / "pucks.csv", _csv_text(self.pucks_header, self.pucks))
+        _atomic_write(
+            self.out / "summary.json", json.dumps(summary, indent=2, sort_keys=True) + "\n"
+        )
+        self.last_flush = time.monotonic()
+
+
+def _fmt(v: float) -> str:
+    return "nan" if not math.isfinite(v) else f"{v:.6g}"
+
+
+def run_trial(
+    cfg: TrialConfig,
+    out_dir: str | Path,
+    *,
+    resume: bool = False,
+    progress: bool | None = None,
+    stop_after: int | None = None,
+) -> TrialResult:
+    """Run (or resume) a trial and write its results into ``out_dir``.
+
+    Parameters
+    ----------
+    cfg : TrialConfig
+    out_dir : path
+    resume : bool
+        Continue an incomplete trial in ``out_dir`` (its config must match).
+    progress : bool, optional
+        Show a progress bar (default: ``cfg.outputs.progress``).
+    stop_after : int, optional
+        Stop as if interrupted once this many steps are done (for tests).
+
+    Raises
+    ------
+    KeyboardInterrupt
+        After writing a consistent partial result, when interrupted.
+    """
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    resolved = {"config": cfg.to_dict(), "seed": cfg.seed, "version": package_version()}
+    done_before: list[list[str]] = []
+    if resume:
+        done_before = _read_for_resume(out, cfg)
+    elif (out / "summary.json").exists():
+        raise ConfigError(f"{out}: already holds a trial; use --resume or another --out")
+    _atomic_write(out / "config.yaml", yaml.safe_dump(resolved, sort_keys=False))
+    (out / "snapshots").mkdir(exist_ok=True)
+
+    colours = cfg.colour_names()
+    seq = np.random.SeedSequence(cfg.seed)
+    children = seq.spawn(cfg.robots.count + 1)
+    rngs = [np.random.default_rng(s) for s in children[:-1]]
+    dist_rng = np.random.default_rng(children[-1])
+    arena_w = 1.87 * cfg.arena.scale
+    behaviours = [
+        make_behaviour(
+            cfg.behaviour.name,
+            cfg.behaviour.params,
+            context=BehaviourContext(colours=colours, arena_width_m=arena_w, robot_index=i),
+        )
+        for i in range(cfg.robots.count)
+    ]
+    rec = _Recorder(out, cfg, colours, cfg.robots.count)
+    replay_until = int(done_before[-1][0]) if done_before else -1
+    expected = {int(r[0]): r for r in done_before}
+    steps_l: list[int] = []
+    pc_l: list[float] = []
+    show = cfg.outputs.progress if progress is None else progress
+    video = None
+    t_start = time.perf_counter()
+    status = "running"
+    step = 0
+    sim = make_platform_for(cfg)
+    bar = None
+    try:
+        if show:
+            from tqdm import tqdm
+
+            bar = tqdm(total=cfg.steps, unit="step", dynamic_ncols=True, desc=cfg.behaviour.name)
+        if cfg.outputs.video:
+            video = _Video(out / "video.mp4", sim)
+        for step in range(cfg.steps + 1):
+            replaying = step <= replay_until
+            record = step % cfg.outputs.every == 0 or step == cfg.steps
+            reports = [b.report() for b in behaviours]
+            if record:
+                row = _record(rec, sim, reports, step, colours)
+                steps_l.append(step)
+                pc_l.append(float(row[1]))
+                if replaying and step in expected:
+                    want = expected[step]
+                    got = [str(x) for x in row]
+                    if got != want:
+                        raise ReplayMismatch(
+                            f"{out}: resuming, step {step} gave {got[:4]}..., "
+                            f"the record says {want[:4]}..."
+                        )
+                if bar is not None:
+                    bar.set_postfix(pc=f"{row[1]:.1f}", refresh=False)
+            if step in cfg.outputs.snapshots and not replaying:
+                _snapshot(out, sim, reports, step, cfg)
+            if video is not None and step % cfg.outputs.video_every == 0:
+                video.frame(sim, reports, step)
+            if step == cfg.steps:
+                break
+            if stop_after is not None and step >= stop_after:
+                raise KeyboardInterrupt
+            d = cfg.disturbances
+            if step > 0 and d.shift_every and step % d.shift_every == 0:
+                sim.shift_pucks(d.shift_distance_m, dist_rng)
+            if step > 0 and d.shuffle_every and step % d.shuffle_every == 0:
+                sim.reinsert_pucks(dist_rng)
+            obs = sim.observe_all()
+            for i, b in enumerate(behaviours):
+                sim.act(i, b.step(obs[i], rngs[i]))
+            sim.step()
+            if bar is not None:
+                bar.update(1)
+            if not replaying and time.monotonic() - rec.last_flush > FLUSH_EVERY_S:
+                rec.flush(_summary(rec, sim, steps_l, pc_l, step, t_start, "running", cfg))
+        status = "complete"
+    except KeyboardInterrupt:
+        status = "interrupted"
+        raise
+    finally:
+        if bar is not None:
+            bar.close()
+        if video is not None:
+            video.close()
+        summary = _summary(rec, sim, steps_l, pc_l, step, t_start, status, cfg)
+        rec.flush(summary)
+        sim.close()
+    return TrialResult(out_dir=out, summary=summary, steps=steps_l, pc=pc_l)
+
+
+def _read_for_resume(out: Path, cfg: TrialConfig) -> list[list[str]]:
+    if not (out / "config.yaml").is_file():
+        raise ConfigError(f"{out}: nothing to resume (no config.yaml)")
+    old = yaml.safe_load((out / "config.yaml").read_text())
+    if old.get("config") != cfg.to_dict():
+        raise ConfigError(f"{out}: the config differs from the one of the trial to resume")
+    summ = (
+        json.loads((out / "summary.json").read_text()) if (out / "summary.json").is_file() else {}
+    )
+    if summ.get("status") == "complete":
+        raise ConfigError(f"{out}: the trial is already complete")
+    with open(out / "metrics.csv", newline="") as fh:
+        rows = list(csv.reader(fh))[1:]
+    return rows
+
+
+def _record(
+    rec: _Recorder, sim: Any, reports: list, step: int, colours: tuple[str, ...]
+) -> list[Any]:
+    ws = sim.world_state()
+    n_c = len(colours)
+    pc, largest = percentage_completion(ws.puck_xy_m, ws.puck_colour, n_colours=n_c)
+    cps = np.stack([r.cache_points_m for r in reports]) if reports else np.zeros((0, n_c, 2))
+    var = cache_point_variance(cps) if len(reports) else np.full(n_c, np.nan)
+    mean_var = float(np.nanmean(var)) if np.isfinite(var).any() else float("nan")
+    f = sim.faults
+    row: list[Any] = [step, f"{pc:.4f}", *largest.tolist(), *[_fmt(v) for v in var], _fmt(mean_var)]
+    row += [f.escapes, f.flips, f.overlaps]
+    rec.metrics.append([str(x) for x in row])
+    for i, (pose, carrying, r) in enumerate(zip(ws.robot_poses, ws.carrying, reports, strict=True)):
+        rr: list[Any] = [
+            step,
+            i,
+            f"{pose[0]:.5f}",
+            f"{pose[1]:.5f}",
+            f"{pose[2]:.5f}",
+            r.state,
+            int(carrying),
+        ]
+        for k in range(n_c):
+            rr += [
+                _fmt(r.cache_points_m[k, 0]),
+                _fmt(r.cache_points_m[k, 1]),
+                _fmt(r.cache_sizes[k]),
+            ]
+        rec.robots.append(rr)
+    for j, ((x, y), c) in enumerate(
+        zip(ws.puck_xy_m.tolist(), ws.puck_colour.tolist(), strict=True)
+    ):
+        rec.pucks.append([step, j, f"{x:.5f}", f"{y:.5f}", colours[c]])
+    return [step, float(row[1]), *row[2:]]
+
+
+def _summary(
+    rec: _Recorder,
+    sim: Any,
+    steps: list[int],
+    pc: list[float],
+    step: int,
+    t0: float,
+    status: str,
+    cfg: TrialConfig,
+) -> dict[str, Any]:
+    wall = time.perf_counter() - t0
+    f = sim.faults
+    return {
+        "status": status,
+        "complete": status == "complete",
+        "steps_done": step,
+        "steps_planned": cfg.steps,
+        "final_pc": pc[-1] if pc else None,
+        "stc": steps_to_completion(steps, pc) if pc else -1,
+        "twc": time_weighted_completion(steps, pc) if pc else None,
+        "wall_time_s": round(wall, 3),
+        "steps_per_s": round(step / wall, 2) if wall > 0 else None,
+        "faults": f.as_dict(),
+        "timings_s": {k: round(v, 3) for k, v in getattr(sim, "timings", {}).items()},
+        "seed": cfg.seed,
+        "version": package_version(),
+    }
+
+
+def _snapshot(out: Path, sim: Any, reports: list, step: int, cfg: TrialConfig) -> Path:
+    from tools.snapshot import draw_snapshot
+
+    ws = sim.world_state()
+    return draw_snapshot(
+        out / "snapshots" / f"step_{step:07d}.png",
+        puck_xy_m=ws.puck_xy_m,
+        puck_colour=ws.puck_colour,
+        colour_rgb=sim.colour_rgb(),
+        robot_poses=ws.robot_poses,
+        carrying=ws.carrying.tolist(),
+        cache_points_m=np.stack([r.cache_points_m for r in reports]) if reports else None,
+        half_width_m=sim.arena_half_width_m,
+        corner_radius_m=sim.arena_corner_radius_m,
+        title=f"{cfg.behaviour.name}, step {step}",
+    )
+
+
+class _Video:
+    """An overhead MP4 of the trial, drawn with OpenCV."""
+
+    def __init__(self, path: Path, sim: Any, size_px: int = 480) -> None:
+        import cv2
+
+        self.path = path
+        self.size = size_px
+        self.tmp = path.with_name(path.name + ".tmp.mp4")
+        self.writer = cv2.VideoWriter(
+            str(self.tmp), cv2.VideoWriter_fourcc(*"mp4v"), 25.0, (size_px, size_px)
+        )
+        if not self.writer.isOpened():
+            raise OSError(f"{path}: OpenCV cannot write MP4 here")
+
+    def frame(self, sim: Any, reports: list, step: int) -> None:
+        from tools.snapshot import draw_frame
+
+        ws = sim.world_state()
+        img = draw_frame(
+            self.size,
+            puck_xy_m=ws.puck_xy_m,
+            puck_colour=ws.puck_colour,
+            colour_rgb=sim.colour_rgb(),
+            robot_poses=ws.robot_poses,
+            carrying=ws.carrying.tolist(),
+            cache_points_m=np.stack([r.cache_points_m for r in reports]) if reports else None,
+            half_width_m=sim.arena_half_width_m,
+            corner_radius_m=sim.arena_corner_radius_m,
+            text=f"step {step}",
+        )
+        self.writer.write(img)
+
+    def close(self) -> None:
+        self.writer.release()
+        if self.tmp.exists():
+            self.tmp.replace(self.path)
+
+
+# --------------------------------------------------------------------------- command line
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("trial", help="run one sorting trial from a YAML config")
+    p.add_argument("config", help="trial config YAML (see configs/)")
+    p.add_argument("--steps", type=int, help="override steps")
+    p.add_argument("--seed", type=int, help="override seed")
+    p.add_argument("--camera", choices=("rendered", "projected"), help="override camera.type")
+    p.add_argument("--out", metavar="DIR", help="results directory (default runs/<config>_seed<S>)")
+    p.add_argument("--video", action="store_true", help="also write an overhead MP4")
+    p.add_argument("--snapshots", metavar="0,1000,...", help="steps to draw overhead snapshots at")
+    p.add_argument("--resume", action="store_true", help="continue an interrupted trial in --out")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=_main)
+
+
+def _main(args: argparse.Namespace) -> int:
+    over: dict[str, Any] = {}
+    if args.steps is not None:
+        over["steps"] = args.steps
+    if args.seed is not None:
+        over["seed"] = args.seed
+    if args.camera is not None:
+        over["camera.type"] = args.camera
+    if args.video:
+        over["outputs.video"] = True
+    if args.snapshots is not None:
+        try:
+            over["outputs.snapshots"] = [int(s) for s in args.snapshots.split(",") if s.strip()]
+        except ValueError:
+            raise ConfigError(
+                f"--snapshots: must be step numbers like 0,1000,5000, got {args.snapshots!r}"
+            ) from None
+    cfg = load_config(args.config, overrides=over)
+    out = Path(args.out) if args.out else Path("runs") / f"{Path(args.config).stem}_seed{cfg.seed}"
+    try:
+        res = run_trial(
+            cfg, out, resume=args.resume, progress=not args.no_progress and cfg.outputs.progress
+        )
+    except KeyboardInterrupt:
+        print(
+            f"interrupted: partial results in {out} (status interrupted); "
+            f"continue with --resume --out {out}"
+        )
+        return 130
+    s = res.summary
+    print(
+        f"{cfg.behaviour.name}: {s['steps_done']} steps, final PC {s['final_pc']:.1f} %, "
+        f"STC {s['stc']}, TWC {s['twc']:.3f}, {s['steps_per_s']} steps/s, faults {s['faults']}"
+    )
+    print(f"results in {out}")
+    return 0
+
+
+__all__ = ["TrialResult", "config_from_dict", "load_config", "run_trial"]
