@@ -264,8 +264,8 @@ def validate(cfg: TrialConfig) -> TrialConfig:
     o = cfg.outputs
     _check(o.every >= 1, "outputs.every", "must be >= 1", o.every)
     _check(o.video_every >= 1, "outputs.video_every", "must be >= 1", o.video_every)
-    for s in o.snapshots:
-        _check(0 <= s <= cfg.steps, "outputs.snapshots", f"steps must be in 0..{cfg.steps}", s)
+    for s in o.snapshots:  # steps past the end are simply never reached
+        _check(s >= 0, "outputs.snapshots", "steps must be >= 0", s)
     return cfg
 
 

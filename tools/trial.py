@@ -224,19 +224,18 @@ def run_trial(
             record = step % cfg.outputs.every == 0 or step == cfg.steps
             reports = [b.report() for b in behaviours]
             if record:
-                row = _record(rec, sim, reports, step, colours)
+                got = _record(rec, sim, reports, step, colours)
                 steps_l.append(step)
-                pc_l.append(float(row[1]))
+                pc_l.append(float(got[1]))
                 if replaying and step in expected:
                     want = expected[step]
-                    got = [str(x) for x in row]
                     if got != want:
                         raise ReplayMismatch(
                             f"{out}: resuming, step {step} gave {got[:4]}..., "
                             f"the record says {want[:4]}..."
                         )
                 if bar is not None:
-                    bar.set_postfix(pc=f"{row[1]:.1f}", refresh=False)
+                    bar.set_postfix(pc=f"{pc_l[-1]:.1f}", refresh=False)
             if step in cfg.outputs.snapshots and not replaying:
                 _snapshot(out, sim, reports, step, cfg)
             if video is not None and step % cfg.outputs.video_every == 0:
@@ -291,7 +290,8 @@ def _read_for_resume(out: Path, cfg: TrialConfig) -> list[list[str]]:
 
 def _record(
     rec: _Recorder, sim: Any, reports: list, step: int, colours: tuple[str, ...]
-) -> list[Any]:
+) -> list[str]:
+    """Record one step's rows; return the metrics row as written."""
     ws = sim.world_state()
     n_c = len(colours)
     pc, largest = percentage_completion(ws.puck_xy_m, ws.puck_colour, n_colours=n_c)
@@ -323,7 +323,7 @@ def _record(
         zip(ws.puck_xy_m.tolist(), ws.puck_colour.tolist(), strict=True)
     ):
         rec.pucks.append([step, j, f"{x:.5f}", f"{y:.5f}", colours[c]])
-    return [step, float(row[1]), *row[2:]]
+    return rec.metrics[-1]
 
 
 def _summary(

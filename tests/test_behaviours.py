@@ -1,0 +1,350 @@
+"""Behaviours: the registry and plugins, conformance, and each FSM on hand-made local maps."""
+
+import math
+
+import numpy as np
+import pytest
+
+from behaviours import (
+    BEHAVIOURS,
+    BehaviourContext,
+    Command,
+    Observation,
+    check_behaviour,
+    get_behaviour,
+    make_behaviour,
+)
+from behaviours.bhd import BHD, BHDState
+from behaviours.cachecons import CacheCons, CacheConsParams, CacheConsState, informed_caches
+from behaviours.probseek import ProbSeek, ProbSeekState
+from behaviours.registry import Registry, RegistryError
+from behaviours.testing import empty_grid, local_map
+
+CTX = BehaviourContext(colours=("red", "green"), arena_width_m=1.87)
+POSE = (0.0, 0.0, 0.0)
+
+
+class FakeRNG:
+    """Stands in for a numpy Generator: fixed draws, to drive transitions."""
+
+    def __init__(self, u=0.0):
+        self.u = u
+
+    def random(self):
+        return self.u
+
+    def normal(self, loc=0.0, scale=1.0, size=None):
+        return loc
+
+    def integers(self, low, high=None, size=None):
+        return low if high is not None else 0
+
+
+ACCEPT, REJECT = FakeRNG(0.0), FakeRNG(0.999)
+
+
+def obs(lm, pose=POSE, step=0):
+    return Observation(image=None, pose_m_rad=pose, step=step, local_map=lm)
+
+
+# ---------------------------------------------------------------- registry and plugins
+
+
+def test_registry_lists_builtins_and_the_plugin():
+    names = BEHAVIOURS.names()
+    assert {"bhd", "probseek", "cachecons"} <= set(names)
+    # The demo plugin is installed in the test environment (see the README's test command).
+    assert "demo_spin" in names
+    spin = get_behaviour("demo_spin")
+    assert spin.__module__ == "cachecons_demo_plugin"
+
+
+def test_unknown_name_suggests_the_closest():
+    with pytest.raises(
+        RegistryError, match="unknown behaviour 'cachecon'; did you mean 'cachecons'"
+    ):
+        get_behaviour("cachecon")
+
+
+def test_registering_twice_is_an_error():
+    r = Registry("thing", "cachecons.test_nothing")
+    r.register("a", object)
+    with pytest.raises(RegistryError, match="already registered"):
+        r.register("a", object)
+
+
+def test_a_plugin_that_fails_to_import_raises_with_its_name():
+    r = Registry("thing", "cachecons.test_nothing")
+    r.register("broken", "no_such_module_xyz:Thing")
+    with pytest.raises(
+        RegistryError, match="thing 'broken' could not be loaded from 'no_such_module_xyz:Thing'"
+    ):
+        r.get("broken")
+
+
+@pytest.mark.parametrize("name", BEHAVIOURS.names())
+def test_conformance(name):
+    check_behaviour(get_behaviour(name))
+
+
+def test_params_from_plain_data_with_clear_errors():
+    b = make_behaviour("cachecons", {"separation": "ignore", "exile_steps": 10}, context=CTX)
+    assert b.params.separation == "ignore" and b.params.exile_steps == 10
+    with pytest.raises(ValueError, match="did you mean 'separation'"):
+        make_behaviour("cachecons", {"seperation": "ignore"}, context=CTX)
+    with pytest.raises(ValueError, match=r"separation: must be one of \['ignore'"):
+        make_behaviour("cachecons", {"separation": "sideways"}, context=CTX)
+    with pytest.raises(ValueError, match="k2: must be float"):
+        make_behaviour("probseek", {"k2": "eight"}, context=CTX)
+
+
+# ---------------------------------------------------------------- BHD
+
+
+def test_bhd_drives_forward_and_is_blind_to_pucks():
+    b = BHD(context=CTX)
+    c = b.step(obs(local_map([(0.15, 0.0, 0), (0.2, 0.0, 0)])), REJECT)
+    assert c == Command(1.0, 0.0) and b.state_name == "FORWARD"
+
+
+def test_bhd_turns_at_a_wall():
+    b = BHD(context=CTX)
+    c = b.step(obs(local_map(grid=empty_grid(wall_x_m=0.12))), REJECT)
+    assert b.mem.state is BHDState.TURN
+    assert c.forward == 0.0 and abs(c.turn_rad) == pytest.approx(math.pi / 2)
+    assert b.mem.turn_steps == 5
+
+
+def test_bhd_push_backup_turn_forward_on_contact():
+    b = BHD(context=CTX)
+    contact = local_map([(0.1, 0.0, 0)], carried=0)  # the gripper puck touches another
+    assert b.step(obs(contact), REJECT) == Command(1.0, 0.0)
+    assert b.mem.state is BHDState.PUSH
+    states = []
+    for _ in range(12):
+        states.append((b.step(obs(local_map()), REJECT), b.state_name))
+    assert [s for _, s in states[:5]] == ["BACKUP"] * 5
+    assert all(c == Command(-1.0, 0.0) for c, _ in states[:5])
+    assert [s for _, s in states[5:10]] == ["TURN"] * 5
+    assert states[10][1] == "FORWARD"
+
+
+# ---------------------------------------------------------------- PROBSEEK
+
+
+def test_probseek_targets_a_small_cluster_and_approaches_it():
+    b = ProbSeek(context=CTX)
+    c = b.step(obs(local_map([(0.2, 0.1, 0)])), ACCEPT)
+    assert b.mem.state is ProbSeekState.PU_TARGET
+    assert c.forward == 1.0 and c.turn_rad == pytest.approx(math.atan2(0.1, 0.2))
+    # With a rejecting draw it keeps wandering.
+    b2 = ProbSeek(context=CTX)
+    b2.step(obs(local_map([(0.2, 0.1, 0)])), REJECT)
+    assert b2.mem.state is ProbSeekState.PU_SCAN
+
+
+def test_probseek_target_lost_and_timeout():
+    b = ProbSeek(context=CTX)
+    b.step(obs(local_map([(0.2, 0.1, 0)])), ACCEPT)
+    b.step(obs(local_map([(0.3, -0.2, 0)])), REJECT)  # nothing within 10 cm of the target
+    assert b.mem.state is ProbSeekState.PU_SCAN
+    b = ProbSeek(context=CTX)
+    b.step(obs(local_map([(0.2, 0.1, 0)])), ACCEPT)
+    for _ in range(21):
+        b.step(obs(local_map([(0.2, 0.1, 0)])), REJECT)
+    assert b.mem.state is ProbSeekState.PU_SCAN
+
+
+def test_probseek_deposit_sequence():
+    b = ProbSeek(context=CTX)
+    b.step(obs(local_map([(0.2, 0.1, 0)])), ACCEPT)
+    b.step(obs(local_map([], carried=0)), REJECT)
+    assert b.mem.state is ProbSeekState.DE_SCAN
+    cluster = [(0.25, 0.0, 0), (0.3, 0.0, 0), (0.35, 0.0, 0)]
+    b.step(obs(local_map(cluster, carried=0)), ACCEPT)
+    assert b.mem.state is ProbSeekState.DE_TARGET
+    b.step(obs(local_map([(0.11, 0.0, 0)], carried=0)), REJECT)  # contact
+    assert b.mem.state is ProbSeekState.DE_PUSH
+    seq = [b.step(obs(local_map()), REJECT) and b.state_name for _ in range(12)]
+    assert seq[:5] == ["DE_BACKUP"] * 5
+    assert seq[5:10] == ["DE_TURN"] * 5
+    assert seq[10] == "PU_SCAN"
+
+
+def test_probseek_deposits_only_at_its_colour():
+    b = ProbSeek(context=CTX)
+    b.mem.state = ProbSeekState.DE_SCAN
+    b.step(obs(local_map([(0.25, 0.0, 1), (0.3, 0.0, 1)], carried=0)), ACCEPT)
+    assert b.mem.state is ProbSeekState.DE_SCAN
+
+
+# ---------------------------------------------------------------- CACHECONS
+
+
+def cc(**kw):
+    return CacheCons(CacheConsParams(**kw), context=CTX)
+
+
+def test_first_cluster_seen_becomes_the_cache():
+    b = cc()
+    b.step(
+        obs(
+            local_map([(0.2, 0.0, 0), (0.27, 0.0, 0), (0.3, 0.2, 1)]), pose=(1.0, 0.5, math.pi / 2)
+        ),
+        REJECT,
+    )
+    rep = b.report()
+    # The largest cluster in view (the paper's L), in the world frame: pose (+) centroid.
+    assert rep.cache_points_m[0] == pytest.approx([1.0, 0.5 + 0.235], abs=1e-9)
+    assert rep.cache_sizes[0] == 2
+    assert np.isnan(rep.cache_points_m[1]).all()
+
+
+def test_original_candidate_rule_takes_every_colour():
+    b = cc(candidate="largest_per_colour", separation="ignore")
+    b.step(obs(local_map([(0.2, 0.0, 0), (0.27, 0.0, 0), (0.3, 0.2, 1)])), REJECT)
+    assert np.isfinite(b.report().cache_points_m).all()
+
+
+def test_memory_follows_equation_5():
+    b = cc()
+    b.step(obs(local_map([(0.2, 0.0, 0), (0.27, 0.0, 0)])), REJECT)
+    assert b.report().cache_sizes[0] == 2
+    # The cache cluster seen larger: remembered size grows, the point does not move.
+    p0 = b.report().cache_points_m[0].copy()
+    b.step(obs(local_map([(0.2, 0.0, 0), (0.27, 0.0, 0), (0.33, 0.0, 0), (0.2, 0.08, 0)])), REJECT)
+    assert b.report().cache_sizes[0] == 4
+    assert b.report().cache_points_m[0] == pytest.approx(p0)
+    # Seen smaller: the memory keeps the maximum.
+    b.step(obs(local_map([(0.2, 0.0, 0)])), REJECT)
+    assert b.report().cache_sizes[0] == 4
+
+
+def test_relative_selection_adopts_only_larger_clusters():
+    b = cc()
+    b.step(obs(local_map([(0.2, 0.0, 0), (0.27, 0.0, 0)])), REJECT)
+    far = (3.0, 0.0, 0.0)  # elsewhere in the arena: the old cache is out of view
+    b.step(obs(local_map([(0.2, 0.0, 0)]), pose=far), REJECT)
+    assert b.report().cache_points_m[0][0] == pytest.approx(0.235)
+    b.step(obs(local_map([(0.2, 0.0, 0), (0.27, 0.0, 0), (0.34, 0.0, 0)]), pose=far), REJECT)
+    assert b.report().cache_points_m[0][0] == pytest.approx(3.27)
+    assert b.report().cache_sizes[0] == 3
+
+
+def test_prob_relative_never_accepts_smaller_clusters():
+    b = cc(selection="prob_relative")
+    b.mem.caches_m[0] = (5.0, 5.0)
+    b.mem.sizes[0] = 3.0
+    b.step(obs(local_map([(0.2, 0.0, 0), (0.27, 0.0, 0)])), ACCEPT)  # d = -1: the original's bug 3
+    assert b.report().cache_points_m[0] == pytest.approx([5.0, 5.0])
+
+
+@pytest.mark.parametrize(
+    ("separation", "green_size", "adopted", "red_kept"),
+    [
+        ("ignore", 1, True, True),
+        ("nullify_old", 1, True, False),
+        ("accept_isolated", 3, False, True),
+        ("accept_larger", 1, False, True),
+        ("accept_larger", 3, True, False),
+    ],
+)
+def test_cache_separation(separation, green_size, adopted, red_kept):
+    b = cc(separation=separation)
+    b.mem.caches_m[0] = (0.45, 0.0)  # a red cache 20 cm from the green candidate
+    b.mem.sizes[0] = 2.0
+    green = [(0.25 + 0.07 * k, 0.0, 1) for k in range(green_size)]
+    b.step(obs(local_map(green), pose=(0.0, 0.0, 0.0)), REJECT)
+    rep = b.report()
+    assert np.isfinite(rep.cache_points_m[1]).all() == adopted
+    assert np.isfinite(rep.cache_points_m[0]).all() == red_kept
+
+
+def test_pickup_refused_from_the_own_cache_cluster():
+    b = cc()
+    b.mem.caches_m[0] = (0.25, 0.0)
+    b.mem.sizes[0] = 5.0
+    b.step(obs(local_map([(0.25, 0.0, 0)])), ACCEPT)  # this puck is in the cache
+    assert b.mem.state is CacheConsState.PU_SCAN
+    b.step(obs(local_map([(0.25, 0.2, 0)])), ACCEPT)  # a foreign puck of the colour
+    assert b.mem.state is CacheConsState.PU_TARGET
+
+
+def test_homing_deposit_exile():
+    b = cc()
+    b.mem.caches_m[0] = (1.0, 1.0)
+    b.mem.sizes[0] = 5.0
+    c = b.step(obs(local_map([], carried=0), pose=(0.0, 0.0, 0.0)), REJECT)
+    assert b.mem.state is CacheConsState.HOMING
+    assert c.turn_rad > 0  # the cache lies to the left (45 degrees)
+    # Arriving: the carried puck within the threshold of the cache point.
+    b.step(obs(local_map([], carried=0), pose=(1.0 - 0.0612, 1.0, 0.0)), REJECT)
+    assert b.mem.state is CacheConsState.DE_PUSH
+    seq = [
+        b.step(obs(local_map(), pose=(0.9, 1.0, 0.0)), REJECT) and b.state_name for _ in range(27)
+    ]
+    assert seq[:5] == ["DE_BACKUP"] * 5
+    assert seq[5:25] == ["EXILE"] * 20
+    assert seq[25] == "PU_SCAN"
+
+
+def test_spit_out_a_colour_without_cache():
+    b = cc()  # green cache only; carrying red, and a larger green cluster is L
+    b.mem.caches_m[1] = (5.0, 5.0)
+    b.mem.sizes[1] = 9.0
+    c = b.step(obs(local_map([], carried=0)), REJECT)
+    # The carried red puck is the largest cluster in view: it becomes the red cache.
+    assert np.isfinite(b.report().cache_points_m[0]).all()
+    b2 = cc()
+    green = [(0.25, 0.0, 1), (0.32, 0.0, 1)]
+    c = b2.step(obs(local_map(green, carried=0)), REJECT)
+    assert b2.mem.state is CacheConsState.SPIT_OUT
+    assert c.forward == -1.0
+
+
+def test_no_pose_means_stop():
+    b = cc()
+    c = b.step(Observation(image=None, pose_m_rad=None, step=0, local_map=local_map()), REJECT)
+    assert c == Command(0.0, 0.0)
+
+
+@pytest.mark.parametrize("n", [1, 2, 4, 8])
+def test_informed_caches_on_a_circle(n):
+    pts = np.array(informed_caches(n, 1.87, 6 / 8))
+    assert np.allclose(np.hypot(*pts.T), 0.5 * 6 / 8 * 1.87)
+    if n == 2:
+        assert np.allclose(pts, [[0.4959, 0.4959], [-0.4959, -0.4959]], atol=1e-3)
+    ctx = BehaviourContext(colours=tuple("abcdefgh"[:n]), arena_width_m=1.87, robot_index=0)
+    b = CacheCons(CacheConsParams(n_informed=1), context=ctx)
+    assert np.allclose(b.report().cache_points_m, pts)
+    b.step(
+        obs(local_map([(0.2 + 0.07 * k, 0.0, 0) for k in range(4)], colours=ctx.colours)), ACCEPT
+    )
+    assert np.allclose(b.report().cache_points_m, pts)  # never reassigned
+    uninformed = CacheCons(
+        CacheConsParams(n_informed=1), context=BehaviourContext(ctx.colours, robot_index=1)
+    )
+    assert np.isnan(uninformed.report().cache_points_m).all()
+
+
+def test_forgetting():
+    b = cc(forget_prob=1.0)
+    b.mem.caches_m[0] = (1.0, 1.0)
+    b.mem.sizes[0] = 3.0
+    b.step(obs(local_map()), ACCEPT)
+    assert np.isnan(b.report().cache_points_m).all()
+    b = cc(forget_period_steps=100)
+    b.mem.caches_m[0] = (1.0, 1.0)
+    b.step(obs(local_map(), step=99), REJECT)
+    assert np.isfinite(b.report().cache_points_m[0]).all()
+    b.step(obs(local_map(), step=100), REJECT)
+    assert np.isnan(b.report().cache_points_m[0]).all()
+
+
+def test_reset_restores_construction_state():
+    b = cc(n_informed=0)
+    before = repr(b.mem)
+    b.step(obs(local_map([(0.2, 0.0, 0), (0.27, 0.0, 0)])), ACCEPT)
+    assert repr(b.mem) != before
+    b.reset()
+    assert repr(b.mem) == before
