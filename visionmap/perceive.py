@@ -311,16 +311,22 @@ def _blobs(
     """
     h, w = seen.shape
     flat = seen.ravel()
-    is_puck = (flat >= L.PUCK_BASE) & (flat < L.PUCK_BASE + n_colours)
-    pix = np.flatnonzero(is_puck)
+    pix = np.flatnonzero((flat >= L.PUCK_BASE) & (flat < L.PUCK_BASE + n_colours))
+    return _blobs_core(pix, flat[pix], h, w)
+
+
+def _blobs_core(
+    pix: np.ndarray, labels: np.ndarray, h: int, w: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """``_blobs`` given the flat indices ``pix`` of the puck pixels and their labels."""
     if len(pix) == 0:
         z = np.zeros(0, np.int64)
         return z, z, np.zeros((0, 2)), z, z
-    n, comp = cv2.connectedComponents(
-        is_puck.view(np.uint8).reshape(h, w), connectivity=8, ltype=cv2.CV_32S
-    )
+    mask = np.zeros(h * w, np.uint8)
+    mask[pix] = 1
+    n, comp = cv2.connectedComponents(mask.reshape(h, w), connectivity=8, ltype=cv2.CV_32S)
     blob = comp.ravel()[pix].astype(np.intp) - 1
-    lab = flat[pix].astype(float)
+    lab = labels.astype(float)
     nb = n - 1
     area = np.bincount(blob, minlength=nb)
     s1 = np.bincount(blob, lab, nb)
@@ -349,6 +355,15 @@ def _blobs(
     cent[:, 0] = np.bincount(blob, pix % w, nb) / area
     cent[:, 1] = np.bincount(blob, pix // w, nb) / area
     return lo - L.PUCK_BASE, area, cent, pix, blob
+
+
+def _blobs_from_samples(
+    flat_s: np.ndarray, to_view: np.ndarray, h: int, w: int, n_colours: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """``_blobs`` of the view that ``flat_s`` samples: ``to_view[i]`` is the flat view
+    index of sample ``i``.  Only the puck samples are scattered into the view."""
+    ip = np.flatnonzero((flat_s >= L.PUCK_BASE) & (flat_s < L.PUCK_BASE + n_colours))
+    return _blobs_core(to_view[ip], flat_s[ip], h, w)
 
 
 def _bilinear_all(lut: np.ndarray, cent: np.ndarray) -> np.ndarray:
@@ -426,6 +441,7 @@ def _flat(
             "valid": (t.valid_pix, np.arange(len(t.valid_pix))),
             "seen": (np.arange(len(t.valid_pix)), t.valid_cropped),
             "grid": (t.grid_sample, t.grid_cell),
+            "hole": (t.hole_sample, np.zeros(len(t.hole_sample), np.intp)),
         }[name]
         r = np.arange(nr)[:, None]
         got = ((src[None, :] + r * stride_in).ravel(), (dst[None, :] + r * stride_out).ravel())
@@ -507,27 +523,27 @@ def _perceive_samples(
     band = (hr + 1) * w  # each robot's cropped view plus a blank separator row
     ns = samples.shape[1]
     flat_s = samples.reshape(-1)
-    # Pixels that do not see the floor stay 0 here: only puck and robot labels are read.
-    seen = np.zeros(nr * band, np.uint8)
-    _, dst = _flat(t, "seen", nr, ns, band)
-    seen[dst] = flat_s
     n_cells = t.grid_shape[0] * t.grid_shape[1]
     cells = np.full(nr * n_cells, L.UNSEEN, np.uint8)
     src, dst = _flat(t, "grid", nr, ns, n_cells)
     cells[dst] = flat_s[src]
     grids = cells.reshape(nr, *t.grid_shape)
-    holes = samples[:, t.hole_sample]
 
     lin_scale = w / (palette.reference_size[0] if palette is not None else 160)
-    big_view = seen.reshape(nr * (hr + 1), w)
-    col, area, cent, pix, blob = _blobs(big_view, n_col)
+    # Blobs, from the puck samples only: their positions in the stacked view.
+    _, to_view = _flat(t, "seen", nr, ns, band)
+    col, area, cent, pix, blob = _blobs_from_samples(flat_s, to_view, nr * (hr + 1), w, n_col)
     nb = len(col)
     near = np.zeros(nb, bool)
     if nb and params.robot_clearance_px > 0:
-        robot = (big_view == L.ROBOT).view(np.uint8)
-        if robot.any():
+        rs = np.flatnonzero(flat_s == L.ROBOT)
+        if len(rs):
+            robot = np.zeros(nr * band, np.uint8)
+            robot[to_view[rs]] = 1
             r = max(1, round(params.robot_clearance_px * lin_scale))
-            grown = cv2.dilate(robot, np.ones((2 * r + 1, 2 * r + 1), np.uint8))
+            grown = cv2.dilate(
+                robot.reshape(nr * (hr + 1), w), np.ones((2 * r + 1, 2 * r + 1), np.uint8)
+            )
             near[np.unique(blob[grown.ravel()[pix] > 0])] = True
     keep = np.ones(nb, bool)
     if palette is not None and nb:
@@ -571,10 +587,11 @@ def _perceive_samples(
 
     # Carried colour, with hysteresis (fixes the original's bug 4: the hold test
     # uses the previous step's state and colour, so no other colour can take over).
-    nh = holes.shape[1]
+    nh = len(t.hole_sample)
     if nh:
-        top = L.PUCK_BASE + n_col
-        frac = np.stack([np.bincount(h, minlength=top)[L.PUCK_BASE : top] for h in holes]) / nh
+        hole_abs, hole_off = _flat(t, "hole", nr, ns, 256)
+        counts = np.bincount(flat_s[hole_abs] + hole_off, minlength=256 * nr).reshape(nr, 256)
+        frac = counts[:, L.PUCK_BASE : L.PUCK_BASE + n_col] / nh
     else:
         frac = np.zeros((nr, n_col))
     best = frac.argmax(axis=1).tolist()
