@@ -15,6 +15,7 @@ to ``perceive_labels``, which simulators call directly.  The steps:
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import cv2
 import numpy as np
@@ -383,7 +384,7 @@ def _bilinear_all(lut: np.ndarray, cent: np.ndarray) -> np.ndarray:
 def _new(cls: type, values: dict) -> object:
     """Build a frozen dataclass without running its ``__init__`` (hot path only: for
     result types that have no validation of their own)."""
-    o = object.__new__(cls)
+    o: Any = object.__new__(cls)
     o.__dict__.update(values)
     return o
 
