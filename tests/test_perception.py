@@ -206,3 +206,50 @@ def test_shipped_palettes_load(name):
     assert len(pal.pucks) >= 2
     with pytest.raises(ValueError, match="did you mean 'green'"):
         pal.colour_index("gren")
+
+
+def test_batched_perception_equals_one_by_one(cal):
+    import importlib
+
+    P = importlib.import_module("visionmap.perceive")
+    rng = np.random.default_rng(4)
+    scenes, prev = [], []
+    for k in range(6):
+        n = int(rng.integers(0, 9))
+        pucks = [
+            (float(x), float(y))
+            for x, y in zip(rng.uniform(0.05, 0.45, n), rng.uniform(-0.3, 0.3, n), strict=True)
+        ]
+        if k % 2:
+            pucks.append((0.0612, 0.0))
+        robots = [(0.2, 0.3, -0.1, 0.05)] if k % 3 == 0 else []
+        scenes.append(
+            project_scene(cal, pucks, rng.integers(0, 3, len(pucks)).tolist(), robots=robots)
+        )
+        prev.append(["red", None, "green"][k % 3])
+    batch = P.perceive_labels_batch(np.stack(scenes), cal, previous_carried=prev)
+    for img, p, lm in zip(scenes, prev, batch, strict=True):
+        one = perceive_labels(img, cal, previous_carried=p)
+        assert [(q.colour, q.area_px, q.in_gripper) for q in one.pucks] == [
+            (q.colour, q.area_px, q.in_gripper) for q in lm.pucks
+        ]
+        assert np.allclose(one.pucks_xy_m(), lm.pucks_xy_m(), atol=1e-9)
+        assert [(c.colour, c.members) for c in one.clusters] == [
+            (c.colour, c.members) for c in lm.clusters
+        ]
+        assert one.carried == lm.carried
+        assert np.array_equal(one.grid.labels, lm.grid.labels)
+    pal = load_palette(visionmap.builtin_palette_path("sim"))
+    cam = S.reference_camera(SIZE)
+    imgs = np.stack(
+        [
+            S.render_pucks(
+                cam,
+                np.array([[0.2, 0.1 * k], [0.3, -0.1]]),
+                np.array([pal.pucks[0].display_bgr, pal.pucks[1].display_bgr], np.uint8),
+            )
+            for k in range(3)
+        ]
+    )
+    for img, lm in zip(imgs, P.perceive_batch(imgs, cal, pal), strict=True):
+        assert np.allclose(perceive(img, cal, pal).pucks_xy_m(), lm.pucks_xy_m(), atol=1e-9)

@@ -348,9 +348,16 @@ def _blobs_core(
             blob[sel] = ck.ravel()[pix[sel] - r0 * w] - 1 + nxt
             nxt += nk - 1
         _, blob = np.unique(blob, return_inverse=True)
-        nb = int(blob.max()) + 1
-        area = np.bincount(blob, minlength=nb)
-        s1 = np.bincount(blob, lab, nb)
+    # Number the blobs in raster order of their first pixel, so that the result does
+    # not depend on the labelling algorithm, or on which blobs were split.
+    nb = int(blob.max()) + 1
+    first = np.full(nb, h * w, np.intp)
+    np.minimum.at(first, blob, pix)
+    rank = np.empty(nb, np.intp)
+    rank[np.argsort(first, kind="stable")] = np.arange(nb)
+    blob = rank[blob]
+    area = np.bincount(blob, minlength=nb)
+    s1 = np.bincount(blob, lab, nb)
     lo = np.rint(s1 / area).astype(np.int64)
     cent = np.empty((nb, 2))
     cent[:, 0] = np.bincount(blob, pix % w, nb) / area
@@ -574,14 +581,21 @@ def _perceive_samples(
         keep &= ~frag
     cand = np.flatnonzero(keep & in_hole)
     if len(cand):
-        for r in np.unique(which[cand]).tolist():
-            cr = cand[which[cand] == r]
-            g = int(cr[np.argmax(area[cr])])
-            gripper[g] = True
-            others = (which == r) & keep
-            others[g] = False
-            d = (xy[:, 0] - xy[g, 0]) ** 2 + (xy[:, 1] - xy[g, 1]) ** 2
-            keep &= ~(others & (in_hole | (d < params.gripper_fragment_m**2)))
+        # Per robot, the largest blob centred in its gripper hole is its gripper puck;
+        # its other hole blobs, and blobs within a disc of it, are fragments of it.
+        order = np.lexsort((-area[cand], which[cand]))
+        cs = cand[order]
+        ws = which[cs]
+        first = np.ones(len(cs), bool)
+        first[1:] = ws[1:] != ws[:-1]
+        g = cs[first]
+        gripper[g] = True
+        of_robot = np.full(nr, -1, np.intp)
+        of_robot[which[g]] = g
+        gi = of_robot[which]
+        has = gi >= 0
+        d_g = d2[np.arange(nb), np.maximum(gi, 0)]
+        keep &= ~(has & ~gripper & (in_hole | (d_g < params.gripper_fragment_m**2)))
         near &= ~gripper  # our own gripper puck is never held by another robot
     removed = np.bincount(which[keep & near], minlength=nr)
     keep &= ~near
@@ -628,6 +642,14 @@ def _perceive_samples(
         comp, degree = _components(n, list(zip(ii[up].tolist(), jj[up].tolist(), strict=True)))
     else:
         comp, degree = [], []
+    if n:
+        comp_a = np.asarray(comp, np.intp)
+        csize = np.bincount(comp_a, minlength=n)
+        safe = np.maximum(csize, 1)
+        cx_l = (np.bincount(comp_a, k_xy[:, 0], n) / safe).tolist()
+        cy_l = (np.bincount(comp_a, k_xy[:, 1], n) / safe).tolist()
+    else:
+        cx_l = cy_l = []
     xy_l = k_xy.tolist()
     col_l = k_col.tolist()
     which_l = k_which.tolist()
@@ -671,10 +693,7 @@ def _perceive_samples(
                     "colour": names[kc],
                     "colour_index": kc,
                     "size": m,
-                    "centroid_m": (
-                        sum(xy_l[i][0] for i in mem) / m,
-                        sum(xy_l[i][1] for i in mem) / m,
-                    ),
+                    "centroid_m": (cx_l[root], cy_l[root]),
                     "members": tuple(local_index[i] for i in mem),
                     "degrees": tuple(degree[i] for i in mem),
                     "contains_gripper": any(grip_l[i] for i in mem),
