@@ -25,7 +25,7 @@ from typing import Any, ClassVar
 import numpy as np
 
 from behaviours.contract import STOP, Command, Observation
-from behaviours.registry import Registry, RegistryError
+from behaviours.registry import Registry
 
 BEHAVIOURS: Registry[type[Behaviour]] = Registry("behaviour", "cachecons.behaviours")
 
@@ -255,5 +255,5 @@ def check_behaviour(cls: type[Behaviour], *, steps: int = 60, seed: int = 0) -> 
 def _memory_of(b: Behaviour) -> Any:
     mem = getattr(b, "mem", None)
     if mem is None:
-        raise RegistryError(f"behaviour {b.name!r} keeps no 'mem' memory dataclass")
+        raise ValueError(f"behaviour {b.name!r} keeps no 'mem' memory dataclass")
     return dataclasses.asdict(mem) if dataclasses.is_dataclass(mem) else mem

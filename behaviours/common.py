@@ -9,8 +9,6 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 
-import numpy as np
-
 from behaviours.movement import is_reachable
 from visionmap.clusters import LINK_DISTANCE_M
 from visionmap.types import Cluster, LocalMap, Puck
@@ -154,9 +152,3 @@ def cluster_near_point(
             if d < bd:
                 bd, best = d, c
     return best
-
-
-def random_generator_check(rng: object) -> np.random.Generator:
-    if not isinstance(rng, np.random.Generator):
-        raise TypeError(f"rng must be a numpy.random.Generator, got {type(rng).__name__}")
-    return rng

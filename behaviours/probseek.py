@@ -5,7 +5,6 @@ deposit at (paper section 2.5, Fig. 5a; REFERENCE section 4).
 from __future__ import annotations
 
 import enum
-import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -206,7 +205,3 @@ class ProbSeek(ScanTargetMixin, Behaviour):
         if s is S.DE_BACKUP:
             return BACKUP
         return turn_command(self.mem.turn_side)
-
-
-def bearing(xy: tuple[float, float]) -> float:
-    return math.atan2(xy[1], xy[0])

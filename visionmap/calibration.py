@@ -734,34 +734,6 @@ class Calibration:
         out[~self._visible_pixels(out)] = np.nan
         return out
 
-    def sample_lut(self, uv: np.ndarray) -> np.ndarray:
-        """Bilinear lookup in ``lut`` at sub-pixel positions ``(N, 2)``; cheap for few points.
-
-        A corner outside the valid region makes the result NaN.
-        """
-        q = np.asarray(uv, float).reshape(-1, 2)
-        w, h = self.image_size
-        u = np.clip(q[:, 0], 0, w - 1)
-        v = np.clip(q[:, 1], 0, h - 1)
-        u0 = np.minimum(np.floor(u).astype(int), w - 2)
-        v0 = np.minimum(np.floor(v).astype(int), h - 2)
-        fu = (u - u0)[:, None]
-        fv = (v - v0)[:, None]
-        lut = self.lut
-        a = lut[v0, u0] * (1 - fu) + lut[v0, u0 + 1] * fu
-        b = lut[v0 + 1, u0] * (1 - fu) + lut[v0 + 1, u0 + 1] * fu
-        out = (a * (1 - fv) + b * fv).astype(float)
-        # Exact pixel centres must not inherit NaN from an unused neighbour.
-        exact_u = fu[:, 0] == 0
-        exact_v = fv[:, 0] == 0
-        both = exact_u & exact_v
-        out[both] = lut[v0[both], u0[both]]
-        eu = exact_u & ~exact_v
-        out[eu] = lut[v0[eu], u0[eu]] * (1 - fv[eu]) + lut[v0[eu] + 1, u0[eu]] * fv[eu]
-        ev = exact_v & ~exact_u
-        out[ev] = lut[v0[ev], u0[ev]] * (1 - fu[ev]) + lut[v0[ev], u0[ev] + 1] * fu[ev]
-        return out
-
     # ---- persistence
     def metadata(self) -> dict:
         return {

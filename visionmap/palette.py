@@ -22,7 +22,6 @@ import difflib
 from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
 import yaml
 
 from visionmap import labels as L
@@ -226,11 +225,3 @@ def builtin_palette_path(name: str) -> Path:
     if not p.is_file():
         raise ValueError(f"no built-in palette {name!r} (looked for {p})")
     return p
-
-
-def display_colours(palette: Palette) -> np.ndarray:
-    """(8, 3) uint8 BGR display colour per puck index (grey past the palette)."""
-    out = np.full((L.MAX_PUCK_COLOURS, 3), 128, np.uint8)
-    for k, c in enumerate(palette.pucks):
-        out[k] = c.display_bgr
-    return out

@@ -262,10 +262,6 @@ class ProjectedCamera:
         out[idx] = samples.reshape(-1)
         return out.reshape(nr, h, w)
 
-    def labels(self, robot_poses: np.ndarray) -> np.ndarray:
-        """Label images ``(R, H, W) uint8`` of all robots, from the current raster."""
-        return self.images(self.samples(robot_poses))
-
 
 def _points_in_convex_polygon(pts: np.ndarray, poly: np.ndarray) -> np.ndarray:
     """(N,) bool: points inside a convex polygon given counter-clockwise or clockwise."""

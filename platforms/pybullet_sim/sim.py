@@ -28,9 +28,8 @@ from platforms.pybullet_sim.physics import (
 )
 from visionmap import calibration as C
 from visionmap.palette import Palette, builtin_palette_path, load_palette
-from visionmap.perceive import PerceptionParams, perceive, perceive_batch, perceive_samples_batch
+from visionmap.perceive import PerceptionParams, perceive_batch, perceive_samples_batch
 from visionmap.synthetic import reference_camera
-from visionmap.types import LocalMap
 
 log = logging.getLogger(__name__)
 
@@ -387,7 +386,3 @@ class PyBulletSim:
         for j in np.flatnonzero(rwant != self._robot_visible).tolist():
             self._show((ids.robots[j], *ids.robot_parts[j]), bool(rwant[j]))
         self._robot_visible = rwant
-
-    def perceive_image(self, image: np.ndarray, robot_id: int = 0) -> LocalMap:
-        """Perceive a colour image with this simulator's calibration and palette."""
-        return perceive(image, self.calibration, self.palette, params=self.perception)
