@@ -114,11 +114,8 @@ def make_platform_for(cfg: TrialConfig) -> Any:
 class _Recorder:
     """Holds the recorded rows and writes the result files atomically."""
 
-    def __init__(
-        self, out: Path, cfg: TrialConfig, colours: tuple[str, ...], n_robots: int
-    ) -> None:
+    def __init__(self, out: Path, colours: tuple[str, ...]) -> None:
         self.out = out
-        self.cfg = cfg
         self.colours = colours
         self.metrics_header = (
             ["step", "pc"]
@@ -200,7 +197,7 @@ def run_trial(
         )
         for i in range(cfg.robots.count)
     ]
-    rec = _Recorder(out, cfg, colours, cfg.robots.count)
+    rec = _Recorder(out, colours)
     replay_until = int(done_before[-1][0]) if done_before else -1
     expected = {int(r[0]): r for r in done_before}
     steps_l: list[int] = []
