@@ -8,9 +8,10 @@ per second with a breakdown into physics, camera, perception and the rest
 that figures compare across machines: "ref units" is steps/s times the
 reference's milliseconds.
 
-Targets (issues 3 and 4): projected >= 1000 steps/s wandering and >= 700 with
-CACHECONS; rendered >= 70.  The authors' Java simulator does about 70 steps/s
-on this machine.
+The "trial loop" row is the whole ``run_trial`` loop of ``configs/standard.yaml``
+(CACHECONS, recording every 100 steps).  Targets (issues 3 and 4): projected
+>= 1000 steps/s wandering and >= 700 for the CACHECONS trial loop; rendered
+>= 70.  The authors' Java simulator does about 70 steps/s on this machine.
 
 Run:  python bench/sim_speed.py [--steps N]
 """
@@ -91,6 +92,26 @@ def run(camera: str, behaviour: str, steps: int, seed: int = 0) -> dict:
     return {"steps_per_s": steps / wall, "ms": per, "faults": faults}
 
 
+def run_trial_loop(steps: int) -> dict:
+    """The whole trial loop of ``configs/standard.yaml``, recording every 100 steps."""
+    import tempfile
+    from pathlib import Path
+
+    from tools.config import load_config
+    from tools.trial import run_trial
+
+    cfg = load_config(
+        Path(__file__).resolve().parents[1] / "configs" / "standard.yaml",
+        overrides={"steps": steps, "outputs.snapshots": [], "outputs.progress": False},
+    )
+    with tempfile.TemporaryDirectory() as d:
+        res = run_trial(cfg, Path(d) / "t", progress=False)
+    s = res.summary
+    per = {k: v / steps * 1e3 for k, v in s["timings_s"].items()}
+    per["rest"] = s["wall_time_s"] / steps * 1e3 - sum(per.values())
+    return {"steps_per_s": s["steps_per_s"], "ms": per, "faults": sum(s["faults"].values())}
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--steps", type=int, default=3000, help="steps for the projected camera")
@@ -106,10 +127,11 @@ def main() -> None:
     for camera, behaviour, steps in (
         ("projected", "wander", args.steps),
         ("projected", "cachecons", args.steps),
+        ("projected", "trial loop", args.steps),
         ("rendered", "wander", args.rendered_steps),
         ("rendered", "cachecons", args.rendered_steps),
     ):
-        r = run(camera, behaviour, steps)
+        r = run_trial_loop(steps) if behaviour == "trial loop" else run(camera, behaviour, steps)
         m = r["ms"]
         print(
             f"{camera:>10} {behaviour:>10} {r['steps_per_s']:8.0f} "
@@ -118,7 +140,7 @@ def main() -> None:
             f"{m['physics']:8.3f} {m['camera']:8.3f} {m['perception']:8.3f} {m['rest']:8.3f}"
             f"         | {r['faults']}"
         )
-    print("targets: projected >= 1000 (wander) and >= 700 (cachecons); rendered >= 70 steps/s")
+    print("targets: projected >= 1000 (wander) and >= 700 (trial loop); rendered >= 70 steps/s")
 
 
 if __name__ == "__main__":

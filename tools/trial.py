@@ -219,7 +219,9 @@ def run_trial(
         for step in range(cfg.steps + 1):
             replaying = step <= replay_until
             record = step % cfg.outputs.every == 0 or step == cfg.steps
-            reports = [b.report() for b in behaviours]
+            snap = step in cfg.outputs.snapshots and not replaying
+            frame = video is not None and step % cfg.outputs.video_every == 0
+            reports = [b.report() for b in behaviours] if record or snap or frame else []
             if record:
                 got = _record(rec, sim, reports, step, colours)
                 steps_l.append(step)
@@ -233,9 +235,9 @@ def run_trial(
                         )
                 if bar is not None:
                     bar.set_postfix(pc=f"{pc_l[-1]:.1f}", refresh=False)
-            if step in cfg.outputs.snapshots and not replaying:
+            if snap:
                 _snapshot(out, sim, reports, step, cfg)
-            if video is not None and step % cfg.outputs.video_every == 0:
+            if frame:
                 video.frame(sim, reports, step)
             if step == cfg.steps:
                 break
