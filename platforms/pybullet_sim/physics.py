@@ -52,14 +52,18 @@ one, although every body is a 3-D pybullet body that a camera can render:
 
 Solver settings (defaults of :class:`PhysicsWorld`) and why
 ------------------------------------------------------------
-- 4 physics steps of 53.5 ms per 0.214 s control step, and 20 solver
-  iterations.  A robot moves at most 1.1 cm per physics step, within the
+- 3 physics steps of 71.3 ms per 0.214 s control step, and 25 solver
+  iterations.  A robot moves at most 1.4 cm per physics step, within the
   speculative-contact distance.  A robot pushing pucks into walls, corners
   or another robot is a chain of contacts between a heavy body (the robot,
-  4.7 times a puck) and light ones, which Gauss-Seidel solves slowly.  With
-  3 steps of 15 iterations, robots pushing pucks into walls overlapped two
-  pucks by 2-3 mm 5 times in 100,000 control steps; without the bow layer,
-  4 steps of 15 iterations did so about once per 100,000 steps.
+  4.7 times a puck) and light ones, which Gauss-Seidel solves slowly, so
+  iterations matter more than steps.  Measured over 100,000 control steps
+  each (robots wandering, half wandering and half pushing, and three seeds
+  of robots pushing pucks into walls and corners): 3 steps of 25 iterations
+  gave no fault and at most 1.1 mm of overlap; 3 steps of 20 overlapped two
+  pucks by over 2 mm once in two of the pushing runs; 3 steps of 15 did so 5
+  times; without the bow layer, 4 steps of 15 did so about once.  3 x 25 costs
+  about two thirds of the former 4 x 20.
 - Contact ERP 1.0 and warm-starting factor 1.0: full warm starting carries
   the last step's impulses over, so a sustained push converges over steps.
 - Cone friction off; resting pucks may sleep (threshold 5 mm/s); robots never
@@ -906,10 +910,10 @@ class PhysicsWorld:
         Place colour 0 in ``x < 0`` and all other colours in ``x > 0``
         (the original's ``modifiedPuckPlacement``).
     physics_steps_per_control_step : int
-        Physics steps per control step, 1..100 (default 4).  The physics time
+        Physics steps per control step, 1..100 (default 3).  The physics time
         step is ``CONTROL_STEP_S / physics_steps_per_control_step``.
     solver_iterations : int
-        Constraint-solver iterations per physics step, 1..1000 (default 20).
+        Constraint-solver iterations per physics step, 1..1000 (default 25).
     contact_erp : float
         Error reduction parameter of contacts, in (0, 1] (default 1).  It must
         be high, or robots pushing pucks into walls sink them in.
@@ -956,8 +960,8 @@ class PhysicsWorld:
         arena_scale: float = 1.0,
         seed: int = 0,
         modified_puck_placement: bool = False,
-        physics_steps_per_control_step: int = 4,
-        solver_iterations: int = 20,
+        physics_steps_per_control_step: int = 3,
+        solver_iterations: int = 25,
         contact_erp: float = 1.0,
         wall_height_m: float = WALL_HEIGHT_M,
     ) -> None:
@@ -1062,6 +1066,7 @@ class PhysicsWorld:
 
         self._speed_m_s = [0.0] * self._n_robots
         self._rate_rad_s = [0.0] * self._n_robots
+        self._update_drives()
         self._step_count = 0
         self._escapes = 0
         self._flips = 0
@@ -1630,6 +1635,29 @@ class PhysicsWorld:
         self._speed_m_s[k], self._rate_rad_s[k] = command_velocities(
             float(forward), float(turn_rad)
         )
+        self._drives_stale = True
+
+    def _update_drives(self) -> None:
+        """Prepare the pybullet calls that drive the robots in every physics step.
+
+        A robot's force along its heading and its yaw torque are applied as
+        one force (``LINK_FRAME``) at a point ``torque / force`` to the right
+        of the heading line through the centre of mass, which has the same
+        moment: one pybullet call per robot and physics step instead of two.
+        A robot that only turns gets the torque alone, a stopped robot nothing.
+        """
+        self._forces: list[tuple[int, tuple[float, float, float], tuple[float, float, float]]] = []
+        self._torques: list[tuple[int, tuple[float, float, float]]] = []
+        for body, v, w in zip(
+            self._body_ids.robots, self._speed_m_s, self._rate_rad_s, strict=True
+        ):
+            force = v * self._force_per_speed
+            torque = w * self._torque_per_rate
+            if force != 0.0:
+                self._forces.append((body, (force, 0.0, 0.0), (0.0, -torque / force, 0.0)))
+            elif torque != 0.0:
+                self._torques.append((body, (0.0, 0.0, torque)))
+        self._drives_stale = False
 
     def step_control(self) -> None:
         """Advance the world by one control step and enforce the invariants.
@@ -1652,19 +1680,16 @@ class PhysicsWorld:
         step = p.stepSimulation
         link_frame = p.LINK_FRAME
         world_frame = p.WORLD_FRAME
-        origin = (0.0, 0.0, 0.0)
-        drives = [
-            (body, (v * self._force_per_speed, 0.0, 0.0), (0.0, 0.0, w * self._torque_per_rate))
-            for body, v, w in zip(
-                self._body_ids.robots, self._speed_m_s, self._rate_rad_s, strict=True
-            )
-            if v != 0.0 or w != 0.0
-        ]
+        if self._drives_stale:
+            self._update_drives()
+        forces, torques = self._forces, self._torques
+        # Positional arguments: pybullet parses keywords several times slower.
         for _ in range(self._substeps):
-            for body, force, torque in drives:
-                apply_force(body, -1, force, origin, link_frame, physicsClientId=cid)
-                apply_torque(body, -1, torque, world_frame, physicsClientId=cid)
-            step(physicsClientId=cid)
+            for body, force, position in forces:
+                apply_force(body, -1, force, position, link_frame, cid)
+            for body, torque in torques:
+                apply_torque(body, -1, torque, world_frame, cid)
+            step(cid)
         self._step_count += 1
         self._read_state()
         if self._any_fault():
@@ -1705,7 +1730,7 @@ class PhysicsWorld:
         values: list[float] = []
         extend = values.extend
         for body in self._dynamic_ids:
-            position, orientation = get(body, physicsClientId=cid)
+            position, orientation = get(body, cid)  # positional: keywords parse slower
             extend(position)
             extend(orientation)
         flat = np.array(values, dtype=np.float64).reshape(len(self._dynamic_ids), 7)
@@ -1989,8 +2014,8 @@ class PhysicsWorld:
         only when this finds something.
         """
         state = self._state
-        qx, qy = state[:, 3], state[:, 4]
-        if (qx * qx + qy * qy).max(initial=0.0) > _COS_MAX_TILT_HALF:
+        quat_xy = state[:, 3:5]
+        if np.einsum("ij,ij->i", quat_xy, quat_xy).max(initial=0.0) > _COS_MAX_TILT_HALF:
             return True
         if np.abs(state[:, 2] - self._rest_z).max(initial=0.0) > MAX_LIFT_M:
             return True
@@ -1999,12 +2024,12 @@ class PhysicsWorld:
             robot = self._robot_state
             z, w = robot[:, 5], robot[:, 6]  # yaw quaternion: cos = 1 - 2 z^2, sin = 2 z w
             reach = _GRIPPER_FROM_COM[0]
-            grip = np.column_stack(
-                [robot[:, 0] + reach * (1.0 - 2.0 * z * z), robot[:, 1] + reach * 2.0 * z * w]
+            grip = robot[:, :2] + np.column_stack(
+                [reach - 2.0 * reach * z * z, 2.0 * reach * z * w]
             )
             points = np.concatenate([points, grip])
         beyond = np.maximum(np.abs(points) - (self._half_m - self._corner_m), 0.0)
-        if (beyond * beyond).sum(axis=1).max(initial=0.0) > self._corner_m * self._corner_m:
+        if np.einsum("ij,ij->i", beyond, beyond).max(initial=0.0) > self._corner_m**2:
             return True
         if self._n_pucks > 1:
             x, y = self._puck_state[:, 0], self._puck_state[:, 1]
