@@ -227,3 +227,26 @@ def test_self_calibration_round_trip(tmp_path):
 
     stored = C.load(default_calibration_path())
     assert np.allclose(stored.lut, rep.calibration.lut, equal_nan=True, atol=1e-5)
+
+
+def test_projected_raster_redraw_matches_a_fresh_draw():
+    """The raster is reset incrementally (only last step's cells); that must equal
+    drawing the same state onto a fresh base."""
+    from platforms.pybullet_sim.cameras import ProjectedCamera
+
+    with PyBulletSim(n_robots=4, n_pucks=40, n_colours=2, camera="projected", seed=3) as sim:
+        cam = sim._projected
+        rng = np.random.default_rng(0)
+        for _ in range(30):
+            for i in range(4):
+                sim.act(i, Command(forward=1.0, turn_rad=float(rng.normal(0, 0.5))))
+            sim.observe_all()
+            sim.step()
+            xy = sim.world.puck_positions_m()
+            poses = sim.world.robot_poses()
+            cam.draw(xy, sim.world.puck_colours, poses, disc_radius_m=0.021)
+            fresh = ProjectedCamera(
+                cam.cal, half_width_m=cam.half_width_m, corner_radius_m=sim.arena_corner_radius_m
+            )
+            fresh.draw(xy, sim.world.puck_colours, poses, disc_radius_m=0.021)
+            assert np.array_equal(cam.raster, fresh.raster)

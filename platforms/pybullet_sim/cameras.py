@@ -178,12 +178,27 @@ class ProjectedCamera:
         *,
         disc_radius_m: float,
     ) -> None:
-        """Redraw the world raster: visible puck discs and robot hulls."""
+        """Redraw the world raster: visible puck discs and robot hulls.
+
+        Only the cells drawn last time are reset to the base raster (not the
+        whole 0.4 MB raster, whose copy also evicts the perception tables from
+        the CPU caches); the result is the same.
+        """
         r = self.raster
-        np.copyto(r, self.base)
+        flat = r.reshape(-1)
+        base = self.base
+        dirty = self.__dict__.get("_dirty")
+        if dirty is None:
+            np.copyto(r, base)
+        else:
+            cells, boxes = dirty
+            flat[cells] = base.reshape(-1)[cells]
+            for r0, r1, c0, c1 in boxes:
+                r[r0:r1, c0:c1] = base[r0:r1, c0:c1]
         xy = np.asarray(puck_xy_m, dtype=np.float64).reshape(-1, 2)
         n = self.raster_n
         inv = 1.0 / self.cell_m
+        cells = np.zeros(0, np.intp)
         if len(xy):
             # Stamp every disc at once: precomputed cell offsets of a disc, placed at
             # each puck's cell (3 mm cells, a third of a pixel's footprint at 20 cm).
@@ -191,10 +206,11 @@ class ProjectedCamera:
             cell = ((self.origin_m - xy[:, 1]) * inv).astype(np.intp) * n + (
                 (xy[:, 0] + self.origin_m) * inv
             ).astype(np.intp)
-            idx = np.clip(cell[:, None] + off[None, :], 0, n * n - 1)
+            cells = np.clip(cell[:, None] + off[None, :], 0, n * n - 1).ravel()
             lab = (L.PUCK_BASE + np.asarray(puck_colour, np.intp)).astype(np.uint8)
-            r.reshape(-1)[idx.ravel()] = np.repeat(lab, off.size)
+            flat[cells] = np.repeat(lab, off.size)
         poses = np.asarray(robot_poses, dtype=np.float64).reshape(-1, 3)
+        boxes: list[tuple[int, int, int, int]] = []
         if len(poses):
             hull = self._hull
             co = np.cos(poses[:, 2])[:, None]
@@ -206,6 +222,14 @@ class ProjectedCamera:
             )
             pts = np.round(px * 16.0).astype(np.int32)  # 4 bits of sub-cell precision
             cv2.fillPoly(r, list(pts), L.ROBOT, cv2.LINE_8, 4)
+            # The cells fillPoly may have drawn: each hull's bounding box, widened.
+            lo = np.clip(np.floor(px.min(axis=1)).astype(np.intp) - 1, 0, n)
+            hi = np.clip(np.ceil(px.max(axis=1)).astype(np.intp) + 2, 0, n)
+            boxes = [
+                (int(a[1]), int(b[1]), int(a[0]), int(b[0]))
+                for a, b in zip(lo.tolist(), hi.tolist(), strict=True)
+            ]
+        self._dirty = (cells, boxes)
 
     def _stamp(self, radius_m: float) -> np.ndarray:
         """Flat raster offsets of the cells a disc of ``radius_m`` covers."""
