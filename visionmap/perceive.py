@@ -319,7 +319,8 @@ def _blobs(
 def _blobs_core(
     pix: np.ndarray, labels: np.ndarray, h: int, w: int
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """``_blobs`` given the flat indices ``pix`` of the puck pixels and their labels."""
+    """``_blobs`` given the flat indices ``pix`` (ascending) of the puck pixels and
+    their labels."""
     if len(pix) == 0:
         z = np.zeros(0, np.int64)
         return z, z, np.zeros((0, 2)), z, z
@@ -348,20 +349,24 @@ def _blobs_core(
             blob[sel] = ck.ravel()[pix[sel] - r0 * w] - 1 + nxt
             nxt += nk - 1
         _, blob = np.unique(blob, return_inverse=True)
+        nb = int(blob.max()) + 1
+        area = np.bincount(blob, minlength=nb)
+        s1 = np.bincount(blob, lab, nb)
     # Number the blobs in raster order of their first pixel, so that the result does
     # not depend on the labelling algorithm, or on which blobs were split.
-    nb = int(blob.max()) + 1
-    first = np.full(nb, h * w, np.intp)
-    np.minimum.at(first, blob, pix)
+    # ``pix`` is ascending, so a blob's first occurrence is its first pixel (and
+    # np.unique's sort costs a tenth of np.minimum.at here).
+    _, first = np.unique(blob, return_index=True)
+    order = np.argsort(first, kind="stable")
     rank = np.empty(nb, np.intp)
-    rank[np.argsort(first, kind="stable")] = np.arange(nb)
+    rank[order] = np.arange(nb)
     blob = rank[blob]
-    area = np.bincount(blob, minlength=nb)
-    s1 = np.bincount(blob, lab, nb)
-    lo = np.rint(s1 / area).astype(np.int64)
+    area = area[order]  # the per-blob sums, renumbered (bincount sums are exact integers)
+    lo = np.rint(s1[order] / area).astype(np.int64)
+    row, col = np.divmod(pix, w)
     cent = np.empty((nb, 2))
-    cent[:, 0] = np.bincount(blob, pix % w, nb) / area
-    cent[:, 1] = np.bincount(blob, pix // w, nb) / area
+    cent[:, 0] = np.bincount(blob, col, nb) / area
+    cent[:, 1] = np.bincount(blob, row, nb) / area
     return lo - L.PUCK_BASE, area, cent, pix, blob
 
 
@@ -448,12 +453,30 @@ def _flat(
         src, dst = {
             "valid": (t.valid_pix, np.arange(len(t.valid_pix))),
             "seen": (np.arange(len(t.valid_pix)), t.valid_cropped),
-            "grid": (t.grid_sample, t.grid_cell),
             "hole": (t.hole_sample, np.zeros(len(t.hole_sample), np.intp)),
         }[name]
         r = np.arange(nr)[:, None]
         got = ((src[None, :] + r * stride_in).ravel(), (dst[None, :] + r * stride_out).ravel())
         cache[key] = got
+    return got
+
+
+_UNSEEN_1 = np.array([L.UNSEEN], np.uint8)
+
+
+def _grid_gather(t: _Tables, nr: int, ns: int) -> np.ndarray:
+    """Per grid cell of ``nr`` stacked grids, the index of the sample that fills it
+    among ``nr * ns`` stacked samples, or ``nr * ns`` (the sentinel) if none does
+    (cached per batch size)."""
+    cache = t.__dict__.setdefault("_gather_cache", {})
+    got = cache.get((nr, ns))
+    if got is None:
+        n_cells = t.grid_shape[0] * t.grid_shape[1]
+        last = np.full(n_cells, -1, np.intp)
+        np.maximum.at(last, t.grid_cell, t.grid_sample)  # the last sample per cell
+        r = np.arange(nr)[:, None]
+        got = np.where(last[None, :] >= 0, last[None, :] + r * ns, nr * ns).ravel()
+        cache[(nr, ns)] = got
     return got
 
 
@@ -531,11 +554,12 @@ def _perceive_samples(
     band = (hr + 1) * w  # each robot's cropped view plus a blank separator row
     ns = samples.shape[1]
     flat_s = samples.reshape(-1)
-    n_cells = t.grid_shape[0] * t.grid_shape[1]
-    cells = np.full(nr * n_cells, L.UNSEEN, np.uint8)
-    src, dst = _flat(t, "grid", nr, ns, n_cells)
-    cells[dst] = flat_s[src]
-    grids = cells.reshape(nr, *t.grid_shape)
+    # Each grid cell takes the label of the last sample that falls in it (in
+    # raster order, as the original's pixel loop wrote them), or UNSEEN: one
+    # gather from the samples with an UNSEEN sentinel appended.
+    grids = (
+        np.concatenate((flat_s, _UNSEEN_1)).take(_grid_gather(t, nr, ns)).reshape(nr, *t.grid_shape)
+    )
 
     lin_scale = w / (palette.reference_size[0] if palette is not None else 160)
     # Blobs, from the puck samples only: their positions in the stacked view.
@@ -552,7 +576,7 @@ def _perceive_samples(
             grown = cv2.dilate(
                 robot.reshape(nr * (hr + 1), w), np.ones((2 * r + 1, 2 * r + 1), np.uint8)
             )
-            near[np.unique(blob[grown.ravel()[pix] > 0])] = True
+            near[blob[grown.ravel()[pix] > 0]] = True
     keep = np.ones(nb, bool)
     if palette is not None and nb:
         min_area = np.array([c.min_area_px for c in palette.pucks]) * lin_scale**2

@@ -60,10 +60,11 @@ Solver settings (defaults of :class:`PhysicsWorld`) and why
   iterations matter more than steps.  Measured over 100,000 control steps
   each (robots wandering, half wandering and half pushing, and three seeds
   of robots pushing pucks into walls and corners): 3 steps of 25 iterations
-  gave no fault and at most 1.1 mm of overlap; 3 steps of 20 overlapped two
-  pucks by over 2 mm once in two of the pushing runs; 3 steps of 15 did so 5
-  times; without the bow layer, 4 steps of 15 did so about once.  3 x 25 costs
-  about two thirds of the former 4 x 20.
+  gave no fault and at most 1.1 mm of overlap; 2 steps of 35 (a third
+  cheaper) overlapped two pucks by 2.1 mm once in the mixed run; 3 steps of
+  20 overlapped two pucks by over 2 mm once in two of the pushing runs; 3
+  steps of 15 did so 5 times; without the bow layer, 4 steps of 15 did so
+  about once.  3 x 25 costs about two thirds of the former 4 x 20.
 - Contact ERP 1.0 and warm-starting factor 1.0: full warm starting carries
   the last step's impulses over, so a sustained push converges over steps.
 - Cone friction off; resting pucks may sleep (threshold 5 mm/s); robots never
