@@ -380,7 +380,7 @@ def test_robots_carrying_pucks_head_on_meet_bow_to_bow():
             w.step_control()
             xy = w.puck_positions_m()
             # The bows keep the pucks from being pressed together: they may
-            # touch (at 3 x 25 they do, by 0.01 mm), but not squeeze by 1 mm.
+            # touch, but not squeeze by 1 mm.
             assert np.hypot(*(xy[0] - xy[1])) > ph.PUCK_SPACING_M - 0.001
         poses = w.robot_poses()
         bow_gap = np.hypot(*(poses[0, :2] - poses[1, :2])) - 2 * (

@@ -52,19 +52,21 @@ one, although every body is a 3-D pybullet body that a camera can render:
 
 Solver settings (defaults of :class:`PhysicsWorld`) and why
 ------------------------------------------------------------
-- 3 physics steps of 71.3 ms per 0.214 s control step, and 25 solver
-  iterations.  A robot moves at most 1.4 cm per physics step, within the
+- 4 physics steps of 53.5 ms per 0.214 s control step, and 20 solver
+  iterations.  A robot moves at most 1.1 cm per physics step, within the
   speculative-contact distance.  A robot pushing pucks into walls, corners
   or another robot is a chain of contacts between a heavy body (the robot,
-  4.7 times a puck) and light ones, which Gauss-Seidel solves slowly, so
-  iterations matter more than steps.  Measured over 100,000 control steps
-  each (robots wandering, half wandering and half pushing, and three seeds
-  of robots pushing pucks into walls and corners): 3 steps of 25 iterations
-  gave no fault and at most 1.1 mm of overlap; 2 steps of 35 (a third
-  cheaper) overlapped two pucks by 2.1 mm once in the mixed run; 3 steps of
-  20 overlapped two pucks by over 2 mm once in two of the pushing runs; 3
-  steps of 15 did so 5 times; without the bow layer, 4 steps of 15 did so
-  about once.  3 x 25 costs about two thirds of the former 4 x 20.
+  4.7 times a puck) and light ones, which Gauss-Seidel solves slowly.  With
+  3 steps of 15 iterations, robots pushing pucks into walls overlapped two
+  pucks by 2-3 mm 5 times in 100,000 control steps; without the bow layer,
+  4 steps of 15 iterations did so about once per 100,000 steps.
+- Cheaper settings were measured and rejected.  3 steps of 25 iterations
+  (about 0.7 times the cost) kept every fault count at zero over 100,000
+  steps of wandering, mixed and pushing robots, but sorting suffers: robots
+  ploughing into a cluster spread it further, and CACHECONS's TWC over
+  20,000 steps, seeds 0-9, fell from a median of 0.997 (4 x 20) to 0.992,
+  below 0.96 on two seeds.  2 steps of 35 overlapped two pucks by 2.1 mm
+  once in 100,000 mixed steps.
 - Contact ERP 1.0 and warm-starting factor 1.0: full warm starting carries
   the last step's impulses over, so a sustained push converges over steps.
 - Cone friction off; resting pucks may sleep (threshold 5 mm/s); robots never
@@ -911,10 +913,10 @@ class PhysicsWorld:
         Place colour 0 in ``x < 0`` and all other colours in ``x > 0``
         (the original's ``modifiedPuckPlacement``).
     physics_steps_per_control_step : int
-        Physics steps per control step, 1..100 (default 3).  The physics time
+        Physics steps per control step, 1..100 (default 4).  The physics time
         step is ``CONTROL_STEP_S / physics_steps_per_control_step``.
     solver_iterations : int
-        Constraint-solver iterations per physics step, 1..1000 (default 25).
+        Constraint-solver iterations per physics step, 1..1000 (default 20).
     contact_erp : float
         Error reduction parameter of contacts, in (0, 1] (default 1).  It must
         be high, or robots pushing pucks into walls sink them in.
@@ -961,8 +963,8 @@ class PhysicsWorld:
         arena_scale: float = 1.0,
         seed: int = 0,
         modified_puck_placement: bool = False,
-        physics_steps_per_control_step: int = 3,
-        solver_iterations: int = 25,
+        physics_steps_per_control_step: int = 4,
+        solver_iterations: int = 20,
         contact_erp: float = 1.0,
         wall_height_m: float = WALL_HEIGHT_M,
     ) -> None:
