@@ -91,6 +91,7 @@ def main() -> int:
         if r["camera"] == "projected":
             by.setdefault(r["cond"], []).append(r)
     print(f"{args.seeds} seeds, {args.steps} steps, projected camera ({wall / 60:.1f} min)")
+    print("STC -1: 50 % never reached within the trial")
     print(
         f"{'condition':>20} | {'STC per seed':>36} | {'med STC':>7} | "
         f"{'TWC per seed':>34} | {'med TWC':>7} | final PC"
@@ -99,8 +100,11 @@ def main() -> int:
         rs.sort(key=lambda r: r["seed"])
         stc = [r["stc"] for r in rs]
         twc = [r["twc"] for r in rs]
+        # -1 means 50 % was never reached: it ranks above every step count.
+        med_stc = statistics.median(v if v >= 0 else float("inf") for v in stc)
+        med_txt = "never" if med_stc == float("inf") else f"{med_stc:.0f}"
         print(
-            f"{c:>20} | {' '.join(f'{v:6d}' for v in stc):>36} | {statistics.median(stc):7.0f} | "
+            f"{c:>20} | {' '.join(f'{v:6d}' for v in stc):>36} | {med_txt:>7} | "
             f"{' '.join(f'{v:6.3f}' for v in twc):>34} | {statistics.median(twc):7.3f} | "
             f"{' '.join(str(round(r['final_pc'])) for r in rs)}"
         )
