@@ -256,4 +256,6 @@ def _memory_of(b: Behaviour) -> Any:
     mem = getattr(b, "mem", None)
     if mem is None:
         raise ValueError(f"behaviour {b.name!r} keeps no 'mem' memory dataclass")
-    return dataclasses.asdict(mem) if dataclasses.is_dataclass(mem) else mem
+    if dataclasses.is_dataclass(mem) and not isinstance(mem, type):
+        return dataclasses.asdict(mem)
+    return mem

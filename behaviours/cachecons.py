@@ -184,6 +184,9 @@ def informed_caches(
 class CacheCons(ScanTargetMixin, Behaviour):
     """The CACHECONS finite-state machine."""
 
+    # CacheConsParams has every field the mixin reads, but is not a ProbSeekParams.
+    params: CacheConsParams  # type: ignore[assignment]
+    mem: CacheMemory
     Params = CacheConsParams
     State = CacheConsState
 
@@ -282,9 +285,11 @@ class CacheCons(ScanTargetMixin, Behaviour):
             if p.selection == "relative":
                 accept = s > m.sizes[k]
             elif p.selection == "prob_absolute":
-                accept = rng.random() < absolute_cache_probability(s, k=p.k_absolute)
+                accept = bool(rng.random() < absolute_cache_probability(s, k=p.k_absolute))
             else:
-                accept = rng.random() < relative_cache_probability(s, m.sizes[k], k=p.k_relative)
+                accept = bool(
+                    rng.random() < relative_cache_probability(s, m.sizes[k], k=p.k_relative)
+                )
             if not accept:
                 continue
             centre = to_world(pose, cand.centroid_m)
@@ -352,8 +357,8 @@ class CacheCons(ScanTargetMixin, Behaviour):
                     now = track_puck(lm, m.target_xy_m) if m.target_xy_m else None
                     k = m.extra.get("target_colour")
                     lost = now is None or k is None or m.caches_m[k] is None
-                    if not lost and self._target_in_cache(lm, pose, now, k):
-                        lost = True
+                    if now is not None and k is not None and not lost:
+                        lost = self._target_in_cache(lm, pose, now, k)
                     if lost or m.timer > p.pu_target_steps:
                         self._enter(S.PU_SCAN)
                     else:

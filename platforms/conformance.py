@@ -44,6 +44,7 @@ def check_platform(make: Callable[[], Platform], *, steps: int = 20, name: str =
                     _fail(label, "observation image must be a uint8 (H, W) or (H, W, 3) array")
                 if o.pose_m_rad is not None and not np.all(np.isfinite(o.pose_m_rad)):
                     _fail(label, f"pose must be finite, got {o.pose_m_rad}")
+                assert o.image is not None  # checked above
                 trace.append((i, o.pose_m_rad, o.image.tobytes()))
                 p.act(
                     i, Command(forward=1.0 if (t + i) % 3 else -0.5, turn_rad=0.3 * ((t % 5) - 2))

@@ -191,9 +191,9 @@ class ProjectedCamera:
         if dirty is None:
             np.copyto(r, base)
         else:
-            cells, boxes = dirty
-            flat[cells] = base.reshape(-1)[cells]
-            for r0, r1, c0, c1 in boxes:
+            old_cells, old_boxes = dirty
+            flat[old_cells] = base.reshape(-1)[old_cells]
+            for r0, r1, c0, c1 in old_boxes:
                 r[r0:r1, c0:c1] = base[r0:r1, c0:c1]
         xy = np.asarray(puck_xy_m, dtype=np.float64).reshape(-1, 2)
         n = self.raster_n

@@ -830,8 +830,8 @@ def _wall_mesh(half_m: float, corner_m: float, height_m: float):
             [core if corner in (0, 3) else -core, core if corner in (0, 1) else -core]
         )
         for k in range(CORNER_SEGMENTS + 1):
-            a = corner * math.pi / 2.0 + k * (math.pi / 2.0) / CORNER_SEGMENTS
-            d = np.array([math.cos(a), math.sin(a)])
+            ang = corner * math.pi / 2.0 + k * (math.pi / 2.0) / CORNER_SEGMENTS
+            d = np.array([math.cos(ang), math.sin(ang)])
             inner.append(centre + corner_m * d)
             outer.append(centre + (corner_m + WALL_THICKNESS_M) * d)
             inward.append(-d)
@@ -850,8 +850,8 @@ def _wall_mesh(half_m: float, corner_m: float, height_m: float):
     for i in range(n):
         j = (i + 1) % n
         a, b, oa, ob = inner[i], inner[j], outer[i], outer[j]
-        normal = inward[i] + inward[j]
-        normal = normal / math.hypot(*normal)
+        summed = inward[i] + inward[j]
+        normal = summed / math.hypot(*summed)
         quad(
             [(b[0], b[1], 0.0), (a[0], a[1], 0.0), (a[0], a[1], height_m), (b[0], b[1], height_m)],
             (normal[0], normal[1], 0.0),
@@ -1916,7 +1916,7 @@ class PhysicsWorld:
         return idx
 
     def set_puck_positions_m(
-        self, positions_m: np.ndarray, *, indices: Sequence[int] | None = None
+        self, positions_m: np.ndarray, *, indices: Sequence[int] | np.ndarray | None = None
     ) -> None:
         """Move pucks to new positions, at rest and upright (e.g. for a disturbance).
 
@@ -2158,7 +2158,7 @@ class PhysicsWorld:
         if bad.size == 0:
             return
         pos = xy.copy()
-        moved = set()
+        moved: set[int] = set()
         for pair in bad.tolist():
             i, j = int(i_all[pair]), int(j_all[pair])
             self._overlaps += 1
