@@ -130,9 +130,11 @@ def params_from_dict(cls: type, values: dict[str, Any], *, where: str = "params"
 class Behaviour(ABC):
     """Base class of all sorting behaviours.
 
-    Subclasses define ``Params`` (a frozen dataclass), ``State`` (an Enum),
-    ``initial_state``, ``Memory`` (a mutable dataclass with at least ``state``
-    and ``timer``), and one ``_on_<state>`` method per state.
+    Subclasses define ``Params`` (a frozen dataclass with defaults), ``State``
+    (an Enum), ``reset()`` (which builds the memory, ``self.mem``), ``step()``,
+    ``report()`` and ``state_name``.  Finite-state machines whose memory is an
+    :class:`FSMMemory` derive from :class:`FSMBehaviour`, which supplies
+    ``state_name`` and ``_enter``.
     """
 
     name: ClassVar[str] = ""
@@ -187,6 +189,21 @@ class FSMMemory:
     turn_side: int = 1
     carried: str | None = None
     extra: dict[str, Any] = field(default_factory=dict)
+
+
+class FSMBehaviour(Behaviour):
+    """A behaviour whose memory ``mem`` is an :class:`FSMMemory`."""
+
+    mem: FSMMemory
+
+    @property
+    def state_name(self) -> str:
+        return self.mem.state.name
+
+    def _enter(self, state: enum.Enum) -> None:
+        """Switch state and restart the state timer."""
+        self.mem.state = state
+        self.mem.timer = 0
 
 
 def check_behaviour(cls: type[Behaviour], *, steps: int = 60, seed: int = 0) -> None:

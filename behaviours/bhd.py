@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from behaviours.base import Behaviour, BehaviourContext, BehaviourReport, FSMMemory, register
+from behaviours.base import BehaviourReport, FSMBehaviour, FSMMemory, register
 from behaviours.common import contacted_cluster
 from behaviours.contract import STOP, Command, Observation
 from behaviours.movement import BACKUP, PUSH, turn_command, turn_duration_steps
@@ -65,29 +65,18 @@ class BHDParams:
 
 
 @register("bhd")
-class BHD(Behaviour):
+class BHD(FSMBehaviour):
     """The BHD finite-state machine."""
 
     Params = BHDParams
     State = BHDState
 
-    def __init__(self, params: BHDParams | None = None, *, context: BehaviourContext) -> None:
-        super().__init__(params, context=context)
-
     def reset(self) -> None:
         self.mem = FSMMemory(state=BHDState.FORWARD)
         self.vfh = VFHPlus(VFHParams(turn_gain=self.params.vfh_turn_gain))
 
-    @property
-    def state_name(self) -> str:
-        return self.mem.state.name
-
     def report(self) -> BehaviourReport:
         return self._no_caches()
-
-    def _enter(self, state: BHDState) -> None:
-        self.mem.state = state
-        self.mem.timer = 0
 
     def step(self, observation: Observation, rng: np.random.Generator) -> Command:
         lm = observation.local_map

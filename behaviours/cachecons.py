@@ -37,7 +37,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from behaviours.base import Behaviour, BehaviourContext, BehaviourReport, FSMMemory, register
+from behaviours.base import BehaviourReport, FSMBehaviour, FSMMemory, register
 from behaviours.common import (
     cluster_near_point,
     filter_clusters,
@@ -181,7 +181,7 @@ def informed_caches(
 
 
 @register("cachecons")
-class CacheCons(ScanTargetMixin, Behaviour):
+class CacheCons(ScanTargetMixin, FSMBehaviour):
     """The CACHECONS finite-state machine."""
 
     # CacheConsParams has every field the mixin reads, but is not a ProbSeekParams.
@@ -189,9 +189,6 @@ class CacheCons(ScanTargetMixin, Behaviour):
     mem: CacheMemory
     Params = CacheConsParams
     State = CacheConsState
-
-    def __init__(self, params: CacheConsParams | None = None, *, context: BehaviourContext) -> None:
-        super().__init__(params, context=context)
 
     def reset(self) -> None:
         n = self.context.n_colours
@@ -210,10 +207,6 @@ class CacheCons(ScanTargetMixin, Behaviour):
         )
         self.vfh = VFHPlus(VFHParams(turn_gain=p.vfh_turn_gain))
 
-    @property
-    def state_name(self) -> str:
-        return self.mem.state.name
-
     def report(self) -> BehaviourReport:
         assert self.mem.caches_m is not None and self.mem.sizes is not None
         pts = np.array(
@@ -227,10 +220,6 @@ class CacheCons(ScanTargetMixin, Behaviour):
             float,
         )
         return BehaviourReport(state=self.mem.state.name, cache_points_m=pts, cache_sizes=sizes)
-
-    def _enter(self, state: CacheConsState) -> None:
-        self.mem.state = state
-        self.mem.timer = 0
 
     # ------------------------------------------------------------------ memory
     def _forget(self, step: int, rng: np.random.Generator) -> None:

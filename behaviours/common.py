@@ -7,7 +7,7 @@ bugs fixed where noted.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 
 from behaviours.movement import is_reachable
 from visionmap.clusters import LINK_DISTANCE_M
@@ -89,32 +89,27 @@ def track_puck(lm: LocalMap, previous_xy_m: tuple[float, float]) -> tuple[float,
     """Where the tracked pick-up target is now: the closest puck of any colour, if it is
     within ``TARGET_MATCH_M`` of the previous position and reachable (no ego-motion
     correction, as in the original); None if lost."""
-    best = None
-    bd = TARGET_MATCH_M**2
-    px, py = previous_xy_m
-    for p in lm.pucks:
-        if p.in_gripper:
-            continue
-        d = (p.xy_m[0] - px) ** 2 + (p.xy_m[1] - py) ** 2
-        if d < bd:
-            bd, best = d, p.xy_m
-    if best is None or not _reachable(best):
-        return None
-    return best
+    return _track((p.xy_m for p in lm.pucks if not p.in_gripper), previous_xy_m)
 
 
 def track_cluster(lm: LocalMap, previous_xy_m: tuple[float, float]) -> tuple[float, float] | None:
     """Where the tracked deposit target is now: the closest cluster centroid other than the
     carried cluster, within ``TARGET_MATCH_M`` and reachable; None if lost."""
+    return _track((c.centroid_m for c in lm.clusters if not c.contains_gripper), previous_xy_m)
+
+
+def _track(
+    points: Iterable[tuple[float, float]], previous_xy_m: tuple[float, float]
+) -> tuple[float, float] | None:
+    """The first point closest to ``previous_xy_m``, if it is within ``TARGET_MATCH_M``
+    and reachable; else None."""
     best = None
     bd = TARGET_MATCH_M**2
     px, py = previous_xy_m
-    for c in lm.clusters:
-        if c.contains_gripper:
-            continue
-        d = (c.centroid_m[0] - px) ** 2 + (c.centroid_m[1] - py) ** 2
+    for xy in points:
+        d = (xy[0] - px) ** 2 + (xy[1] - py) ** 2
         if d < bd:
-            bd, best = d, c.centroid_m
+            bd, best = d, xy
     if best is None or not _reachable(best):
         return None
     return best

@@ -55,6 +55,11 @@ def _check_size(size: ArrayLike, name: str) -> np.ndarray:
     return s
 
 
+def _saturating(s: np.ndarray, k: float) -> np.ndarray:
+    """``(s / (k + s))**2``, or 1 everywhere for a negative ``k`` (the original's rule)."""
+    return np.ones_like(s) if k < 0 else (s / (k + s)) ** 2
+
+
 def _out(p: np.ndarray, *inputs: ArrayLike) -> float | np.ndarray:
     if all(np.ndim(x) == 0 for x in inputs):
         return float(p)
@@ -113,10 +118,7 @@ def deposit_probability(size: ArrayLike, *, k2: float = K2_DEFAULT) -> float | n
     >>> deposit_probability(0, k2=-1)
     1.0
     """
-    s = _check_size(size, "size")
-    k = _check_k(k2, "k2")
-    p = np.ones_like(s) if k < 0 else (s / (k + s)) ** 2
-    return _out(p, size)
+    return _out(_saturating(_check_size(size, "size"), _check_k(k2, "k2")), size)
 
 
 def absolute_cache_probability(
@@ -140,10 +142,7 @@ def absolute_cache_probability(
     >>> absolute_cache_probability(40)
     0.25
     """
-    s = _check_size(size, "size")
-    kk = _check_k(k, "k")
-    p = np.ones_like(s) if kk < 0 else (s / (kk + s)) ** 2
-    return _out(p, size)
+    return _out(_saturating(_check_size(size, "size"), _check_k(k, "k")), size)
 
 
 def relative_cache_probability(
@@ -182,9 +181,5 @@ def relative_cache_probability(
     kk = _check_k(k, "k")
     d = s - m
     positive = d > 0
-    if kk < 0:
-        p = positive.astype(float)
-    else:
-        dp = np.where(positive, d, 0.0)
-        p = (dp / (kk + dp)) ** 2
-    return _out(np.asarray(p, dtype=float), size, remembered_size)
+    p = np.where(positive, _saturating(np.where(positive, d, 0.0), kk), 0.0)
+    return _out(p, size, remembered_size)

@@ -9,7 +9,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from behaviours.base import Behaviour, BehaviourContext, BehaviourReport, FSMMemory, register
+from behaviours.base import BehaviourReport, FSMBehaviour, FSMMemory, register
 from behaviours.common import (
     contacted_cluster,
     filter_clusters,
@@ -110,29 +110,18 @@ class ScanTargetMixin:
 
 
 @register("probseek")
-class ProbSeek(ScanTargetMixin, Behaviour):
+class ProbSeek(ScanTargetMixin, FSMBehaviour):
     """The PROBSEEK finite-state machine."""
 
     Params = ProbSeekParams
     State = ProbSeekState
 
-    def __init__(self, params: ProbSeekParams | None = None, *, context: BehaviourContext) -> None:
-        super().__init__(params, context=context)
-
     def reset(self) -> None:
         self.mem = FSMMemory(state=ProbSeekState.PU_SCAN)
         self.vfh = VFHPlus(VFHParams(turn_gain=self.params.vfh_turn_gain))
 
-    @property
-    def state_name(self) -> str:
-        return self.mem.state.name
-
     def report(self) -> BehaviourReport:
         return self._no_caches()
-
-    def _enter(self, state: ProbSeekState) -> None:
-        self.mem.state = state
-        self.mem.timer = 0
 
     def step(self, observation: Observation, rng: np.random.Generator) -> Command:
         lm = observation.local_map

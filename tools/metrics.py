@@ -60,7 +60,7 @@ def percentage_completion(
     if n == 0:
         return 0.0, np.zeros(n_colours, int)
     names = [str(k) for k in range(n_colours)]
-    cl = find_clusters(xy, puck_colour, colours=names, link_distance_m=link_distance_m)
+    cl = global_clusters(xy, puck_colour, colours=names, link_distance_m=link_distance_m)
     largest = largest_per_colour(cl, n_colours)
     return 100.0 * float(largest.sum()) / n, largest
 

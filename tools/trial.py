@@ -354,21 +354,28 @@ def _summary(
     }
 
 
+def _scene(sim: Any, reports: list) -> dict[str, Any]:
+    """What an overhead picture shows: the world state, arena and cache points."""
+    ws = sim.world_state()
+    return {
+        "puck_xy_m": ws.puck_xy_m,
+        "puck_colour": ws.puck_colour,
+        "colour_rgb": sim.colour_rgb(),
+        "robot_poses": ws.robot_poses,
+        "carrying": ws.carrying.tolist(),
+        "cache_points_m": np.stack([r.cache_points_m for r in reports]) if reports else None,
+        "half_width_m": sim.arena_half_width_m,
+        "corner_radius_m": sim.arena_corner_radius_m,
+    }
+
+
 def _snapshot(out: Path, sim: Any, reports: list, step: int, cfg: TrialConfig) -> Path:
     from tools.snapshot import draw_snapshot
 
-    ws = sim.world_state()
     return draw_snapshot(
         out / "snapshots" / f"step_{step:07d}.png",
-        puck_xy_m=ws.puck_xy_m,
-        puck_colour=ws.puck_colour,
-        colour_rgb=sim.colour_rgb(),
-        robot_poses=ws.robot_poses,
-        carrying=ws.carrying.tolist(),
-        cache_points_m=np.stack([r.cache_points_m for r in reports]) if reports else None,
-        half_width_m=sim.arena_half_width_m,
-        corner_radius_m=sim.arena_corner_radius_m,
         title=f"{cfg.behaviour.name}, step {step}",
+        **_scene(sim, reports),
     )
 
 
@@ -390,19 +397,7 @@ class _Video:
     def frame(self, sim: Any, reports: list, step: int) -> None:
         from tools.snapshot import draw_frame
 
-        ws = sim.world_state()
-        img = draw_frame(
-            self.size,
-            puck_xy_m=ws.puck_xy_m,
-            puck_colour=ws.puck_colour,
-            colour_rgb=sim.colour_rgb(),
-            robot_poses=ws.robot_poses,
-            carrying=ws.carrying.tolist(),
-            cache_points_m=np.stack([r.cache_points_m for r in reports]) if reports else None,
-            half_width_m=sim.arena_half_width_m,
-            corner_radius_m=sim.arena_corner_radius_m,
-            text=f"step {step}",
-        )
+        img = draw_frame(self.size, text=f"step {step}", **_scene(sim, reports))
         self.writer.write(img)
 
     def close(self) -> None:

@@ -297,10 +297,12 @@ def _check_size(img: np.ndarray, cal: Calibration, name: str) -> None:
         )
 
 
-def _blobs(
-    seen: np.ndarray, n_colours: int
+def _blobs_core(
+    pix: np.ndarray, labels: np.ndarray, h: int, w: int
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """8-connected blobs of each puck colour in a label image.
+    """8-connected blobs of each puck colour, given the flat indices ``pix``
+    (ascending) of the puck pixels of a label image of ``h`` rows and ``w``
+    columns, and their ``labels``.
 
     Returns ``(colour, area, centroid (B, 2), pixel_index, pixel_blob)``: per
     blob its colour index, area and centroid ``(u, v)``, and for every puck
@@ -310,17 +312,6 @@ def _blobs(
     whenever discs of different colours do not touch in the image; a component
     that holds two colours is split by labelling those colours separately.
     """
-    h, w = seen.shape
-    flat = seen.ravel()
-    pix = np.flatnonzero((flat >= L.PUCK_BASE) & (flat < L.PUCK_BASE + n_colours))
-    return _blobs_core(pix, flat[pix], h, w)
-
-
-def _blobs_core(
-    pix: np.ndarray, labels: np.ndarray, h: int, w: int
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """``_blobs`` given the flat indices ``pix`` (ascending) of the puck pixels and
-    their labels."""
     if len(pix) == 0:
         z = np.zeros(0, np.int64)
         return z, z, np.zeros((0, 2)), z, z
@@ -373,7 +364,7 @@ def _blobs_core(
 def _blobs_from_samples(
     flat_s: np.ndarray, to_view: np.ndarray, h: int, w: int, n_colours: int
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """``_blobs`` of the view that ``flat_s`` samples: ``to_view[i]`` is the flat view
+    """``_blobs_core`` of the view that ``flat_s`` samples: ``to_view[i]`` is the flat view
     index of sample ``i``.  Only the puck samples are scattered into the view."""
     ip = np.flatnonzero((flat_s >= L.PUCK_BASE) & (flat_s < L.PUCK_BASE + n_colours))
     return _blobs_core(to_view[ip], flat_s[ip], h, w)

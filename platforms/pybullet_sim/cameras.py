@@ -162,14 +162,6 @@ class ProjectedCamera:
         self.raster = self.base.copy()
         self._hull = _hull_polygon_m()
 
-    def to_raster(self, xy_m: np.ndarray) -> np.ndarray:
-        """Raster ``(col, row)`` float coordinates of world points ``(N, 2)``."""
-        xy = np.asarray(xy_m, dtype=float)
-        return np.stack(
-            [(xy[:, 0] + self.origin_m) / self.cell_m, (self.origin_m - xy[:, 1]) / self.cell_m],
-            axis=1,
-        )
-
     def draw(
         self,
         puck_xy_m: np.ndarray,
@@ -437,23 +429,30 @@ class RenderedCamera:
             -near_m, near_m, -near_m, 0.0, near_m, far_m, physicsClientId=client
         )
 
-    def render(self, pose: tuple[float, float, float]) -> np.ndarray:
-        """The BGR fisheye image ``(H, W, 3) uint8`` of a robot at ``pose`` (arena frame)."""
+    def _face_views(self, pose: tuple[float, float, float]):
+        """Per cube face of a robot at ``pose``: ``(face, view matrix, projection matrix,
+        image height)`` (lower-only faces render their lower half)."""
         x, y, th = pose
         c, s = math.cos(th), math.sin(th)
         rot = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-        eye_r = np.asarray(self.camera.position_m, float)
-        eye = np.array([x, y, 0.0]) + rot @ eye_r
+        eye = np.array([x, y, 0.0]) + rot @ np.asarray(self.camera.position_m, float)
+        for fc in self.faces:
+            view = p.computeViewMatrix(
+                eye.tolist(),
+                (eye + rot @ fc.forward).tolist(),
+                (rot @ fc.up).tolist(),
+                physicsClientId=self.client,
+            )
+            if fc.lower_only:
+                yield fc, view, self._proj_lower, fc.size // 2
+            else:
+                yield fc, view, self._proj_full, fc.size
+
+    def render(self, pose: tuple[float, float, float]) -> np.ndarray:
+        """The BGR fisheye image ``(H, W, 3) uint8`` of a robot at ``pose`` (arena frame)."""
         atlas = np.empty((self.atlas_h, self.atlas_w, 3), np.uint8)
         atlas[:] = self.SKY_BGR
-        for fc in self.faces:
-            fwd = rot @ fc.forward
-            up = rot @ fc.up
-            view = p.computeViewMatrix(
-                eye.tolist(), (eye + fwd).tolist(), up.tolist(), physicsClientId=self.client
-            )
-            hpx = fc.size // 2 if fc.lower_only else fc.size
-            proj = self._proj_lower if fc.lower_only else self._proj_full
+        for fc, view, proj, hpx in self._face_views(pose):
             _, _, rgba, _, _ = p.getCameraImage(
                 fc.size,
                 hpx,
@@ -481,19 +480,8 @@ class RenderedCamera:
 
     def segmentation(self, pose: tuple[float, float, float]) -> np.ndarray:
         """The pybullet body id seen by every fisheye pixel ``(H, W) int32`` (-1: none)."""
-        x, y, th = pose
-        c, s = math.cos(th), math.sin(th)
-        rot = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-        eye = np.array([x, y, 0.0]) + rot @ np.asarray(self.camera.position_m, float)
         atlas = np.full((self.atlas_h, self.atlas_w), -1, np.int32)
-        for fc in self.faces:
-            fwd = rot @ fc.forward
-            up = rot @ fc.up
-            view = p.computeViewMatrix(
-                eye.tolist(), (eye + fwd).tolist(), up.tolist(), physicsClientId=self.client
-            )
-            hpx = fc.size // 2 if fc.lower_only else fc.size
-            proj = self._proj_lower if fc.lower_only else self._proj_full
+        for fc, view, proj, hpx in self._face_views(pose):
             _, _, _, _, seg = p.getCameraImage(
                 fc.size, hpx, view, proj, renderer=p.ER_TINY_RENDERER, physicsClientId=self.client
             )

@@ -568,6 +568,19 @@ def _quat_tilt(quat: np.ndarray) -> np.ndarray:
     return np.arccos(np.clip(1.0 - 2.0 * (x * x + y * y), -1.0, 1.0))
 
 
+_MOVING_BODY_DYNAMICS = {
+    "lateralFriction": _FRICTION_SQRT,
+    "anisotropicFriction": _PLANAR_FRICTION,
+    "spinningFriction": 0.0,
+    "rollingFriction": 0.0,
+    "restitution": 0.0,
+    # pybullet's damping is the fraction of velocity lost per second.
+    "linearDamping": 1.0 - math.exp(-DAMPING_RATE_PER_S),
+    "angularDamping": 1.0 - math.exp(-DAMPING_RATE_PER_S),
+}
+"""Contact and damping settings shared by pucks and robots."""
+
+
 def _yaw_quat(yaw: float) -> tuple[float, float, float, float]:
     """Quaternion (x, y, z, w) of a pure yaw."""
     return (0.0, 0.0, math.sin(yaw / 2.0), math.cos(yaw / 2.0))
@@ -1283,7 +1296,6 @@ class PhysicsWorld:
             physicsClientId=cid,
         )
         visuals = [white] * self._n_colours
-        damping = 1.0 - math.exp(-DAMPING_RATE_PER_S)
         yaw_inertia = 0.5 * PUCK_MASS_KG * PUCK_RADIUS_M**2
         ids = []
         for k in range(self._n_pucks):
@@ -1302,15 +1314,9 @@ class PhysicsWorld:
                 # roll and pitch inertia lock those axes (Bullet inverts 0 to 0).
                 mass=PUCK_MASS_KG,
                 localInertiaDiagonal=[0.0, 0.0, yaw_inertia],
-                lateralFriction=_FRICTION_SQRT,
-                anisotropicFriction=_PLANAR_FRICTION,
-                spinningFriction=0.0,
-                rollingFriction=0.0,
-                restitution=0.0,
-                linearDamping=damping,
-                angularDamping=damping,
                 activationState=p.ACTIVATION_STATE_ENABLE_SLEEPING,
                 sleepThreshold=_SLEEP_THRESHOLD,
+                **_MOVING_BODY_DYNAMICS,
                 physicsClientId=cid,
             )
             ids.append(body)
@@ -1415,7 +1421,6 @@ class PhysicsWorld:
         )
         visual, treads, gripper = self._robot_visuals()
         self._part_visuals = (treads, gripper)
-        damping = 1.0 - math.exp(-DAMPING_RATE_PER_S)
         ids = []
         for pose in poses:
             body = p.createMultiBody(
@@ -1435,14 +1440,8 @@ class PhysicsWorld:
                 -1,
                 mass=ROBOT_MASS_KG,  # see _build_pucks
                 localInertiaDiagonal=[0.0, 0.0, ROBOT_INERTIA_KG_M2],
-                lateralFriction=_FRICTION_SQRT,
-                anisotropicFriction=_PLANAR_FRICTION,
-                spinningFriction=0.0,
-                rollingFriction=0.0,
-                restitution=0.0,
-                linearDamping=damping,
-                angularDamping=damping,
                 activationState=p.ACTIVATION_STATE_DISABLE_SLEEPING,
+                **_MOVING_BODY_DYNAMICS,
                 physicsClientId=cid,
             )
             ids.append(body)
