@@ -245,19 +245,20 @@ class ProjectedCamera:
         c = np.cos(poses[:, 2])
         s = np.sin(poses[:, 2])
         # Raster coordinates are an affine map of the robot-frame points: one matmul.
+        # Rows 0..R-1 give raster columns, rows R..2R-1 raster rows, so that both
+        # halves of the product are contiguous maps.
         m = np.empty((2 * nr, 3), np.float32)
-        m[0::2, 0] = c * inv
-        m[0::2, 1] = -s * inv
-        m[0::2, 2] = (poses[:, 0] + self.origin_m) * inv - 0.5
-        m[1::2, 0] = -s * inv
-        m[1::2, 1] = -c * inv
-        m[1::2, 2] = (self.origin_m - poses[:, 1]) * inv - 0.5
-        xyz = self._pts_h
-        q = m @ xyz  # (2R, n)
+        m[:nr, 0] = c * inv
+        m[:nr, 1] = -s * inv
+        m[:nr, 2] = (poses[:, 0] + self.origin_m) * inv - 0.5
+        m[nr:, 0] = -s * inv
+        m[nr:, 1] = -c * inv
+        m[nr:, 2] = (self.origin_m - poses[:, 1]) * inv - 0.5
+        q = m @ self._pts_h  # (2R, n)
         got = cv2.remap(
             self.raster,
-            np.ascontiguousarray(q[0::2]).reshape(1, -1),
-            np.ascontiguousarray(q[1::2]).reshape(1, -1),
+            q[:nr].reshape(1, -1),
+            q[nr:].reshape(1, -1),
             cv2.INTER_NEAREST,
             borderMode=cv2.BORDER_CONSTANT,
             borderValue=L.OBSTACLE,
