@@ -270,6 +270,38 @@ def test_pickup_refused_from_the_own_cache_cluster():
     assert b.mem.state is CacheConsState.PU_TARGET
 
 
+def test_cachecons_pickup_target_lost_and_timeout():
+    def targeting():
+        b = cc()
+        b.mem.caches_m[0] = (1.0, 1.0)  # a red cache far away
+        b.mem.sizes[0] = 5.0
+        b.step(obs(local_map([(0.2, 0.1, 0)])), ACCEPT)
+        assert b.mem.state is CacheConsState.PU_TARGET
+        return b
+
+    b = targeting()
+    b.step(obs(local_map([(0.3, -0.2, 0)])), REJECT)  # nothing within 10 cm of the target
+    assert b.mem.state is CacheConsState.PU_SCAN
+    b = targeting()
+    for _ in range(20):
+        b.step(obs(local_map([(0.2, 0.1, 0)])), REJECT)
+    assert b.mem.state is CacheConsState.PU_TARGET
+    b.step(obs(local_map([(0.2, 0.1, 0)])), REJECT)  # more than 20 steps
+    assert b.mem.state is CacheConsState.PU_SCAN
+
+
+def test_cachecons_homing_ends_when_the_puck_is_lost():
+    b = cc()
+    b.mem.caches_m[0] = (1.0, 1.0)
+    b.mem.sizes[0] = 5.0
+    b.step(obs(local_map([], carried=0)), REJECT)
+    assert b.mem.state is CacheConsState.HOMING
+    b.step(obs(local_map([], carried=0)), REJECT)
+    assert b.mem.state is CacheConsState.HOMING  # no timeout
+    b.step(obs(local_map([])), REJECT)
+    assert b.mem.state is CacheConsState.PU_SCAN
+
+
 def test_homing_deposit_exile():
     b = cc()
     b.mem.caches_m[0] = (1.0, 1.0)
