@@ -22,6 +22,7 @@ import argparse
 import logging
 import time
 
+import cv2
 import numpy as np
 
 from behaviours import BehaviourContext, make_behaviour
@@ -118,6 +119,9 @@ def main() -> None:
     ap.add_argument("--rendered-steps", type=int, default=300)
     args = ap.parse_args()
     logging.getLogger("platforms.pybullet_sim.physics").setLevel(logging.ERROR)
+    # As run_trial does: OpenCV's thread pool costs more than it saves on 160x120
+    # images (connectedComponents about 95 us per step with 2 threads, 35 us with 1).
+    cv2.setNumThreads(1)
     ref = reference_ms()
     print(f"reference workload: {ref:.1f} ms (best of 5)")
     print(

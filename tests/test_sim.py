@@ -250,3 +250,28 @@ def test_projected_raster_redraw_matches_a_fresh_draw():
             )
             fresh.draw(xy, sim.world.puck_colours, poses, disc_radius_m=0.021)
             assert np.array_equal(cam.raster, fresh.raster)
+
+
+def test_perception_does_not_depend_on_opencv_threads():
+    """Blobs are renumbered in raster order, so OpenCV's parallel labelling (which
+    numbers components differently) gives the same local maps as its serial one."""
+    import cv2
+
+    before = cv2.getNumThreads()
+    maps = {}
+    try:
+        for threads in (1, 2):
+            cv2.setNumThreads(threads)
+            with PyBulletSim(n_robots=4, n_pucks=40, n_colours=2, seed=7) as sim:
+                got = []
+                for _ in range(40):
+                    obs = sim.observe_all()
+                    got.append([(o.local_map.pucks, o.local_map.clusters) for o in obs])
+                    for i in range(4):
+                        sim.act(i, Command(forward=1.0, turn_rad=0.3 * (i - 1.5)))
+                    sim.step()
+                maps[threads] = got
+    finally:
+        cv2.setNumThreads(before)
+    assert maps[1] == maps[2]
+    assert sum(len(p) for step in maps[1] for p, _ in step) > 100

@@ -126,6 +126,28 @@ def test_same_config_and_seed_same_results(tmp_path):
     ).read_bytes()
 
 
+def test_trial_runs_opencv_single_threaded_and_restores_its_setting(tmp_path, monkeypatch):
+    import cv2
+
+    import tools.trial as T
+
+    inner = T._run_trial
+    seen = []
+
+    def spy(*a, **k):
+        seen.append(cv2.getNumThreads())
+        return inner(*a, **k)
+
+    monkeypatch.setattr(T, "_run_trial", spy)
+    before = cv2.getNumThreads()
+    try:
+        cv2.setNumThreads(2)
+        run_trial(small(steps=5, outputs={"snapshots": [], "progress": False}), tmp_path / "t")
+        assert seen == [1] and cv2.getNumThreads() == 2
+    finally:
+        cv2.setNumThreads(before)
+
+
 def test_interrupt_then_resume(tmp_path):
     cfg = small()
     run_trial(cfg, tmp_path / "whole")

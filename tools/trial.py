@@ -40,6 +40,7 @@ from importlib import metadata
 from pathlib import Path
 from typing import Any
 
+import cv2
 import numpy as np
 import yaml
 
@@ -171,7 +172,31 @@ def run_trial(
     ------
     KeyboardInterrupt
         After writing a consistent partial result, when interrupted.
+
+    Notes
+    -----
+    OpenCV runs single-threaded during the trial (its setting is restored
+    afterwards).  Its thread pool splits even a 160x120 image across cores, and
+    waking the pool costs more than it saves: in the trial loop,
+    ``connectedComponents`` takes about 35 us per step single-threaded and
+    about 95 us with 2 threads.  Trials in parallel use the cores better.
     """
+    threads = cv2.getNumThreads()
+    cv2.setNumThreads(1)
+    try:
+        return _run_trial(cfg, out_dir, resume=resume, progress=progress, stop_after=stop_after)
+    finally:
+        cv2.setNumThreads(threads)
+
+
+def _run_trial(
+    cfg: TrialConfig,
+    out_dir: str | Path,
+    *,
+    resume: bool,
+    progress: bool | None,
+    stop_after: int | None,
+) -> TrialResult:
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     resolved = {"config": cfg.to_dict(), "seed": cfg.seed, "version": package_version()}

@@ -160,7 +160,7 @@ class ProjectedCamera:
         ).reshape(n, n)
         self.base = np.where(sdf > 0, L.OBSTACLE, L.FLOOR).astype(np.uint8)
         self.raster = self.base.copy()
-        self._hull = _hull_polygon_m()
+        self._hull_xy = [tuple(v) for v in _hull_polygon_m().tolist()]
 
     def draw(
         self,
@@ -190,38 +190,51 @@ class ProjectedCamera:
         xy = np.asarray(puck_xy_m, dtype=np.float64).reshape(-1, 2)
         n = self.raster_n
         inv = 1.0 / self.cell_m
+        o = self.origin_m
         cells = np.zeros(0, np.intp)
         if len(xy):
             # Stamp every disc at once: precomputed cell offsets of a disc, placed at
             # each puck's cell (3 mm cells, a third of a pixel's footprint at 20 cm).
             off = self._stamp(disc_radius_m)
-            cell = ((self.origin_m - xy[:, 1]) * inv).astype(np.intp) * n + (
-                (xy[:, 0] + self.origin_m) * inv
-            ).astype(np.intp)
-            cells = np.clip(cell[:, None] + off[None, :], 0, n * n - 1).ravel()
-            lab = (L.PUCK_BASE + np.asarray(puck_colour, np.intp)).astype(np.uint8)
-            flat[cells] = np.repeat(lab, off.size)
-        poses = np.asarray(robot_poses, dtype=np.float64).reshape(-1, 3)
-        boxes: list[tuple[int, int, int, int]] = []
-        if len(poses):
-            hull = self._hull
-            co = np.cos(poses[:, 2])[:, None]
-            si = np.sin(poses[:, 2])[:, None]
-            wx = poses[:, 0:1] + co * hull[None, :, 0] - si * hull[None, :, 1]
-            wy = poses[:, 1:2] + si * hull[None, :, 0] + co * hull[None, :, 1]
-            px = np.stack(
-                [(wx + self.origin_m) * inv - 0.5, (self.origin_m - wy) * inv - 0.5], axis=2
+            cell = ((o - xy[:, 1]) * inv).astype(np.intp) * n + ((xy[:, 0] + o) * inv).astype(
+                np.intp
             )
-            pts = np.round(px * 16.0).astype(np.int32)  # 4 bits of sub-cell precision
-            cv2.fillPoly(r, list(pts), L.ROBOT, cv2.LINE_8, 4)
-            # The cells fillPoly may have drawn: each hull's bounding box, widened.
-            lo = np.clip(np.floor(px.min(axis=1)).astype(np.intp) - 1, 0, n)
-            hi = np.clip(np.ceil(px.max(axis=1)).astype(np.intp) + 2, 0, n)
-            boxes = [
-                (int(a[1]), int(b[1]), int(a[0]), int(b[0]))
-                for a, b in zip(lo.tolist(), hi.tolist(), strict=True)
-            ]
+            cells = (cell[:, None] + off[None, :]).ravel()
+            if np.abs(xy).max() > o - disc_radius_m - 2.0 * self.cell_m:
+                cells = np.clip(cells, 0, n * n - 1)  # a disc reaches the raster's edge
+            flat[cells] = self._stamp_labels(puck_colour, off.size)
+        boxes: list[tuple[int, int, int, int]] = []
+        polys = []
+        # A few robots of a few vertices each: plain Python beats small numpy calls.
+        for x, y, th in np.asarray(robot_poses, dtype=np.float64).reshape(-1, 3).tolist():
+            c, s = math.cos(th), math.sin(th)
+            cols = [(x + c * hx - s * hy + o) * inv - 0.5 for hx, hy in self._hull_xy]
+            rows = [(o - (y + s * hx + c * hy)) * inv - 0.5 for hx, hy in self._hull_xy]
+            # 4 bits of sub-cell precision.
+            vertices = [[round(u * 16.0), round(v * 16.0)] for u, v in zip(cols, rows, strict=True)]
+            polys.append(np.array(vertices, np.int32))
+            # The cells fillPoly may have drawn: the hull's bounding box, widened.
+            boxes.append(
+                (
+                    min(max(math.floor(min(rows)) - 1, 0), n),
+                    min(max(math.ceil(max(rows)) + 2, 0), n),
+                    min(max(math.floor(min(cols)) - 1, 0), n),
+                    min(max(math.ceil(max(cols)) + 2, 0), n),
+                )
+            )
+        if polys:
+            cv2.fillPoly(r, polys, L.ROBOT, cv2.LINE_8, 4)
         self._dirty = (cells, boxes)
+
+    def _stamp_labels(self, puck_colour: np.ndarray, size: int) -> np.ndarray:
+        """The label of every stamped cell, ``size`` per puck (cached per colour list)."""
+        key = (np.asarray(puck_colour).tobytes(), size)
+        got = self.__dict__.get("_labels")
+        if got is None or got[0] != key:
+            lab = (L.PUCK_BASE + np.asarray(puck_colour, np.intp)).astype(np.uint8)
+            got = (key, np.repeat(lab, size))
+            self._labels = got
+        return got[1]
 
     def _stamp(self, radius_m: float) -> np.ndarray:
         """Flat raster offsets of the cells a disc of ``radius_m`` covers."""
