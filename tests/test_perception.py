@@ -97,6 +97,27 @@ def test_pucks_next_to_other_robots_are_removed(cal):
     assert (lm.grid.labels == L.ROBOT).sum() > 20
 
 
+def test_robot_pixels_on_the_own_body_edge_are_not_another_robot():
+    """A robot-coloured pixel next to the robot's own body (gripper_body) is the
+    edge of that body, mixed with the floor: it removes no puck."""
+    cam = S.reference_camera(SIZE)
+    uv, xy = S.grid_clicks(cam, quantize=False)
+    plain = C.fit(uv, xy, SIZE, max_range_m=0.6)
+    lab = project_scene(plain, [(0.20, 0.10)], [0])
+    rows, cols = np.nonzero(lab == L.puck_label(0))
+    v0, v1, c1 = rows.min(), rows.max() + 1, cols.max()
+    body = np.zeros((120, 160), bool)
+    body[v0 - 2 : v1 + 2, c1 + 3 : c1 + 9] = True
+    lab[v0:v1, c1 + 2] = L.ROBOT  # 2 px from the blob, and touching the body
+    assert perceive_labels(lab, plain).removed_near_robot == 1
+    with_body = C.fit(uv, xy, SIZE, gripper_body=body, max_range_m=0.6)
+    lm = perceive_labels(lab, with_body)
+    assert lm.removed_near_robot == 0 and len(lm.pucks) == 1
+    lab[v0:v1, c1 + 2] = L.FLOOR
+    lab[v0:v1, c1 + 1] = L.ROBOT  # now a pixel away from the body: another robot
+    assert perceive_labels(lab, with_body).removed_near_robot == 1
+
+
 def test_occupancy_grid_geometry(cal):
     lab = project_scene(cal, [], [], robots=[(0.30, 0.34, 0.10, 0.14)])
     lm = perceive_labels(lab, cal)

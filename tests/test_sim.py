@@ -105,20 +105,12 @@ def test_same_seed_same_rendered_images():
 
 
 def test_rendered_and_projected_cameras_agree():
-    """For random scenes, pucks both cameras report match within 2 cm.
-
-    Compared in the part of the view where neither camera is at an edge: 7.5-32 cm
-    ahead and within 26 cm to the sides.  Outside it, pucks cut by the view's edge,
-    or hidden in 3-D by the robot's own treads (the projected camera, like the
-    original's, simulates no occlusion), are reported by one camera only.
-    """
+    """For random scenes, the pucks that both cameras report within 35 cm match
+    within 2 cm.  Only pucks cut by the view's edge (2.5-35.6 cm ahead, +-30.5 cm)
+    can be reported by one camera alone: there the visible slivers differ."""
     rend = PyBulletSim(n_robots=4, n_pucks=40, n_colours=2, camera="rendered", seed=0)
     proj = PyBulletSim(n_robots=4, n_pucks=40, n_colours=2, camera="projected", seed=0)
-    matched, unmatched, dist = 0, 0, []
-
-    def inner(p):
-        return 0.075 < p[0] < 0.32 and abs(p[1]) < 0.26
-
+    dist, alone = [], []
     try:
         for seed in range(12):
             rend.reset(seed)
@@ -127,19 +119,20 @@ def test_rendered_and_projected_cameras_agree():
                 ra, pb = a.local_map.pucks_xy_m(), b.local_map.pucks_xy_m()
                 for src, dst in ((pb, ra), (ra, pb)):
                     for q in src:
-                        if not inner(q):
+                        if np.hypot(*q) > 0.35:
                             continue
                         d = np.min(np.hypot(*(dst - q).T)) if len(dst) else np.inf
                         if d < 0.02:
-                            matched += 1
                             dist.append(d)
                         else:
-                            unmatched += 1
+                            alone.append(q)
     finally:
         rend.close()
         proj.close()
-    assert matched > 100
-    assert unmatched / (matched + unmatched) < 0.06
+    assert len(dist) > 150
+    assert len(alone) / (len(dist) + len(alone)) < 0.06
+    for x, y in alone:  # within 4.5 cm of the view's edge
+        assert x < 0.075 or x > 0.29 or abs(y) > 0.25, (x, y)
     assert np.median(dist) < 0.01
 
 

@@ -92,6 +92,10 @@ def run_sim_calibrate(
         big = big_cam.render((0.0, 0.0, 0.0))
         ids = world.body_ids()
         body = np.isin(seg, [ids.robots[0], *ids.robot_parts[0]])
+        # Grown by a pixel: edge pixels mix the robot's colours with the floor's,
+        # and read as another robot's body or a wall right beside the robot (they
+        # made perception drop pucks near them as held by another robot).
+        body = cv2.dilate(body.astype(np.uint8), np.ones((3, 3), np.uint8)) > 0
         # Hole: pixels that see a puck in the pocket, at the centre and pushed back.
         hole = np.zeros_like(body)
         grip_puck = order[27 - 3]  # nearest row, middle column

@@ -39,7 +39,9 @@ class PerceptionParams:
         Cluster link distance (1.5 puck diameters).
     robot_clearance_px : float
         Pucks whose blob comes this close to a robot pixel in the image are
-        removed, at 160 px image width (scaled with the image).
+        removed, at 160 px image width (scaled with the image).  Robot pixels
+        next to the robot's own body (``gripper_body``) are its own edge and
+        do not count.
     carry_on_fraction, carry_hold_fraction : float
         Hysteresis on the gripper-hole fraction: a puck becomes carried above
         ``carry_on_fraction`` and stays carried while above ``carry_hold_fraction``.
@@ -96,6 +98,7 @@ class _Tables:
     x_min_m: float
     y_max_m: float
     hole_sample: np.ndarray  # samples in the gripper hole
+    own_edge: np.ndarray  # (n,) bool: samples next to the robot's own body
     hole_mask: np.ndarray  # (h', w) bool, cropped
     lut: np.ndarray  # (h', w, 2) float32, cropped
 
@@ -134,11 +137,21 @@ def tables(cal: Calibration, cell_m: float) -> _Tables:
         x_min_m=float(x_min),
         y_max_m=float(y_max),
         hole_sample=np.flatnonzero(in_hole),
+        own_edge=_own_edge(cal)[valid_pix],
         hole_mask=cal.hole[rows],
         lut=cal.lut[rows],
     )
     cache[cell_m] = t
     return t
+
+
+def _own_edge(cal: Calibration) -> np.ndarray:
+    """(H*W,) bool: pixels 8-adjacent to the robot's own body (``gripper_body``).
+
+    Their colour mixes the robot's own body with the floor, so a robot-coloured
+    pixel there is the robot's own edge, not another robot."""
+    body = cal.gripper_body.astype(np.uint8)
+    return ((cv2.dilate(body, np.ones((3, 3), np.uint8)) > 0) & ~cal.gripper_body).ravel()
 
 
 def segment(image_bgr: np.ndarray, palette: Palette) -> np.ndarray:
@@ -452,6 +465,16 @@ def _flat(
     return got
 
 
+def _not_own_edge(t: _Tables, nr: int) -> np.ndarray:
+    """``~t.own_edge`` repeated for ``nr`` stacked robots (cached per batch size)."""
+    cache = t.__dict__.setdefault("_flat_cache", {})
+    got = cache.get(("not_own_edge", nr))
+    if got is None:
+        got = np.tile(~t.own_edge, nr)
+        cache[("not_own_edge", nr)] = got
+    return got
+
+
 _UNSEEN_1 = np.array([L.UNSEEN], np.uint8)
 
 
@@ -559,7 +582,8 @@ def _perceive_samples(
     nb = len(col)
     near = np.zeros(nb, bool)
     if nb and params.robot_clearance_px > 0:
-        rs = np.flatnonzero(flat_s == L.ROBOT)
+        # Robot pixels, except the robot's own edge (see _own_edge).
+        rs = np.flatnonzero((flat_s == L.ROBOT) & _not_own_edge(t, nr))
         if len(rs):
             robot = np.zeros(nr * band, np.uint8)
             robot[to_view[rs]] = 1

@@ -354,7 +354,11 @@ class RenderedCamera:
     face_px : int
         Resolution of the front cube face (square, 90 degrees).  The side faces
         get ``side_fraction`` of it and the down face, which sees only the
-        gripper, ``down_fraction``.
+        gripper, ``down_fraction``.  The sides see the floor beside the robot
+        as obliquely as the front sees it ahead, so they get the same
+        resolution by default: at 0.75 the pucks beside the robot blurred, and
+        10 % of the pucks within 35 cm were reported by this camera or the
+        projected one only, against 3 % at 1.0 (24 random scenes).
     floor_only : bool
         Render only what lies below the horizon (the lower halves of the
         side faces, and the down face): everything perception uses, at about
@@ -373,7 +377,7 @@ class RenderedCamera:
         *,
         face_px: int = 80,
         floor_only: bool = True,
-        side_fraction: float = 0.75,
+        side_fraction: float = 1.0,
         down_fraction: float = 0.5,
         near_m: float = 0.004,
         far_m: float = 3.0,
