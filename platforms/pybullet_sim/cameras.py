@@ -340,6 +340,17 @@ class _Face:
     size: int
     lower_only: bool
     x0: int  # column offset in the atlas
+    cols: tuple[int, int]  # the window of the full face that is rendered:
+    rows: tuple[int, int]  # columns and rows [start, stop)
+    projection: tuple[float, ...]
+
+    @property
+    def width(self) -> int:
+        return self.cols[1] - self.cols[0]
+
+    @property
+    def height(self) -> int:
+        return self.rows[1] - self.rows[0]
 
 
 class RenderedCamera:
@@ -395,61 +406,70 @@ class RenderedCamera:
         u, v = np.meshgrid(np.arange(w, dtype=float), np.arange(h, dtype=float))
         rays = camera.rays(np.c_[u.ravel(), v.ravel()])  # robot frame
         names = ["front", "left", "right", "down"] + ([] if floor_only else ["up", "back"])
+        ok = np.isfinite(rays).all(axis=1)
+        axes = {nm: np.array(FACES[nm][0]) for nm in names}
+        # Every output pixel takes the face whose axis is closest to its ray.
+        best = np.full(len(rays), -np.inf)
+        for nm in names:
+            dot = rays @ axes[nm]
+            take = ok & (dot > best)
+            best[take] = dot[take]
+        mx = np.full(len(rays), -1.0, np.float32)
+        my = np.full(len(rays), -1.0, np.float32)
         faces: list[_Face] = []
         x0 = 0
         for nm in names:
             f, up = (np.array(a) for a in FACES[nm])
+            right = np.cross(f, up)
             lower = floor_only and nm in ("front", "left", "right", "back")
             frac = {"front": 1.0, "down": down_fraction}.get(nm, side_fraction)
             size = max(8, 2 * round(face_px * frac / 2))
+            dot = rays @ f
+            sel = np.flatnonzero(ok & (dot >= best - 1e-12) & (dot > 0))
+            tx = (rays[sel] @ right) / dot[sel]
+            ty = (rays[sel] @ up) / dot[sel]
+            if lower:
+                sel, tx, ty = sel[ty <= 0], tx[ty <= 0], ty[ty <= 0]  # above: not rendered
+            # Full-face pixel coordinates.  TinyRenderer samples pixel (i, j) at
+            # viewport coordinate (i, j), not (i + 0.5, j + 0.5), and flips rows as
+            # size - 1 - y (measured); the atlas border adds the other half pixel.
+            col = (tx + 1.0) * 0.5 * size
+            row = (1.0 - ty) * 0.5 * size
+            # Render only the window of the face that the lens uses (the sides beyond
+            # the lens's 93.5 degrees, and the sky of the lower-only faces, are left
+            # out): a window of whole pixels, so its pixels are the full face's.
+            if len(sel):
+                c0 = min(max(math.floor(col.min()) - 1, 0), size)
+                c1 = min(max(math.floor(col.max()) + 2, c0 + 1), size)
+                r0 = size // 2 if lower else min(max(math.floor(row.min()) - 1, 0), size)
+                r1 = min(max(math.floor(row.max()) + 2, r0 + 1), size)
+            else:
+                c0, c1, r0, r1 = 0, 1, size // 2 if lower else 0, size // 2 + 1
+            n = near_m
+            projection = p.computeProjectionMatrix(
+                n * (-1.0 + 2.0 * c0 / size),
+                n * (-1.0 + 2.0 * c1 / size),
+                n * (1.0 - 2.0 * r1 / size),
+                n * (1.0 - 2.0 * r0 / size),
+                near_m,
+                far_m,
+                physicsClientId=client,
+            )
             # Each face sits in the atlas with a 1-pixel border that repeats its own
             # edge, so that interpolation at a face's edge never reads its neighbour.
-            faces.append(_Face(nm, f, up, np.cross(f, up), size, lower, x0 + 1))
-            x0 += size + 2
+            fc = _Face(nm, f, up, right, size, lower, x0 + 1, (c0, c1), (r0, r1), projection)
+            faces.append(fc)
+            mx[sel] = col - c0 + fc.x0
+            my[sel] = row - r0
+            x0 += fc.width + 2
         self.faces = faces
         self.atlas_w = x0
-        self.atlas_h = max(fc.size for fc in faces) + 2
-        # For every output pixel, the face whose axis is closest to its ray.
-        mx = np.full(len(rays), -1.0, np.float32)
-        my = np.full(len(rays), -1.0, np.float32)
-        ok = np.isfinite(rays).all(axis=1)
-        best = np.full(len(rays), -np.inf)
-        for fc in faces:
-            dot = rays @ fc.forward
-            take = ok & (dot > best)
-            best[take] = dot[take]
-        for fc in faces:
-            dot = rays @ fc.forward
-            sel = ok & (dot >= best - 1e-12) & (dot > 0)
-            tx = (rays[sel] @ fc.right) / dot[sel]
-            ty = (rays[sel] @ fc.up) / dot[sel]
-            # TinyRenderer samples pixel (i, j) at viewport coordinate (i, j), not
-            # (i + 0.5, j + 0.5), and flips rows as size - 1 - y (measured).
-            col = (tx + 1.0) * 0.5 * fc.size + fc.x0  # x0 includes the border
-            if fc.lower_only:
-                row = -ty * (fc.size // 2)  # the size/2 rows cover ty in [0, -1] (+1 border)
-                sel_idx = np.flatnonzero(sel)
-                above = ty > 0
-                row[above] = -1.0  # above the horizon: not rendered
-                col[above] = -1.0
-                mx[sel_idx] = col
-                my[sel_idx] = row
-            else:
-                row = (1.0 - ty) * 0.5 * fc.size  # (-1, +1 border)
-                mx[sel] = col
-                my[sel] = row
+        self.atlas_h = max(fc.height for fc in faces) + 2
         self.map_x = mx.reshape(h, w)
         self.map_y = my.reshape(h, w)
-        self._proj_full = p.computeProjectionMatrix(
-            -near_m, near_m, -near_m, near_m, near_m, far_m, physicsClientId=client
-        )
-        self._proj_lower = p.computeProjectionMatrix(
-            -near_m, near_m, -near_m, 0.0, near_m, far_m, physicsClientId=client
-        )
 
     def _face_views(self, pose: tuple[float, float, float]):
-        """Per cube face of a robot at ``pose``: ``(face, view matrix, projection matrix,
-        image height)`` (lower-only faces render their lower half)."""
+        """Per cube face of a robot at ``pose``: ``(face, view matrix)``."""
         x, y, th = pose
         c, s = math.cos(th), math.sin(th)
         rot = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
@@ -461,21 +481,18 @@ class RenderedCamera:
                 (rot @ fc.up).tolist(),
                 physicsClientId=self.client,
             )
-            if fc.lower_only:
-                yield fc, view, self._proj_lower, fc.size // 2
-            else:
-                yield fc, view, self._proj_full, fc.size
+            yield fc, view
 
     def render(self, pose: tuple[float, float, float]) -> np.ndarray:
         """The BGR fisheye image ``(H, W, 3) uint8`` of a robot at ``pose`` (arena frame)."""
         atlas = np.empty((self.atlas_h, self.atlas_w, 3), np.uint8)
         atlas[:] = self.SKY_BGR
-        for fc, view, proj, hpx in self._face_views(pose):
+        for fc, view in self._face_views(pose):
             _, _, rgba, _, _ = p.getCameraImage(
-                fc.size,
-                hpx,
+                fc.width,
+                fc.height,
                 view,
-                proj,
+                fc.projection,
                 renderer=p.ER_TINY_RENDERER,
                 flags=p.ER_NO_SEGMENTATION_MASK,
                 shadow=0,
@@ -485,7 +502,7 @@ class RenderedCamera:
                 lightSpecularCoeff=0.0,
                 physicsClientId=self.client,
             )
-            img = np.asarray(rgba, np.uint8).reshape(hpx, fc.size, 4)
+            img = np.asarray(rgba, np.uint8).reshape(fc.height, fc.width, 4)
             _place(atlas, img[:, :, 2::-1], fc.x0)
         return cv2.remap(
             atlas,
@@ -499,11 +516,16 @@ class RenderedCamera:
     def segmentation(self, pose: tuple[float, float, float]) -> np.ndarray:
         """The pybullet body id seen by every fisheye pixel ``(H, W) int32`` (-1: none)."""
         atlas = np.full((self.atlas_h, self.atlas_w), -1, np.int32)
-        for fc, view, proj, hpx in self._face_views(pose):
+        for fc, view in self._face_views(pose):
             _, _, _, _, seg = p.getCameraImage(
-                fc.size, hpx, view, proj, renderer=p.ER_TINY_RENDERER, physicsClientId=self.client
+                fc.width,
+                fc.height,
+                view,
+                fc.projection,
+                renderer=p.ER_TINY_RENDERER,
+                physicsClientId=self.client,
             )
-            seg = np.asarray(seg, np.int32).reshape(hpx, fc.size)
+            seg = np.asarray(seg, np.int32).reshape(fc.height, fc.width)
             body = np.where(seg >= 0, seg & ((1 << 24) - 1), -1)
             _place(atlas, body, fc.x0)
         out = cv2.remap(
