@@ -52,21 +52,25 @@ one, although every body is a 3-D pybullet body that a camera can render:
 
 Solver settings (defaults of :class:`PhysicsWorld`) and why
 ------------------------------------------------------------
-- 4 physics steps of 53.5 ms per 0.214 s control step, and 20 solver
-  iterations.  A robot moves at most 1.1 cm per physics step, within the
+- 3 physics steps of 71.3 ms per 0.214 s control step, and 25 solver
+  iterations.  A robot moves at most 1.5 cm per physics step, within the
   speculative-contact distance.  A robot pushing pucks into walls, corners
   or another robot is a chain of contacts between a heavy body (the robot,
   4.7 times a puck) and light ones, which Gauss-Seidel solves slowly.  With
   3 steps of 15 iterations, robots pushing pucks into walls overlapped two
   pucks by 2-3 mm 5 times in 100,000 control steps; without the bow layer,
   4 steps of 15 iterations did so about once per 100,000 steps.
-- Cheaper settings were measured and rejected.  3 steps of 25 iterations
-  (about 0.7 times the cost) kept every fault count at zero over 100,000
-  steps of wandering, mixed and pushing robots, but sorting suffers: robots
-  ploughing into a cluster spread it further, and CACHECONS's TWC over
-  20,000 steps, seeds 0-9, fell from a median of 0.997 (4 x 20) to 0.992,
-  below 0.96 on two seeds.  2 steps of 35 overlapped two pucks by 2.1 mm
-  once in 100,000 mixed steps.
+- 3 x 25 kept every fault count at zero over 100,000 steps each of
+  wandering, mixed and pushing robots, over the 100,000-step standard
+  trial, and over 26 CACHECONS trials of 20,000 steps.  It takes about 0.8
+  times the time of 4 x 20 (0.84 with mixed robots, 0.78 with wandering
+  ones), which was the default until it was measured that
+  sorting does not suffer: CACHECONS's TWC over 20,000 steps, seeds 0-25, has
+  a median of 0.9956 with 3 x 25 against 0.9945 with 4 x 20 (minimum 0.977
+  against 0.962).  (An earlier 10-seed comparison, 0.992 against 0.997, was
+  within the seed-to-seed spread: any small change moves a seed's TWC by up
+  to 0.03.)  2 steps of 35 overlapped two pucks by 2.1 mm once in 100,000
+  mixed steps.
 - Contact ERP 1.0 and warm-starting factor 1.0: full warm starting carries
   the last step's impulses over, so a sustained push converges over steps.
 - Cone friction off; resting pucks may sleep (threshold 5 mm/s); robots never
@@ -926,10 +930,10 @@ class PhysicsWorld:
         Place colour 0 in ``x < 0`` and all other colours in ``x > 0``
         (the original's ``modifiedPuckPlacement``).
     physics_steps_per_control_step : int
-        Physics steps per control step, 1..100 (default 4).  The physics time
+        Physics steps per control step, 1..100 (default 3).  The physics time
         step is ``CONTROL_STEP_S / physics_steps_per_control_step``.
     solver_iterations : int
-        Constraint-solver iterations per physics step, 1..1000 (default 20).
+        Constraint-solver iterations per physics step, 1..1000 (default 25).
     contact_erp : float
         Error reduction parameter of contacts, in (0, 1] (default 1).  It must
         be high, or robots pushing pucks into walls sink them in.
@@ -976,8 +980,8 @@ class PhysicsWorld:
         arena_scale: float = 1.0,
         seed: int = 0,
         modified_puck_placement: bool = False,
-        physics_steps_per_control_step: int = 4,
-        solver_iterations: int = 20,
+        physics_steps_per_control_step: int = 3,
+        solver_iterations: int = 25,
         contact_erp: float = 1.0,
         wall_height_m: float = WALL_HEIGHT_M,
     ) -> None:
