@@ -483,25 +483,35 @@ class RenderedCamera:
             )
             yield fc, view
 
+    def _face_images(self, pose: tuple[float, float, float], **options):
+        """Per cube face: ``(face, getCameraImage(...) of its window)``."""
+        for fc, view in self._face_views(pose):
+            yield (
+                fc,
+                p.getCameraImage(
+                    fc.width,
+                    fc.height,
+                    view,
+                    fc.projection,
+                    renderer=p.ER_TINY_RENDERER,
+                    physicsClientId=self.client,
+                    **options,
+                ),
+            )
+
     def render(self, pose: tuple[float, float, float]) -> np.ndarray:
         """The BGR fisheye image ``(H, W, 3) uint8`` of a robot at ``pose`` (arena frame)."""
         atlas = np.empty((self.atlas_h, self.atlas_w, 3), np.uint8)
         atlas[:] = self.SKY_BGR
-        for fc, view in self._face_views(pose):
-            _, _, rgba, _, _ = p.getCameraImage(
-                fc.width,
-                fc.height,
-                view,
-                fc.projection,
-                renderer=p.ER_TINY_RENDERER,
-                flags=p.ER_NO_SEGMENTATION_MASK,
-                shadow=0,
-                lightDirection=[0.3, 0.2, 1.0],
-                lightAmbientCoeff=0.75,
-                lightDiffuseCoeff=0.3,
-                lightSpecularCoeff=0.0,
-                physicsClientId=self.client,
-            )
+        shading = {
+            "flags": p.ER_NO_SEGMENTATION_MASK,
+            "shadow": 0,
+            "lightDirection": [0.3, 0.2, 1.0],
+            "lightAmbientCoeff": 0.75,
+            "lightDiffuseCoeff": 0.3,
+            "lightSpecularCoeff": 0.0,
+        }
+        for fc, (_, _, rgba, _, _) in self._face_images(pose, **shading):
             img = np.asarray(rgba, np.uint8).reshape(fc.height, fc.width, 4)
             _place(atlas, img[:, :, 2::-1], fc.x0)
         return cv2.remap(
@@ -516,15 +526,7 @@ class RenderedCamera:
     def segmentation(self, pose: tuple[float, float, float]) -> np.ndarray:
         """The pybullet body id seen by every fisheye pixel ``(H, W) int32`` (-1: none)."""
         atlas = np.full((self.atlas_h, self.atlas_w), -1, np.int32)
-        for fc, view in self._face_views(pose):
-            _, _, _, _, seg = p.getCameraImage(
-                fc.width,
-                fc.height,
-                view,
-                fc.projection,
-                renderer=p.ER_TINY_RENDERER,
-                physicsClientId=self.client,
-            )
+        for fc, (_, _, _, _, seg) in self._face_images(pose):
             seg = np.asarray(seg, np.int32).reshape(fc.height, fc.width)
             body = np.where(seg >= 0, seg & ((1 << 24) - 1), -1)
             _place(atlas, body, fc.x0)
