@@ -430,6 +430,8 @@ class RenderedCamera:
             ty = (rays[sel] @ up) / dot[sel]
             if lower:
                 sel, tx, ty = sel[ty <= 0], tx[ty <= 0], ty[ty <= 0]  # above: not rendered
+            if len(sel) == 0:
+                continue  # the lens sees nothing through this face (the back one)
             # Full-face pixel coordinates.  TinyRenderer samples pixel (i, j) at
             # viewport coordinate (i, j), not (i + 0.5, j + 0.5), and flips rows as
             # size - 1 - y (measured); the atlas border adds the other half pixel.
@@ -438,13 +440,10 @@ class RenderedCamera:
             # Render only the window of the face that the lens uses (the sides beyond
             # the lens's 93.5 degrees, and the sky of the lower-only faces, are left
             # out): a window of whole pixels, so its pixels are the full face's.
-            if len(sel):
-                c0 = min(max(math.floor(col.min()) - 1, 0), size)
-                c1 = min(max(math.floor(col.max()) + 2, c0 + 1), size)
-                r0 = size // 2 if lower else min(max(math.floor(row.min()) - 1, 0), size)
-                r1 = min(max(math.floor(row.max()) + 2, r0 + 1), size)
-            else:
-                c0, c1, r0, r1 = 0, 1, size // 2 if lower else 0, size // 2 + 1
+            c0 = min(max(math.floor(col.min()) - 1, 0), size - 1)
+            c1 = min(math.floor(col.max()) + 2, size)
+            r0 = size // 2 if lower else min(max(math.floor(row.min()) - 1, 0), size - 1)
+            r1 = min(math.floor(row.max()) + 2, size)
             n = near_m
             projection = p.computeProjectionMatrix(
                 n * (-1.0 + 2.0 * c0 / size),
