@@ -92,9 +92,10 @@ def run_sim_calibrate(
         big = big_cam.render((0.0, 0.0, 0.0))
         ids = world.body_ids()
         body = np.isin(seg, [ids.robots[0], *ids.robot_parts[0]])
-        # Grown by a pixel: edge pixels mix the robot's colours with the floor's,
-        # and read as another robot's body or a wall right beside the robot (they
-        # made perception drop pucks near them as held by another robot).
+        # Grown by a pixel: edge pixels mix the robot's colours with the floor's and
+        # would read as a wall, a robot or a puck sliver right beside the robot.
+        # (Perception also ignores robot pixels on the body's edge; see
+        # visionmap.perceive._own_edge.)
         body = cv2.dilate(body.astype(np.uint8), np.ones((3, 3), np.uint8)) > 0
         # Hole: pixels that see a puck in the pocket, at the centre and pushed back.
         hole = np.zeros_like(body)

@@ -14,6 +14,7 @@ to ``perceive_labels``, which simulators call directly.  The steps:
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -445,34 +446,36 @@ def perceive_labels(
     )[0]
 
 
+def _per_batch(t: _Tables, key: tuple, make: Callable[[], Any]) -> Any:
+    """``make()``, cached on ``t`` under ``key`` (tables for one batch size)."""
+    cache = t.__dict__.setdefault("_batch_cache", {})
+    got = cache.get(key)
+    if got is None:
+        got = cache[key] = make()
+    return got
+
+
 def _flat(
     t: _Tables, name: str, nr: int, stride_in: int, stride_out: int
 ) -> tuple[np.ndarray, np.ndarray]:
     """Absolute flat indices for a batch of ``nr``: the ``(source, target)`` index pairs of
     table ``name`` repeated per robot with the given strides (cached per batch size)."""
-    key = (name, nr, stride_in, stride_out)
-    cache = t.__dict__.setdefault("_flat_cache", {})
-    got = cache.get(key)
-    if got is None:
+
+    def make() -> tuple[np.ndarray, np.ndarray]:
         src, dst = {
             "valid": (t.valid_pix, np.arange(len(t.valid_pix))),
             "seen": (np.arange(len(t.valid_pix)), t.valid_cropped),
             "hole": (t.hole_sample, np.zeros(len(t.hole_sample), np.intp)),
         }[name]
         r = np.arange(nr)[:, None]
-        got = ((src[None, :] + r * stride_in).ravel(), (dst[None, :] + r * stride_out).ravel())
-        cache[key] = got
-    return got
+        return (src[None, :] + r * stride_in).ravel(), (dst[None, :] + r * stride_out).ravel()
+
+    return _per_batch(t, (name, nr, stride_in, stride_out), make)
 
 
 def _not_own_edge(t: _Tables, nr: int) -> np.ndarray:
     """``~t.own_edge`` repeated for ``nr`` stacked robots (cached per batch size)."""
-    cache = t.__dict__.setdefault("_flat_cache", {})
-    got = cache.get(("not_own_edge", nr))
-    if got is None:
-        got = np.tile(~t.own_edge, nr)
-        cache[("not_own_edge", nr)] = got
-    return got
+    return _per_batch(t, ("not_own_edge", nr), lambda: np.tile(~t.own_edge, nr))
 
 
 _UNSEEN_1 = np.array([L.UNSEEN], np.uint8)
@@ -482,16 +485,15 @@ def _grid_gather(t: _Tables, nr: int, ns: int) -> np.ndarray:
     """Per grid cell of ``nr`` stacked grids, the index of the sample that fills it
     among ``nr * ns`` stacked samples, or ``nr * ns`` (the sentinel) if none does
     (cached per batch size)."""
-    cache = t.__dict__.setdefault("_gather_cache", {})
-    got = cache.get((nr, ns))
-    if got is None:
+
+    def make() -> np.ndarray:
         n_cells = t.grid_shape[0] * t.grid_shape[1]
         last = np.full(n_cells, -1, np.intp)
         np.maximum.at(last, t.grid_cell, t.grid_sample)  # the last sample per cell
         r = np.arange(nr)[:, None]
-        got = np.where(last[None, :] >= 0, last[None, :] + r * ns, nr * ns).ravel()
-        cache[(nr, ns)] = got
-    return got
+        return np.where(last[None, :] >= 0, last[None, :] + r * ns, nr * ns).ravel()
+
+    return _per_batch(t, ("grid", nr, ns), make)
 
 
 def perceive_labels_batch(

@@ -161,6 +161,12 @@ class ProjectedCamera:
         self.base = np.where(sdf > 0, L.OBSTACLE, L.FLOOR).astype(np.uint8)
         self.raster = self.base.copy()
         self._hull_xy = [tuple(v) for v in _hull_polygon_m().tolist()]
+        # What the last draw() changed (raster cells, and robot bounding boxes).
+        self._dirty: tuple[np.ndarray, list[tuple[int, int, int, int]]] = (
+            np.zeros(0, np.intp),
+            [],
+        )
+        self._labels: tuple[tuple[bytes, int], np.ndarray] | None = None
 
     def draw(
         self,
@@ -179,14 +185,10 @@ class ProjectedCamera:
         r = self.raster
         flat = r.reshape(-1)
         base = self.base
-        dirty = self.__dict__.get("_dirty")
-        if dirty is None:
-            np.copyto(r, base)
-        else:
-            old_cells, old_boxes = dirty
-            flat[old_cells] = base.reshape(-1)[old_cells]
-            for r0, r1, c0, c1 in old_boxes:
-                r[r0:r1, c0:c1] = base[r0:r1, c0:c1]
+        old_cells, old_boxes = self._dirty
+        flat[old_cells] = base.reshape(-1)[old_cells]
+        for r0, r1, c0, c1 in old_boxes:
+            r[r0:r1, c0:c1] = base[r0:r1, c0:c1]
         xy = np.asarray(puck_xy_m, dtype=np.float64).reshape(-1, 2)
         n = self.raster_n
         inv = 1.0 / self.cell_m
@@ -229,7 +231,7 @@ class ProjectedCamera:
     def _stamp_labels(self, puck_colour: np.ndarray, size: int) -> np.ndarray:
         """The label of every stamped cell, ``size`` per puck (cached per colour list)."""
         key = (np.asarray(puck_colour).tobytes(), size)
-        got = self.__dict__.get("_labels")
+        got = self._labels
         if got is None or got[0] != key:
             lab = (L.PUCK_BASE + np.asarray(puck_colour, np.intp)).astype(np.uint8)
             got = (key, np.repeat(lab, size))
@@ -331,14 +333,23 @@ FACES = {
 }
 
 
+_SHADING = {
+    "flags": p.ER_NO_SEGMENTATION_MASK,
+    "shadow": 0,
+    "lightDirection": [0.3, 0.2, 1.0],
+    "lightAmbientCoeff": 0.75,
+    "lightDiffuseCoeff": 0.3,
+    "lightSpecularCoeff": 0.0,
+}
+"""getCameraImage options of the rendered camera's colour images."""
+
+
 @dataclass(frozen=True)
 class _Face:
     name: str
     forward: np.ndarray
     up: np.ndarray
-    right: np.ndarray
-    size: int
-    lower_only: bool
+    size: int  # of the full face, square
     x0: int  # column offset in the atlas
     cols: tuple[int, int]  # the window of the full face that is rendered:
     rows: tuple[int, int]  # columns and rows [start, stop)
@@ -456,7 +467,7 @@ class RenderedCamera:
             )
             # Each face sits in the atlas with a 1-pixel border that repeats its own
             # edge, so that interpolation at a face's edge never reads its neighbour.
-            fc = _Face(nm, f, up, right, size, lower, x0 + 1, (c0, c1), (r0, r1), projection)
+            fc = _Face(nm, f, up, size, x0 + 1, (c0, c1), (r0, r1), projection)
             faces.append(fc)
             mx[sel] = col - c0 + fc.x0
             my[sel] = row - r0
@@ -467,8 +478,8 @@ class RenderedCamera:
         self.map_x = mx.reshape(h, w)
         self.map_y = my.reshape(h, w)
 
-    def _face_views(self, pose: tuple[float, float, float]):
-        """Per cube face of a robot at ``pose``: ``(face, view matrix)``."""
+    def _face_images(self, pose: tuple[float, float, float], **options):
+        """Per cube face of a robot at ``pose``: ``(face, getCameraImage(...) of its window)``."""
         x, y, th = pose
         c, s = math.cos(th), math.sin(th)
         rot = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
@@ -480,11 +491,6 @@ class RenderedCamera:
                 (rot @ fc.up).tolist(),
                 physicsClientId=self.client,
             )
-            yield fc, view
-
-    def _face_images(self, pose: tuple[float, float, float], **options):
-        """Per cube face: ``(face, getCameraImage(...) of its window)``."""
-        for fc, view in self._face_views(pose):
             yield (
                 fc,
                 p.getCameraImage(
@@ -502,15 +508,7 @@ class RenderedCamera:
         """The BGR fisheye image ``(H, W, 3) uint8`` of a robot at ``pose`` (arena frame)."""
         atlas = np.empty((self.atlas_h, self.atlas_w, 3), np.uint8)
         atlas[:] = self.SKY_BGR
-        shading = {
-            "flags": p.ER_NO_SEGMENTATION_MASK,
-            "shadow": 0,
-            "lightDirection": [0.3, 0.2, 1.0],
-            "lightAmbientCoeff": 0.75,
-            "lightDiffuseCoeff": 0.3,
-            "lightSpecularCoeff": 0.0,
-        }
-        for fc, (_, _, rgba, _, _) in self._face_images(pose, **shading):
+        for fc, (_, _, rgba, _, _) in self._face_images(pose, **_SHADING):
             img = np.asarray(rgba, np.uint8).reshape(fc.height, fc.width, 4)
             _place(atlas, img[:, :, 2::-1], fc.x0)
         return cv2.remap(
