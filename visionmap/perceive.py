@@ -333,19 +333,17 @@ def _blobs_core(
     mask[pix] = 1
     n, comp = cv2.connectedComponents(mask.reshape(h, w), connectivity=8, ltype=cv2.CV_32S)
     blob = comp.ravel()[pix].astype(np.intp) - 1
-    lab = labels.astype(float)
     nb = n - 1
-    area = np.bincount(blob, minlength=nb)
-    s1 = np.bincount(blob, lab, nb)
-    mixed = np.flatnonzero(np.bincount(blob, lab * lab, nb) * area != s1 * s1)
-    if len(mixed):
+    first = _first_index(blob, nb)
+    colour = labels[first]
+    if (labels != colour[blob]).any():
         # Relabel the pixels of mixed components colour by colour, in the rows they span.
-        bad = np.isin(blob, mixed)
+        bad = np.isin(blob, blob[labels != colour[blob]])
         rows = pix[bad] // w
         r0, r1 = int(rows.min()), int(rows.max()) + 1
         nxt = nb
-        for k in np.unique(lab[bad]).tolist():
-            sel = bad & (lab == k)
+        for k in np.unique(labels[bad]).tolist():
+            sel = bad & (labels == k)
             m = np.zeros(((r1 - r0) * w), np.uint8)
             m[pix[sel] - r0 * w] = 1
             nk, ck = cv2.connectedComponents(
@@ -355,24 +353,30 @@ def _blobs_core(
             nxt += nk - 1
         _, blob = np.unique(blob, return_inverse=True)
         nb = int(blob.max()) + 1
-        area = np.bincount(blob, minlength=nb)
-        s1 = np.bincount(blob, lab, nb)
+        first = _first_index(blob, nb)
+        colour = labels[first]
     # Number the blobs in raster order of their first pixel, so that the result does
-    # not depend on the labelling algorithm, or on which blobs were split.
-    # ``pix`` is ascending, so a blob's first occurrence is its first pixel (and
-    # np.unique's sort costs a tenth of np.minimum.at here).
-    _, first = np.unique(blob, return_index=True)
-    order = np.argsort(first, kind="stable")
-    rank = np.empty(nb, np.intp)
-    rank[order] = np.arange(nb)
-    blob = rank[blob]
-    area = area[order]  # the per-blob sums, renumbered (bincount sums are exact integers)
-    lo = np.rint(s1[order] / area).astype(np.int64)
+    # not depend on the labelling algorithm, or on which blobs were split (OpenCV's
+    # numbering is mostly in that order already).
+    if nb > 1 and not (first[1:] > first[:-1]).all():
+        order = np.argsort(first)
+        rank = np.empty(nb, np.intp)
+        rank[order] = np.arange(nb)
+        blob = rank[blob]
+        colour = colour[order]
+    area = np.bincount(blob, minlength=nb)
     row, col = np.divmod(pix, w)
     cent = np.empty((nb, 2))
     cent[:, 0] = np.bincount(blob, col, nb) / area
     cent[:, 1] = np.bincount(blob, row, nb) / area
-    return lo - L.PUCK_BASE, area, cent, pix, blob
+    return colour.astype(np.int64) - L.PUCK_BASE, area, cent, pix, blob
+
+
+def _first_index(blob: np.ndarray, nb: int) -> np.ndarray:
+    """Per blob number ``0..nb-1``, the index of its first element in ``blob``."""
+    first = np.full(nb, len(blob), np.intp)
+    np.minimum.at(first, blob, np.arange(len(blob)))
+    return first
 
 
 def _blobs_from_samples(
