@@ -215,6 +215,9 @@ def test_visual_shapes_are_few_and_coloured(world):
         ({"physics_steps_per_control_step": 0}, "physics_steps_per_control_step must be in"),
         ({"solver_iterations": 0}, "solver_iterations must be in"),
         ({"contact_erp": 1.5}, "contact_erp must be in"),
+        ({"solver_residual": -1e-7}, r"solver_residual must be in \[0, 1\], got -1e-07"),
+        ({"solver_residual": float("nan")}, "solver_residual must be in"),
+        ({"solver_residual": "small"}, "solver_residual must be a number, got 'small'"),
         ({"modified_puck_placement": 1}, "modified_puck_placement must be True or False"),
         (
             {"n_pucks": 400, "modified_puck_placement": True, "n_colours": 1},
@@ -456,6 +459,28 @@ def test_a_tilted_puck_is_counted_and_set_upright(world, caplog):
     assert world.faults.as_dict() == {"escapes": 0, "flips": 1, "overlaps": 0}
     assert "puck 2 flipped" in caplog.text
     assert world.puck_tilts_rad()[2] < 1e-9
+
+
+def test_puck_state_from_bounding_boxes_equals_the_exact_state(world):
+    """Pucks are read from their bounding boxes: centres equal to rounding, and any
+    tilt (even one far below the 5 degree fault) is seen and read exactly."""
+    rng = np.random.default_rng(4)
+    for _ in range(40):
+        for k in range(world.n_robots):
+            world.set_command(k, 1.0, float(rng.normal(0.0, 0.6)))
+        world.step_control()
+    fast = world.puck_positions_m()
+    world._read_state(exact=True)
+    assert np.abs(world.puck_positions_m() - fast).max() < 1e-12
+    body = world.body_ids().pucks[3]
+    pos, _ = p.getBasePositionAndOrientation(body, physicsClientId=world.client_id)
+    for tilt in (1e-5, 0.01, 0.05):
+        p.resetBasePositionAndOrientation(
+            body, pos, p.getQuaternionFromEuler([tilt, 0.0, 0.3]), physicsClientId=world.client_id
+        )
+        assert world.enforce_invariants().total == 0
+        assert world.puck_tilts_rad()[3] == pytest.approx(tilt, rel=1e-6)
+        assert world.puck_tilts_rad()[np.arange(world.n_pucks) != 3].max() == 0.0
 
 
 def test_a_lifted_robot_is_counted_as_flipped(world):

@@ -71,6 +71,15 @@ Solver settings (defaults of :class:`PhysicsWorld`) and why
   within the seed-to-seed spread: any small change moves a seed's TWC by up
   to 0.03.)  2 steps of 35 overlapped two pucks by 2.1 mm once in 100,000
   mixed steps.
+- The solver's early exit stays at pybullet's 1e-7 (``solver_residual``).
+  1e-5 saves 10-25 % of the physics time (wandering robots 0.92 -> 0.68 ms
+  per control step, mixed 0.64 -> 0.57; 2 % of the CACHECONS trial loop's
+  instructions) and kept every fault count at zero over 100,000 steps each
+  of wandering (seeds 0 and 1), mixed and pushing (seeds 0 and 1) robots and
+  over the 100,000-step standard trial, but the worst puck overlap seen rose
+  from 0.6-1.1 mm to 2.0 mm, at the fault limit: Gauss-Seidel converges
+  slowly along a heavy robot's chain of pushed pucks, in small steps that an
+  early exit takes for convergence.
 - Contact ERP 1.0 and warm-starting factor 1.0: full warm starting carries
   the last step's impulses over, so a sustained push converges over steps.
 - Cone friction off; resting pucks may sleep (threshold 5 mm/s); robots never
@@ -147,6 +156,7 @@ __all__ = [
     "ROBOT_SPACING_M",
     "ROBOT_TOP_RGB",
     "ROBOT_WALL_CLEARANCE_M",
+    "SOLVER_RESIDUAL",
     "TREAD_RGB",
     "WALL_HEIGHT_M",
     "WALL_RGB",
@@ -340,6 +350,8 @@ _WALL_BOX_TOP_M = 1.3
 """Top of the wall collision boxes (above the robots' bow layer)."""
 _WALL_BOX_THICKNESS_M = WALL_THICKNESS_M
 """Thickness of the wall collision boxes."""
+SOLVER_RESIDUAL = 1e-7
+"""Default early-exit threshold of the constraint solver, (m/s)^2 (see PhysicsWorld)."""
 _SLEEP_THRESHOLD = 0.005
 """Speed (m/s and rad/s) below which a puck counts as resting and may fall asleep."""
 _MAX_COMPOUND_CHILDREN = 16
@@ -570,6 +582,47 @@ def _quat_tilt(quat: np.ndarray) -> np.ndarray:
     """Angle (rad) between the body z axis and the world z axis of quaternions ``(..., 4)``."""
     x, y = quat[..., 0], quat[..., 1]
     return np.arccos(np.clip(1.0 - 2.0 * (x * x + y * y), -1.0, 1.0))
+
+
+_BOX_TOLERANCE_M = 1e-9
+"""Rounding allowance on the size of a puck capsule's bounding box."""
+_UPRIGHT_BOX_LOW = np.array([0.0, 0.0, 2.0 * _PUCK_PROXY_Z_M - _BOX_TOLERANCE_M])
+"""Smallest size (x, y, z) of the bounding box of an upright puck capsule."""
+_UPRIGHT_BOX_HIGH = np.array(
+    [2.0 * math.sqrt(2.0) * PUCK_RADIUS_M + _BOX_TOLERANCE_M] * 2
+    + [2.0 * _PUCK_PROXY_Z_M + _BOX_TOLERANCE_M]
+)
+"""Largest size (x, y, z) of the bounding box of an upright puck capsule."""
+
+
+_UPRIGHT_BOX_MID = 0.5 * (_UPRIGHT_BOX_LOW + _UPRIGHT_BOX_HIGH)
+_UPRIGHT_BOX_SCALE = 2.0 / (_UPRIGHT_BOX_HIGH - _UPRIGHT_BOX_LOW)
+_BOX_TO_CENTRE_SIZE = np.block([[0.5 * np.eye(3), -np.eye(3)], [0.5 * np.eye(3), np.eye(3)]])
+"""Maps bounding boxes ``(low, high)`` (rows of 6) to ``(centre, size)``, exactly
+(every product is by a power of two and each sum has one nonzero term besides)."""
+
+
+def _capsule_box_is_upright(sizes: np.ndarray) -> np.ndarray:
+    """Whether puck capsules are upright, from their bounding boxes' sizes ``(N, 3)``.
+
+    Bullet bounds a capsule of radius r and half-length h (along its z axis)
+    rotated by R with half-sizes ``|R| (r, r, r + h)``.  Upright at any yaw
+    the box is ``2 (r + h)`` high and at most ``2 sqrt(2) r`` wide and deep.
+    Tilted by t (|cos t| = |R_zz|), it is at least ``2 (r sin t + (r + h)
+    |cos t|)`` high, more than ``2 (r + h)`` while ``sin t < 2 r (r + h) / (r^2
+    + (r + h)^2)`` (up to 6.8 degrees for a puck), and its width or depth is
+    at least ``2 (r cos t' + (r + h) sin t')`` with ``sin t' = sin t /
+    sqrt(2)``, more than ``2 sqrt(2) r`` from 2 degrees on.  So, with the
+    rounding tolerance, every tilt except those within about 1e-7 rad of 0 or
+    pi shows.  (Upside down is the one pose a box cannot tell; no physics
+    step tilts a puck at all, since roll and pitch are locked.)
+    """
+    return np.all((sizes >= _UPRIGHT_BOX_LOW) & (sizes <= _UPRIGHT_BOX_HIGH), axis=1)
+
+
+def _capsule_boxes_upright(sizes: np.ndarray) -> bool:
+    """``_capsule_box_is_upright(sizes).all()``, in fewer numpy operations."""
+    return bool((np.abs(sizes - _UPRIGHT_BOX_MID) * _UPRIGHT_BOX_SCALE).max(initial=0.0) <= 1.0)
 
 
 _MOVING_BODY_DYNAMICS = {
@@ -934,6 +987,11 @@ class PhysicsWorld:
         step is ``CONTROL_STEP_S / physics_steps_per_control_step``.
     solver_iterations : int
         Constraint-solver iterations per physics step, 1..1000 (default 25).
+    solver_residual : float
+        The solver stops iterating early once the squared velocity change of an
+        iteration, summed over all contact rows, is at most this ((m/s)^2, in
+        [0, 1]; default 1e-7, pybullet's own).  See the module docstring for
+        what larger values save and cost.
     contact_erp : float
         Error reduction parameter of contacts, in (0, 1] (default 1).  It must
         be high, or robots pushing pucks into walls sink them in.
@@ -982,6 +1040,7 @@ class PhysicsWorld:
         modified_puck_placement: bool = False,
         physics_steps_per_control_step: int = 3,
         solver_iterations: int = 25,
+        solver_residual: float = SOLVER_RESIDUAL,
         contact_erp: float = 1.0,
         wall_height_m: float = WALL_HEIGHT_M,
     ) -> None:
@@ -999,6 +1058,11 @@ class PhysicsWorld:
             "physics_steps_per_control_step", physics_steps_per_control_step, 1, 100
         )
         self._solver_iterations = _check_int("solver_iterations", solver_iterations, 1, 1000)
+        if isinstance(solver_residual, bool) or not isinstance(solver_residual, int | float):
+            raise ValueError(f"solver_residual must be a number, got {solver_residual!r}")
+        if not 0.0 <= solver_residual <= 1.0:
+            raise ValueError(f"solver_residual must be in [0, 1], got {solver_residual}")
+        self._solver_residual = float(solver_residual)
         self._contact_erp = _check_float("contact_erp", contact_erp, 0.0, 1.0)
         self._wall_height_m = _check_float("wall_height_m", wall_height_m, 0.0, 10.0)
         self._seed = _check_int("seed", seed, 0)
@@ -1023,6 +1087,8 @@ class PhysicsWorld:
         self._rest_z = np.concatenate(
             [np.full(self._n_pucks, _PUCK_PROXY_Z_M), np.full(self._n_robots, _ROBOT_FRAME_Z_M)]
         )
+        self._upright_state = np.zeros((self._n_pucks + self._n_robots, 7))
+        self._upright_state[:, 6] = 1.0
 
         self._mesh_dir = tempfile.mkdtemp(prefix="cachecons_physics_")
         client = p.connect(p.DIRECT)
@@ -1104,6 +1170,7 @@ class PhysicsWorld:
             fixedTimeStep=self._dt_s,
             numSubSteps=0,
             numSolverIterations=self._solver_iterations,
+            solverResidualThreshold=self._solver_residual,
             erp=self._contact_erp,
             contactERP=self._contact_erp,
             frictionERP=self._contact_erp,
@@ -1729,20 +1796,52 @@ class PhysicsWorld:
     # ------------------------------------------------------------------ #
     # State
     # ------------------------------------------------------------------ #
-    def _read_state(self) -> None:
-        """Read every puck's and robot's position and orientation, in one pass."""
+    def _read_state(self, *, exact: bool = False) -> None:
+        """Read every puck's and robot's position and orientation, in one pass.
+
+        Robots are read with ``getBasePositionAndOrientation``, pucks (unless
+        ``exact``) with ``getAABB``, which costs a third as much (pybullet
+        copies a 30 kB state record for every state request): the centre of a
+        capsule's bounding box is its centre, to rounding, and the box of an
+        upright capsule is ``2 (r + L/2)`` high and at most ``2 sqrt(2) r``
+        wide and deep, which the box of no capsule tilted by more than about
+        1e-7 rad is (:func:`_capsule_box_is_upright`).  A puck whose box is
+        not upright is read exactly; the others are recorded upright and at
+        yaw 0 (pucks are round; :meth:`_correct_faults` reads their yaw).
+        """
         cid = self._client
         get = p.getBasePositionAndOrientation
+        n = self._n_pucks
         values: list[float] = []
         extend = values.extend
-        for body in self._dynamic_ids:
-            position, orientation = get(body, cid)  # positional: keywords parse slower
-            extend(position)
-            extend(orientation)
-        flat = np.array(values, dtype=np.float64).reshape(len(self._dynamic_ids), 7)
-        self._state = flat
-        self._puck_state = flat[: self._n_pucks]
-        self._robot_state = flat[self._n_pucks :]
+        if exact:
+            for body in self._dynamic_ids:
+                position, orientation = get(body, cid)
+                extend(position)
+                extend(orientation)
+            state = np.array(values).reshape(len(self._dynamic_ids), 7)
+        else:
+            aabb = p.getAABB
+            for body in self._body_ids.pucks:
+                low, high = aabb(body, -1, cid)
+                extend(low)
+                extend(high)
+            for body in self._body_ids.robots:
+                position, orientation = get(body, cid)
+                extend(position)
+                extend(orientation)
+            raw = np.array(values)
+            centre_size = raw[: 6 * n].reshape(n, 6) @ _BOX_TO_CENTRE_SIZE
+            state = self._upright_state.copy()
+            state[:n, :3] = centre_size[:, :3]
+            state[n:] = raw[6 * n :].reshape(self._n_robots, 7)
+            if n and not _capsule_boxes_upright(centre_size[:, 3:]):
+                for k in np.flatnonzero(~_capsule_box_is_upright(centre_size[:, 3:])).tolist():
+                    position, orientation = get(self._body_ids.pucks[k], cid)
+                    state[k] = (*position, *orientation)
+        self._state = state
+        self._puck_state = state[:n]
+        self._robot_state = state[n:]
 
     def puck_positions_m(self) -> np.ndarray:
         """Puck centres in the arena frame.
@@ -2047,6 +2146,7 @@ class PhysicsWorld:
 
     def _correct_faults(self) -> None:
         """Count, log and correct every fault in the state just read, then re-read it."""
+        self._read_state(exact=True)  # with the pucks' yaw, which corrections keep
         self._fix_flips()
         self._fix_escapes()
         self._fix_overlaps()
