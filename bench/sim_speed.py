@@ -9,7 +9,8 @@ that figures compare across machines: "ref units" is steps/s times the
 reference's milliseconds.
 
 The "trial loop" row is the whole ``run_trial`` loop of ``configs/standard.yaml``
-(CACHECONS, recording every 100 steps).  Targets (issues 3 and 4): projected
+(CACHECONS, recording every 100 steps), as its summary's steps/s counts it:
+without building the platform (``setup_s``, about 0.2 s).  Targets (issues 3 and 4): projected
 >= 1000 steps/s wandering and >= 700 for the CACHECONS trial loop; rendered
 >= 70.  The authors' Java simulator does about 70 steps/s on this machine.
 
@@ -109,7 +110,8 @@ def run_trial_loop(steps: int) -> dict:
         res = run_trial(cfg, Path(d) / "t", progress=False)
     s = res.summary
     per = {k: v / steps * 1e3 for k, v in s["timings_s"].items()}
-    per["rest"] = s["wall_time_s"] / steps * 1e3 - sum(per.values())
+    # The loop's time, as steps_per_s counts it (without building the platform).
+    per["rest"] = (s["wall_time_s"] - s["setup_s"]) / steps * 1e3 - sum(per.values())
     return {"steps_per_s": s["steps_per_s"], "ms": per, "faults": sum(s["faults"].values())}
 
 

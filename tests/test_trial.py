@@ -101,7 +101,10 @@ def test_end_to_end_trial_writes_its_results(tmp_path):
     out = tmp_path / "t"
     s = json.loads((out / "summary.json").read_text())
     assert s["status"] == "complete" and s["steps_done"] == 250
-    assert set(s) >= {"final_pc", "stc", "twc", "wall_time_s", "steps_per_s", "faults"}
+    assert set(s) >= {"final_pc", "stc", "twc", "wall_time_s", "setup_s", "steps_per_s", "faults"}
+    assert 0 < s["setup_s"] < s["wall_time_s"]
+    loop_s = s["steps_done"] / s["steps_per_s"]
+    assert loop_s == pytest.approx(s["wall_time_s"] - s["setup_s"], abs=0.01)
     assert s["faults"] == {"escapes": 0, "flips": 0, "overlaps": 0}
     m = _rows(out / "metrics.csv")
     assert m[0][:4] == ["step", "pc", "largest_red", "largest_green"]

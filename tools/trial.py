@@ -15,8 +15,9 @@ MP4.  Results go to one directory:
 ``pucks.csv``
     step, puck, position and colour;
 ``summary.json``
-    final PC, STC, TWC, wall time, steps/s, fault counts, and whether the
-    trial is complete;
+    final PC, STC, TWC, wall time (``wall_time_s``, of which ``setup_s``
+    built the platform), steps/s (of the loop, without the setup), fault
+    counts, and whether the trial is complete;
 ``snapshots/step_NNNNNNN.png`` and ``video.mp4``.
 
 Files are written atomically (a temporary file renamed into place), at least
@@ -233,6 +234,7 @@ def _run_trial(
     status = "running"
     step = 0
     sim = make_platform_for(cfg)
+    t_loop = time.perf_counter()
     bar = None
     try:
         if show:
@@ -241,6 +243,7 @@ def _run_trial(
             bar = tqdm(total=cfg.steps, unit="step", dynamic_ncols=True, desc=cfg.behaviour.name)
         if cfg.outputs.video:
             video = _Video(out / "video.mp4", sim)
+        t_loop = time.perf_counter()
         for step in range(cfg.steps + 1):
             replaying = step <= replay_until
             record = step % cfg.outputs.every == 0 or step == cfg.steps
@@ -280,7 +283,8 @@ def _run_trial(
             if bar is not None:
                 bar.update(1)
             if not replaying and time.monotonic() - rec.last_flush > FLUSH_EVERY_S:
-                rec.flush(_summary(rec, sim, steps_l, pc_l, step, t_start, "running", cfg))
+                times = (t_start, t_loop)
+                rec.flush(_summary(rec, sim, steps_l, pc_l, step, times, "running", cfg))
         status = "complete"
     except KeyboardInterrupt:
         status = "interrupted"
@@ -290,7 +294,7 @@ def _run_trial(
             bar.close()
         if video is not None:
             video.close()
-        summary = _summary(rec, sim, steps_l, pc_l, step, t_start, status, cfg)
+        summary = _summary(rec, sim, steps_l, pc_l, step, (t_start, t_loop), status, cfg)
         rec.flush(summary)
         sim.close()
     return TrialResult(out_dir=out, summary=summary, steps=steps_l, pc=pc_l)
@@ -356,11 +360,13 @@ def _summary(
     steps: list[int],
     pc: list[float],
     step: int,
-    t0: float,
+    t0: tuple[float, float],
     status: str,
     cfg: TrialConfig,
 ) -> dict[str, Any]:
-    wall = time.perf_counter() - t0
+    """The summary so far; ``t0`` is when the trial started and when its loop did."""
+    now = time.perf_counter()
+    wall, loop = now - t0[0], now - t0[1]
     f = sim.faults
     return {
         "status": status,
@@ -371,7 +377,8 @@ def _summary(
         "stc": steps_to_completion(steps, pc) if pc else -1,
         "twc": time_weighted_completion(steps, pc) if pc else None,
         "wall_time_s": round(wall, 3),
-        "steps_per_s": round(step / wall, 2) if wall > 0 else None,
+        "setup_s": round(wall - loop, 3),
+        "steps_per_s": round(step / loop, 2) if loop > 0 else None,
         "faults": f.as_dict(),
         "timings_s": {k: round(v, 3) for k, v in getattr(sim, "timings", {}).items()},
         "seed": cfg.seed,
