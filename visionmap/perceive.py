@@ -450,6 +450,24 @@ def perceive_labels(
     )[0]
 
 
+def _palette_tables(
+    palette: Palette | None, colours: tuple[str, ...] | None, width: int
+) -> tuple[tuple[str, ...], np.ndarray | None]:
+    """The puck colour names and, with a palette, the minimum blob area per colour at
+    image ``width`` (cached on the palette)."""
+    if palette is None:
+        return tuple(colours or L.DEFAULT_PUCK_COLOURS), None
+    cache = palette.__dict__.setdefault("_perception_tables", {})
+    got = cache.get(width)
+    if got is None:
+        lin = width / palette.reference_size[0]
+        got = cache[width] = (
+            palette.colours,
+            np.array([c.min_area_px for c in palette.pucks]) * lin**2,
+        )
+    return got
+
+
 def _per_batch(t: _Tables, key: tuple, make: Callable[[], Any]) -> Any:
     """``make()``, cached on ``t`` under ``key`` (tables for one batch size)."""
     cache = t.__dict__.setdefault("_batch_cache", {})
@@ -567,9 +585,9 @@ def _perceive_samples(
     prev = previous_carried if previous_carried is not None else [None] * nr
     if len(prev) != nr:
         raise ValueError(f"previous_carried must have {nr} entries, got {len(prev)}")
-    names = tuple(palette.colours if palette is not None else (colours or L.DEFAULT_PUCK_COLOURS))
-    n_col = len(names)
     w = cal.image_size[0]
+    names, min_area = _palette_tables(palette, colours, w)
+    n_col = len(names)
     hr = t.rows.stop - t.rows.start
     band = (hr + 1) * w  # each robot's cropped view plus a blank separator row
     ns = samples.shape[1]
@@ -599,8 +617,7 @@ def _perceive_samples(
             )
             near[blob[grown.ravel()[pix] > 0]] = True
     keep = np.ones(nb, bool)
-    if palette is not None and nb:
-        min_area = np.array([c.min_area_px for c in palette.pucks]) * lin_scale**2
+    if min_area is not None and nb:
         keep &= area >= min_area[col]
     which = (cent[:, 1] // (hr + 1)).astype(np.intp)
     local = cent.copy()
@@ -612,8 +629,10 @@ def _perceive_samples(
     keep &= ~np.isnan(xy[:, 0])  # blobs centred where the floor is not seen are dropped
 
     gripper = np.zeros(nb, bool)
-    dxy = xy[:, None, :] - xy[None, :, :]
-    d2 = np.einsum("ijk,ijk->ij", dxy, dxy)
+    # Squared ground distances between all blobs (a 3-D einsum costs 4 times this).
+    dx = xy[:, 0:1] - xy[:, 0:1].T
+    dy = xy[:, 1:2] - xy[:, 1:2].T
+    d2 = dx * dx + dy * dy
     if nb > 1 and params.fragment_m > 0:
         # A blob next to a much larger blob of its colour is part of that puck.
         frag = (
@@ -678,7 +697,7 @@ def _perceive_samples(
     n = len(idx)
     if n:
         adj = (
-            (d2[np.ix_(idx, idx)] < params.link_distance_m**2)
+            (d2.take(idx, 0).take(idx, 1) < params.link_distance_m**2)
             & (k_col[:, None] == k_col[None, :])
             & (k_which[:, None] == k_which[None, :])
         )
@@ -745,15 +764,27 @@ def _perceive_samples(
                 },
             )
         )
+    removed_l = removed.tolist()
     return [
-        LocalMap(
-            OccupancyGrid(grids[r], params.cell_m, t.x_min_m, t.y_max_m),
-            tuple(per_pucks[r]),
-            tuple(per_clusters[r]),
-            carried[r],
-            frac_l[r][best[r]],
-            int(removed[r]),
-            names,
+        _new(
+            LocalMap,
+            {
+                "grid": _new(
+                    OccupancyGrid,
+                    {
+                        "labels": grids[r],
+                        "cell_m": params.cell_m,
+                        "x_min_m": t.x_min_m,
+                        "y_max_m": t.y_max_m,
+                    },
+                ),
+                "pucks": tuple(per_pucks[r]),
+                "clusters": tuple(per_clusters[r]),
+                "carried": carried[r],
+                "hole_fraction": frac_l[r][best[r]],
+                "removed_near_robot": removed_l[r],
+                "colours": names,
+            },
         )
         for r in range(nr)
     ]
