@@ -402,7 +402,7 @@ def _bilinear_all(lut: np.ndarray, cent: np.ndarray) -> np.ndarray:
     return out
 
 
-def _new(cls: type, values: dict) -> object:
+def _new(cls: type, values: dict) -> Any:
     """Build a frozen dataclass without running its ``__init__`` (hot path only: for
     result types that have no validation of their own)."""
     o: Any = object.__new__(cls)
