@@ -268,3 +268,29 @@ def test_perception_does_not_depend_on_opencv_threads():
         cv2.setNumThreads(before)
     assert maps[1] == maps[2]
     assert sum(len(p) for step in maps[1] for p, _ in step) > 100
+
+
+def test_projected_label_images_are_built_on_demand_and_behave_as_observations():
+    """The projected camera's label image is built only when read; it equals the
+    camera's samples laid out as an image, and the observation copies, pickles and
+    ``dataclasses.replace``s like any other."""
+    import dataclasses
+    import pickle
+
+    from behaviours.contract import Observation
+
+    with PyBulletSim(n_robots=3, n_pucks=20, n_colours=2, camera="projected", seed=2) as sim:
+        obs = sim.observe_all()
+        assert all("_image" not in o.__dict__ for o in obs)  # nothing built yet
+        cam = sim._projected
+        want = cam.images(cam.samples(sim.world.robot_poses()))
+        for r, o in enumerate(obs):
+            assert isinstance(o, Observation) and o.is_labels
+            assert np.array_equal(o.image, want[r])
+            assert o.image is o.image  # built once
+        o = obs[1]
+        for other in (pickle.loads(pickle.dumps(o)), dataclasses.replace(o, pose_m_rad=None)):
+            assert np.array_equal(other.image, o.image) and other.step == o.step
+        assert dataclasses.replace(o, pose_m_rad=None).pose_m_rad is None
+        with pytest.raises(dataclasses.FrozenInstanceError):
+            o.step = 5  # type: ignore[misc]

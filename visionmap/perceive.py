@@ -379,13 +379,7 @@ def _first_index(blob: np.ndarray, nb: int) -> np.ndarray:
     return first
 
 
-def _blobs_from_samples(
-    flat_s: np.ndarray, to_view: np.ndarray, h: int, w: int, n_colours: int
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """``_blobs_core`` of the view that ``flat_s`` samples: ``to_view[i]`` is the flat view
-    index of sample ``i``.  Only the puck samples are scattered into the view."""
-    ip = np.flatnonzero((flat_s >= L.PUCK_BASE) & (flat_s < L.PUCK_BASE + n_colours))
-    return _blobs_core(to_view[ip], flat_s[ip], h, w)
+assert L.ROBOT == L.PUCK_BASE - 1  # robot and puck samples are found in one pass
 
 
 def _bilinear_all(lut: np.ndarray, cent: np.ndarray) -> np.ndarray:
@@ -602,12 +596,19 @@ def _perceive_samples(
     lin_scale = w / (palette.reference_size[0] if palette is not None else 160)
     # Blobs, from the puck samples only: their positions in the stacked view.
     _, to_view = _flat(t, "seen", nr, ns, band)
-    col, area, cent, pix, blob = _blobs_from_samples(flat_s, to_view, nr * (hr + 1), w, n_col)
+    # Robot and puck samples in one pass (uint8 arithmetic wraps the other labels past
+    # n_col), then blobs of the puck samples, scattered into the stacked view.
+    sel = np.flatnonzero(flat_s - np.uint8(L.ROBOT) <= n_col)
+    sel_labels = flat_s[sel]
+    is_puck = sel_labels != L.ROBOT
+    ip = sel[is_puck]
+    col, area, cent, pix, blob = _blobs_core(to_view[ip], sel_labels[is_puck], nr * (hr + 1), w)
     nb = len(col)
     near = np.zeros(nb, bool)
     if nb and params.robot_clearance_px > 0:
         # Robot pixels, except the robot's own edge (see _own_edge).
-        rs = np.flatnonzero((flat_s == L.ROBOT) & _not_own_edge(t, nr))
+        rs = sel[~is_puck]
+        rs = rs[_not_own_edge(t, nr)[rs]]
         if len(rs):
             robot = np.zeros(nr * band, np.uint8)
             robot[to_view[rs]] = 1

@@ -30,6 +30,7 @@ from visionmap import calibration as C
 from visionmap.palette import Palette, builtin_palette_path, load_palette
 from visionmap.perceive import PerceptionParams, perceive_batch, perceive_samples_batch
 from visionmap.synthetic import reference_camera
+from visionmap.types import LocalMap
 
 log = logging.getLogger(__name__)
 
@@ -39,6 +40,64 @@ SIM_CAMERA = reference_camera(IMAGE_SIZE, x_m=0.02, height_m=0.066, pitch_deg=4.
 """The simulated lens and mount: equidistant, 187 degrees across, 6.6 cm above the
 floor, pitched 4 degrees down and 2 cm ahead of the robot-frame origin, as the fits
 of the real robots' clicked points place their cameras."""
+
+
+class _LabelImages:
+    """The projected camera's label images of one step, built from its samples when
+    first asked for (behaviours work from the local map; the trial loop never looks)."""
+
+    def __init__(self, camera: ProjectedCamera, samples: np.ndarray) -> None:
+        self._camera = camera
+        self._samples = samples
+        self._images: np.ndarray | None = None
+
+    def image(self, robot: int) -> np.ndarray:
+        if self._images is None:
+            self._images = self._camera.images(self._samples)
+        return self._images[robot]
+
+
+class _LabelObservation(Observation):
+    """An :class:`Observation` whose label image is built on first access.
+
+    Otherwise it is an ordinary, frozen Observation: ``image`` reads as the
+    array, ``dataclasses.replace`` works, and copies and pickles are plain
+    Observations."""
+
+    def __init__(
+        self,
+        image: np.ndarray | None,
+        pose_m_rad: tuple[float, float, float] | None,
+        step: int,
+        local_map: LocalMap | None = None,
+    ) -> None:
+        # What dataclasses.replace calls: the image is given.
+        self.__dict__.update(_image=image, pose_m_rad=pose_m_rad, step=step, local_map=local_map)
+
+    def __reduce__(self) -> tuple:
+        return (Observation, (self.image, self.pose_m_rad, self.step, self.local_map))
+
+    @property  # type: ignore[override]
+    def image(self) -> np.ndarray | None:
+        d = self.__dict__
+        if "_image" not in d:
+            d["_image"] = d["_source"].image(d["_robot"])
+        return d["_image"]
+
+    @classmethod
+    def make(
+        cls,
+        source: _LabelImages,
+        robot: int,
+        pose_m_rad: tuple[float, float, float],
+        step: int,
+        local_map: LocalMap,
+    ) -> _LabelObservation:
+        o = object.__new__(cls)
+        o.__dict__.update(
+            _source=source, _robot=robot, pose_m_rad=pose_m_rad, step=step, local_map=local_map
+        )
+        return o
 
 
 def default_calibration_path() -> Path:
@@ -297,7 +356,7 @@ class PyBulletSim:
                 disc_radius_m=PUCK_DOT_RADIUS_M,
             )
             samples = self._projected.samples(poses)
-            images = list(self._projected.images(samples))
+            source = _LabelImages(self._projected, samples)
             t1 = time.perf_counter()
             maps = perceive_samples_batch(
                 samples,
@@ -325,14 +384,15 @@ class PyBulletSim:
         self.timings["camera"] += t1 - t0
         self.timings["perception"] += t2 - t1
         self._carried = [m.carried for m in maps]
+        pose_l = [(x, y, th) for x, y, th in poses.tolist()]
+        if self._projected is not None:
+            return [
+                _LabelObservation.make(source, r, pose_l[r], self._step, lm)
+                for r, lm in enumerate(maps)
+            ]
         return [
-            Observation(
-                image=img,
-                pose_m_rad=(float(pose[0]), float(pose[1]), float(pose[2])),
-                step=self._step,
-                local_map=lm,
-            )
-            for img, pose, lm in zip(images, poses, maps, strict=True)
+            Observation(image=img, pose_m_rad=pose, step=self._step, local_map=lm)
+            for img, pose, lm in zip(images, pose_l, maps, strict=True)
         ]
 
     # ------------------------------------------------------------------ culling
