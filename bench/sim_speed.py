@@ -14,7 +14,11 @@ without building the platform (``setup_s``, about 0.2 s).  Targets (issues 3 and
 >= 1000 steps/s wandering and >= 700 for the CACHECONS trial loop; rendered
 >= 70.  The authors' Java simulator does about 70 steps/s on this machine.
 
-Run:  python bench/sim_speed.py [--steps N]
+Each row is run ``--repeats`` times (the same seed, so the same work) and
+shows the fastest run, as timeit does, with the median beside it: the machines
+are shared, and other work only ever slows a run down.
+
+Run:  python bench/sim_speed.py [--steps N] [--repeats R]
 """
 
 from __future__ import annotations
@@ -119,6 +123,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--steps", type=int, default=3000, help="steps for the projected camera")
     ap.add_argument("--rendered-steps", type=int, default=300)
+    ap.add_argument("--repeats", type=int, default=3, help="runs per row; the fastest is shown")
     args = ap.parse_args()
     logging.getLogger("platforms.pybullet_sim.physics").setLevel(logging.ERROR)
     # As run_trial does: OpenCV's thread pool costs more than it saves on 160x120
@@ -127,8 +132,9 @@ def main() -> None:
     ref = reference_ms()
     print(f"reference workload: {ref:.1f} ms (best of 5)")
     print(
-        f"{'camera':>10} {'behaviour':>10} {'steps/s':>8} {'x orig':>7} {'ref units':>9} | "
-        f"{'physics':>8} {'camera':>8} {'percept':>8} {'rest':>8} ms/step | faults"
+        f"{'camera':>10} {'behaviour':>10} {'steps/s':>8} {'median':>7} {'x orig':>7} "
+        f"{'ref units':>9} | {'physics':>8} {'camera':>8} {'percept':>8} {'rest':>8} ms/step "
+        "| faults"
     )
     for camera, behaviour, steps in (
         ("projected", "wander", args.steps),
@@ -137,14 +143,19 @@ def main() -> None:
         ("rendered", "wander", args.rendered_steps),
         ("rendered", "cachecons", args.rendered_steps),
     ):
-        r = run_trial_loop(steps) if behaviour == "trial loop" else run(camera, behaviour, steps)
+        runs = [
+            run_trial_loop(steps) if behaviour == "trial loop" else run(camera, behaviour, steps)
+            for _ in range(max(1, args.repeats))
+        ]
+        r = max(runs, key=lambda x: x["steps_per_s"])
+        median = float(np.median([x["steps_per_s"] for x in runs]))
         m = r["ms"]
         print(
-            f"{camera:>10} {behaviour:>10} {r['steps_per_s']:8.0f} "
+            f"{camera:>10} {behaviour:>10} {r['steps_per_s']:8.0f} {median:7.0f} "
             f"{r['steps_per_s'] / ORIGINAL_STEPS_PER_S:7.1f} "
             f"{r['steps_per_s'] * ref / 1000:9.1f} | "
             f"{m['physics']:8.3f} {m['camera']:8.3f} {m['perception']:8.3f} {m['rest']:8.3f}"
-            f"         | {r['faults']}"
+            f"         | {sum(x['faults'] for x in runs)}"
         )
     print("targets: projected >= 1000 (wander) and >= 700 (trial loop); rendered >= 70 steps/s")
 
