@@ -257,18 +257,19 @@ class ProjectedCamera:
         poses = np.asarray(robot_poses, dtype=np.float64).reshape(-1, 3)
         nr = len(poses)
         inv = 1.0 / self.cell_m
-        c = np.cos(poses[:, 2])
-        s = np.sin(poses[:, 2])
+        o = self.origin_m
         # Raster coordinates are an affine map of the robot-frame points: one matmul.
         # Rows 0..R-1 give raster columns, rows R..2R-1 raster rows, so that both
-        # halves of the product are contiguous maps.
-        m = np.empty((2 * nr, 3), np.float32)
-        m[:nr, 0] = c * inv
-        m[:nr, 1] = -s * inv
-        m[:nr, 2] = (poses[:, 0] + self.origin_m) * inv - 0.5
-        m[nr:, 0] = -s * inv
-        m[nr:, 1] = -c * inv
-        m[nr:, 2] = (self.origin_m - poses[:, 1]) * inv - 0.5
+        # halves of the product are contiguous maps.  (A few robots: the rows are
+        # built in plain Python, from numpy's cos and sin.)
+        cols, rows = [], []
+        th = poses[:, 2]
+        for (x, y), c, s in zip(
+            poses[:, :2].tolist(), np.cos(th).tolist(), np.sin(th).tolist(), strict=True
+        ):
+            cols.append((c * inv, -s * inv, (x + o) * inv - 0.5))
+            rows.append((-s * inv, -c * inv, (o - y) * inv - 0.5))
+        m = np.array(cols + rows, np.float32).reshape(2 * nr, 3)
         q = m @ self._pts_h  # (2R, n)
         got = cv2.remap(
             self.raster,
