@@ -8,9 +8,13 @@ per second with a breakdown into physics, camera, perception and the rest
 that figures compare across machines: "ref units" is steps/s times the
 reference's milliseconds.
 
-The "trial loop" row is the whole ``run_trial`` loop of ``configs/standard.yaml``
-(CACHECONS, recording every 100 steps), as its summary's steps/s counts it:
-without building the platform (``setup_s``, about 0.2 s).  Targets (issues 3 and 4): projected
+The "trial loop" rows are the whole ``run_trial`` loop of ``configs/standard.yaml``
+(CACHECONS, recording every 100 steps), as its summary's steps/s counts it
+(without building the platform, ``setup_s``, about 0.2 s): over the first
+``--steps`` (3000), which are mostly the sorting itself (clusters form by
+step 600-800, and scattered pucks make more blobs to perceive), and over
+``--trial-steps`` (20,000, the length of the acceptance trials), which is
+mostly what a trial does once sorted.  Targets (issues 3 and 4): projected
 >= 1000 steps/s wandering and >= 700 for the CACHECONS trial loop; rendered
 >= 70.  The authors' Java simulator does about 70 steps/s on this machine.
 
@@ -122,6 +126,7 @@ def run_trial_loop(steps: int) -> dict:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--steps", type=int, default=3000, help="steps for the projected camera")
+    ap.add_argument("--trial-steps", type=int, default=20000, help="steps of the long trial row")
     ap.add_argument("--rendered-steps", type=int, default=300)
     ap.add_argument("--repeats", type=int, default=3, help="runs per row; the fastest is shown")
     args = ap.parse_args()
@@ -140,6 +145,7 @@ def main() -> None:
         ("projected", "wander", args.steps),
         ("projected", "cachecons", args.steps),
         ("projected", "trial loop", args.steps),
+        ("projected", "trial loop", args.trial_steps),
         ("rendered", "wander", args.rendered_steps),
         ("rendered", "cachecons", args.rendered_steps),
     ):
@@ -147,6 +153,8 @@ def main() -> None:
             run_trial_loop(steps) if behaviour == "trial loop" else run(camera, behaviour, steps)
             for _ in range(max(1, args.repeats))
         ]
+        if behaviour == "trial loop":
+            behaviour = f"trial {steps // 1000}k" if steps % 1000 == 0 else f"trial {steps}"
         r = max(runs, key=lambda x: x["steps_per_s"])
         median = float(np.median([x["steps_per_s"] for x in runs]))
         m = r["ms"]

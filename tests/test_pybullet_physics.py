@@ -200,6 +200,29 @@ def test_visual_shapes_are_few_and_coloured(world):
     assert ph.GRIPPER_HEIGHT_M < ph.ROBOT_BODY_HEIGHT_M
 
 
+def test_a_world_without_visuals_has_only_its_physical_bodies():
+    """``visuals=False`` leaves out the dot and part bodies that only renders need; the
+    rest of the world is the same, and syncing visuals does nothing."""
+    with (
+        PhysicsWorld(seed=1, visuals=False) as bare,
+        PhysicsWorld(seed=1) as full,
+    ):
+        assert not bare.visuals and full.visuals
+        b, f = bare.body_ids(), full.body_ids()
+        assert b.dots == () and b.robot_parts == ()
+        assert len(f.dots) == 40 and len(f.robot_parts) == 4
+        assert (len(b.pucks), len(b.robots)) == (len(f.pucks), len(f.robots))
+        n_bare = p.getNumBodies(physicsClientId=bare.client_id)
+        n_full = p.getNumBodies(physicsClientId=full.client_id)
+        assert n_full - n_bare == 40 + 4 * 2
+        assert np.array_equal(bare.puck_positions_m(), full.puck_positions_m())
+        bare.sync_visuals()
+        for _ in range(5):
+            bare.set_command(0, 1.0, 0.3)
+            bare.step_control()
+        assert bare.faults.total == 0
+
+
 @pytest.mark.parametrize(
     ("kwargs", "message"),
     [
@@ -219,6 +242,7 @@ def test_visual_shapes_are_few_and_coloured(world):
         ({"solver_residual": float("nan")}, "solver_residual must be in"),
         ({"solver_residual": "small"}, "solver_residual must be a number, got 'small'"),
         ({"modified_puck_placement": 1}, "modified_puck_placement must be True or False"),
+        ({"visuals": "yes"}, "visuals must be True or False, got 'yes'"),
         (
             {"n_pucks": 400, "modified_puck_placement": True, "n_colours": 1},
             "too many to place with modified_puck_placement",

@@ -294,3 +294,14 @@ def test_projected_label_images_are_built_on_demand_and_behave_as_observations()
         assert dataclasses.replace(o, pose_m_rad=None).pose_m_rad is None
         with pytest.raises(dataclasses.FrozenInstanceError):
             o.step = 5  # type: ignore[misc]
+
+
+def test_only_the_rendered_camera_builds_visual_only_bodies():
+    with PyBulletSim(n_robots=2, n_pucks=10, camera="projected", seed=0) as sim:
+        assert not sim.world.visuals
+    with PyBulletSim(n_robots=2, n_pucks=10, camera="rendered", seed=0) as sim:
+        assert sim.world.visuals
+    with PyBulletSim(
+        n_robots=2, n_pucks=10, camera="projected", seed=0, physics={"visuals": True}
+    ) as sim:
+        assert sim.world.visuals

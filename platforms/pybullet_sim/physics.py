@@ -420,12 +420,14 @@ class BodyIds:
         The floor: a white visual box with its top at ``z = 0`` and the
         frictionless collision plane that everything rests on.
     dots : tuple of int
-        One visual-only body per puck: its coloured dot.  Cameras move them onto
+        One visual-only body per puck: its coloured dot (none without
+        ``visuals``).  Cameras move them onto
         their pucks with :meth:`PhysicsWorld.sync_visuals` before rendering, so
         that a puck's white body and its dot can be shown or hidden separately.
     robot_parts : tuple of (int, int)
         Per robot, visual-only bodies of its treads (black) and its gripper and
-        shoulders (grey), kept on the robot by :meth:`PhysicsWorld.sync_visuals`.
+        shoulders (grey), kept on the robot by :meth:`PhysicsWorld.sync_visuals`
+        (none without ``visuals``).
         The robot body itself shows only its blue top.
     """
 
@@ -997,6 +999,12 @@ class PhysicsWorld:
         be high, or robots pushing pucks into walls sink them in.
     wall_height_m : float
         Height of the visible walls, in (0, 10].
+    visuals : bool
+        Build the visual-only bodies that only renders need: each puck's
+        coloured dot and each robot's treads and gripper (default True).
+        Without them a physics step costs about 8 % less (pybullet still
+        updates and pairs bodies that have no collision shape); the puck and
+        robot bodies themselves look the same.
 
     The physics defaults are the cheapest found that keep every fault count
     at zero over 100,000 control steps of robots wandering and of robots
@@ -1043,6 +1051,7 @@ class PhysicsWorld:
         solver_residual: float = SOLVER_RESIDUAL,
         contact_erp: float = 1.0,
         wall_height_m: float = WALL_HEIGHT_M,
+        visuals: bool = True,
     ) -> None:
         self._client = -1
         self._n_robots = _check_int("n_robots", n_robots, 0)
@@ -1054,6 +1063,9 @@ class PhysicsWorld:
                 f"modified_puck_placement must be True or False, got {modified_puck_placement!r}"
             )
         self._modified = modified_puck_placement
+        if not isinstance(visuals, bool):
+            raise ValueError(f"visuals must be True or False, got {visuals!r}")
+        self._visuals = visuals
         self._substeps = _check_int(
             "physics_steps_per_control_step", physics_steps_per_control_step, 1, 100
         )
@@ -1184,8 +1196,8 @@ class PhysicsWorld:
         walls, wall_boxes = self._build_walls()
         pucks = self._build_pucks(puck_xy)
         robots = self._build_robots(robot_poses)
-        dots = self._build_dots(puck_xy)
-        parts = self._build_robot_parts(robot_poses)
+        dots = self._build_dots(puck_xy) if self._visuals else []
+        parts = self._build_robot_parts(robot_poses) if self._visuals else []
         self._body_ids = BodyIds(
             robots=tuple(robots),
             pucks=tuple(pucks),
@@ -1259,6 +1271,8 @@ class PhysicsWorld:
             Only these pucks (default: all).
         """
         self._require_open()
+        if not self._visuals:
+            return
         cid = self._client
         dots = self._body_ids.dots
         xy = self._puck_state[:, :2].tolist()
@@ -1934,6 +1948,11 @@ class PhysicsWorld:
     def arena_corner_radius_m(self) -> float:
         """Radius of the arena's rounded corners (0.155 m times the scale)."""
         return self._corner_m
+
+    @property
+    def visuals(self) -> bool:
+        """Whether the visual-only bodies (puck dots, robot treads and grippers) exist."""
+        return self._visuals
 
     @property
     def modified_puck_placement(self) -> bool:

@@ -210,7 +210,8 @@ class PyBulletSim:
             arena_scale=float(arena_scale),
             seed=seed,
             modified_puck_placement=modified_puck_placement,
-            **(physics or {}),
+            # Only renders need the visual-only bodies (they cost physics time).
+            **{"visuals": camera == "rendered", **(physics or {})},
         )
         self.n_robots = n_robots
         self.arena_half_width_m = self.world.arena_half_width_m
