@@ -92,7 +92,12 @@ Only the visual shapes are meant to be seen: walls (one black mesh), floor
 (a white box), pucks (white body and coloured dot) and robots (black treads,
 blue top, grey gripper).  The tall collision proxies never show: pucks and
 robots have their own visuals, and the wall boxes' automatic stand-in
-visuals are fully transparent, which TinyRenderer skips at no cost.
+visuals are fully transparent, which TinyRenderer skips at no cost.  The
+dots, treads and gripper are bodies of their own, kept in place by
+:meth:`PhysicsWorld.sync_visuals`; a world built with ``visuals=False`` (the
+projected camera's, which renders nothing) leaves them out, since pybullet
+updates every body in every physics step, and shows plain white pucks and
+blue robots.
 
 Frames and units
 ----------------
