@@ -345,8 +345,9 @@ class CacheCons(ScanTargetMixin, FSMBehaviour):
                 else:
                     now = track_puck(lm, m.target_xy_m) if m.target_xy_m else None
                     k = m.extra.get("target_colour")
-                    lost = now is None or k is None or m.caches_m[k] is None
-                    if now is not None and k is not None and not lost:
+                    if now is None or k is None or m.caches_m[k] is None:
+                        lost = True
+                    else:
                         lost = self._target_in_cache(lm, pose, now, k)
                     if lost or m.timer > p.pu_target_steps:
                         self._enter(S.PU_SCAN)

@@ -234,7 +234,7 @@ def _run_trial(
     status = "running"
     step = 0
     sim = make_platform_for(cfg)
-    t_loop = time.perf_counter()
+    t_loop = time.perf_counter()  # set again once the progress bar and video are made
     bar = None
     try:
         if show:
@@ -283,8 +283,7 @@ def _run_trial(
             if bar is not None:
                 bar.update(1)
             if not replaying and time.monotonic() - rec.last_flush > FLUSH_EVERY_S:
-                times = (t_start, t_loop)
-                rec.flush(_summary(rec, sim, steps_l, pc_l, step, times, "running", cfg))
+                rec.flush(_summary(rec, sim, steps_l, pc_l, step, t_start, t_loop, "running", cfg))
         status = "complete"
     except KeyboardInterrupt:
         status = "interrupted"
@@ -294,7 +293,7 @@ def _run_trial(
             bar.close()
         if video is not None:
             video.close()
-        summary = _summary(rec, sim, steps_l, pc_l, step, (t_start, t_loop), status, cfg)
+        summary = _summary(rec, sim, steps_l, pc_l, step, t_start, t_loop, status, cfg)
         rec.flush(summary)
         sim.close()
     return TrialResult(out_dir=out, summary=summary, steps=steps_l, pc=pc_l)
@@ -360,13 +359,14 @@ def _summary(
     steps: list[int],
     pc: list[float],
     step: int,
-    t0: tuple[float, float],
+    t_start: float,
+    t_loop: float,
     status: str,
     cfg: TrialConfig,
 ) -> dict[str, Any]:
-    """The summary so far; ``t0`` is when the trial started and when its loop did."""
+    """The summary so far: the trial started at ``t_start`` and its loop at ``t_loop``."""
     now = time.perf_counter()
-    wall, loop = now - t0[0], now - t0[1]
+    wall, loop = now - t_start, now - t_loop
     f = sim.faults
     return {
         "status": status,

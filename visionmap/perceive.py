@@ -336,9 +336,10 @@ def _blobs_core(
     nb = n - 1
     first = _first_index(blob, nb)
     colour = labels[first]
-    if (labels != colour[blob]).any():
+    other = labels != colour[blob]  # pixels unlike their component's first pixel
+    if other.any():
         # Relabel the pixels of mixed components colour by colour, in the rows they span.
-        bad = np.isin(blob, blob[labels != colour[blob]])
+        bad = np.isin(blob, blob[other])
         rows = pix[bad] // w
         r0, r1 = int(rows.min()), int(rows.max()) + 1
         nxt = nb
@@ -446,11 +447,11 @@ def perceive_labels(
 
 def _palette_tables(
     palette: Palette | None, colours: tuple[str, ...] | None, width: int
-) -> tuple[tuple[str, ...], np.ndarray | None]:
-    """The puck colour names and, with a palette, the minimum blob area per colour at
-    image ``width`` (cached on the palette)."""
+) -> tuple[tuple[str, ...], np.ndarray | None, float]:
+    """The puck colour names, with a palette the minimum blob area per colour, and the
+    linear scale of pixel sizes, at image ``width`` (cached on the palette)."""
     if palette is None:
-        return tuple(colours or L.DEFAULT_PUCK_COLOURS), None
+        return tuple(colours or L.DEFAULT_PUCK_COLOURS), None, width / 160
     cache = palette.__dict__.setdefault("_perception_tables", {})
     got = cache.get(width)
     if got is None:
@@ -458,6 +459,7 @@ def _palette_tables(
         got = cache[width] = (
             palette.colours,
             np.array([c.min_area_px for c in palette.pucks]) * lin**2,
+            lin,
         )
     return got
 
@@ -580,7 +582,7 @@ def _perceive_samples(
     if len(prev) != nr:
         raise ValueError(f"previous_carried must have {nr} entries, got {len(prev)}")
     w = cal.image_size[0]
-    names, min_area = _palette_tables(palette, colours, w)
+    names, min_area, lin_scale = _palette_tables(palette, colours, w)
     n_col = len(names)
     hr = t.rows.stop - t.rows.start
     band = (hr + 1) * w  # each robot's cropped view plus a blank separator row
@@ -593,7 +595,6 @@ def _perceive_samples(
         np.concatenate((flat_s, _UNSEEN_1)).take(_grid_gather(t, nr, ns)).reshape(nr, *t.grid_shape)
     )
 
-    lin_scale = w / (palette.reference_size[0] if palette is not None else 160)
     # Blobs, from the puck samples only: their positions in the stacked view.
     _, to_view = _flat(t, "seen", nr, ns, band)
     # Robot and puck samples in one pass (uint8 arithmetic wraps the other labels past

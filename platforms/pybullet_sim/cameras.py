@@ -167,6 +167,8 @@ class ProjectedCamera:
             [],
         )
         self._labels: tuple[tuple[bytes, int], np.ndarray] | None = None
+        self._stamps: dict[float, np.ndarray] = {}  # disc offsets, per radius
+        self._flat_pix: dict[int, np.ndarray] = {}  # image indices, per robot count
 
     def draw(
         self,
@@ -240,15 +242,14 @@ class ProjectedCamera:
 
     def _stamp(self, radius_m: float) -> np.ndarray:
         """Flat raster offsets of the cells a disc of ``radius_m`` covers."""
-        st = self.__dict__.setdefault("_stamps", {})
-        got = st.get(radius_m)
+        got = self._stamps.get(radius_m)
         if got is None:
             k = math.ceil(radius_m / self.cell_m) + 1
             off = np.arange(-k, k + 1)
             dr, dc = np.meshgrid(off, off, indexing="ij")
             inside = (dr**2 + dc**2) * self.cell_m**2 <= radius_m**2
             got = (dr[inside] * self.raster_n + dc[inside]).astype(np.intp)
-            st[radius_m] = got
+            self._stamps[radius_m] = got
         return got
 
     def samples(self, robot_poses: np.ndarray) -> np.ndarray:
@@ -286,11 +287,10 @@ class ProjectedCamera:
         """Full label images ``(R, H, W)`` from ``samples`` (UNSEEN where a pixel sees no floor)."""
         nr = samples.shape[0]
         h, w = self.shape
-        flat = self.__dict__.setdefault("_flat_pix", {})
-        idx = flat.get(nr)
+        idx = self._flat_pix.get(nr)
         if idx is None:
             idx = (self.pix[None, :] + h * w * np.arange(nr)[:, None]).ravel()
-            flat[nr] = idx
+            self._flat_pix[nr] = idx
         out = np.full(nr * h * w, L.UNSEEN, np.uint8)
         out[idx] = samples.reshape(-1)
         return out.reshape(nr, h, w)

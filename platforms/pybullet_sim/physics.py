@@ -600,17 +600,14 @@ _UPRIGHT_BOX_HIGH = np.array(
     + [2.0 * _PUCK_PROXY_Z_M + _BOX_TOLERANCE_M]
 )
 """Largest size (x, y, z) of the bounding box of an upright puck capsule."""
-
-
-_UPRIGHT_BOX_MID = 0.5 * (_UPRIGHT_BOX_LOW + _UPRIGHT_BOX_HIGH)
-_UPRIGHT_BOX_SCALE = 2.0 / (_UPRIGHT_BOX_HIGH - _UPRIGHT_BOX_LOW)
 _BOX_TO_CENTRE_SIZE = np.block([[0.5 * np.eye(3), -np.eye(3)], [0.5 * np.eye(3), np.eye(3)]])
 """Maps bounding boxes ``(low, high)`` (rows of 6) to ``(centre, size)``, exactly
 (every product is by a power of two and each sum has one nonzero term besides)."""
 
 
-def _capsule_box_is_upright(sizes: np.ndarray) -> np.ndarray:
-    """Whether puck capsules are upright, from their bounding boxes' sizes ``(N, 3)``.
+def _tilted_capsules(sizes: np.ndarray) -> np.ndarray:
+    """Indices of the puck capsules that are not upright, from their bounding boxes'
+    sizes ``(N, 3)``.
 
     Bullet bounds a capsule of radius r and half-length h (along its z axis)
     rotated by R with half-sizes ``|R| (r, r, r + h)``.  Upright at any yaw
@@ -624,12 +621,8 @@ def _capsule_box_is_upright(sizes: np.ndarray) -> np.ndarray:
     pi shows.  (Upside down is the one pose a box cannot tell; no physics
     step tilts a puck at all, since roll and pitch are locked.)
     """
-    return np.all((sizes >= _UPRIGHT_BOX_LOW) & (sizes <= _UPRIGHT_BOX_HIGH), axis=1)
-
-
-def _capsule_boxes_upright(sizes: np.ndarray) -> bool:
-    """``_capsule_box_is_upright(sizes).all()``, in fewer numpy operations."""
-    return bool((np.abs(sizes - _UPRIGHT_BOX_MID) * _UPRIGHT_BOX_SCALE).max(initial=0.0) <= 1.0)
+    upright = (sizes >= _UPRIGHT_BOX_LOW) & (sizes <= _UPRIGHT_BOX_HIGH)
+    return np.flatnonzero(~upright.all(axis=1))
 
 
 _MOVING_BODY_DYNAMICS = {
@@ -1824,7 +1817,7 @@ class PhysicsWorld:
         capsule's bounding box is its centre, to rounding, and the box of an
         upright capsule is ``2 (r + L/2)`` high and at most ``2 sqrt(2) r``
         wide and deep, which the box of no capsule tilted by more than about
-        1e-7 rad is (:func:`_capsule_box_is_upright`).  A puck whose box is
+        1e-7 rad is (:func:`_tilted_capsules`).  A puck whose box is
         not upright is read exactly; the others are recorded upright and at
         yaw 0 (pucks are round; :meth:`_correct_faults` reads their yaw).
         """
@@ -1854,10 +1847,9 @@ class PhysicsWorld:
             state = self._upright_state.copy()
             state[:n, :3] = centre_size[:, :3]
             state[n:] = raw[6 * n :].reshape(self._n_robots, 7)
-            if n and not _capsule_boxes_upright(centre_size[:, 3:]):
-                for k in np.flatnonzero(~_capsule_box_is_upright(centre_size[:, 3:])).tolist():
-                    position, orientation = get(self._body_ids.pucks[k], cid)
-                    state[k] = (*position, *orientation)
+            for k in _tilted_capsules(centre_size[:, 3:]).tolist():
+                position, orientation = get(self._body_ids.pucks[k], cid)
+                state[k] = (*position, *orientation)
         self._state = state
         self._puck_state = state[:n]
         self._robot_state = state[n:]
