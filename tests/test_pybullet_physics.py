@@ -149,7 +149,7 @@ def test_standard_world_has_the_requested_bodies(world):
     ids = world.body_ids()
     assert len(ids.robots) == 4
     assert len(ids.pucks) == 40
-    assert len(ids.wall_boxes) == 4 + 4 * ph.CORNER_SEGMENTS
+    assert len(ids.wall_boxes) == 4 + 4 * ph.CORNER_BOXES
     assert world.puck_positions_m().shape == (40, 2)
     assert world.puck_positions_m().dtype == np.float64
     assert world.robot_poses().shape == (4, 3)
@@ -515,6 +515,38 @@ def test_a_lifted_robot_is_counted_as_flipped(world):
     )
     assert world.enforce_invariants() == ph.FaultCounts(flips=1)
     assert world.enforce_invariants().total == 0
+
+
+def test_a_small_height_drift_is_held_without_a_fault(world):
+    """The world is planar: a body whose height drifts by 0.5-5 mm is put back on
+    its height, keeping its position, heading and speed in the plane, and that is
+    counted as a hold, not as a fault."""
+    cid = world.client_id
+    puck, robot = world.body_ids().pucks[2], world.body_ids().robots[1]
+    for body, dz in ((puck, 0.001), (robot, -0.002)):
+        pos, orn = p.getBasePositionAndOrientation(body, physicsClientId=cid)
+        p.resetBasePositionAndOrientation(
+            body, [pos[0], pos[1], pos[2] + dz], orn, physicsClientId=cid
+        )
+        p.resetBaseVelocity(body, [0.05, -0.02, 0.01], [0.0, 0.0, 0.3], physicsClientId=cid)
+        assert world.enforce_invariants().total == 0
+        new_pos, new_orn = p.getBasePositionAndOrientation(body, physicsClientId=cid)
+        assert new_pos == pytest.approx((pos[0], pos[1], pos[2]), abs=1e-12)
+        assert new_orn == pytest.approx(orn, abs=1e-12)
+        linear, angular = p.getBaseVelocity(body, physicsClientId=cid)
+        assert linear == pytest.approx((0.05, -0.02, 0.0))
+        assert angular == pytest.approx((0.0, 0.0, 0.3))
+    assert world.height_holds == 2
+    assert world.faults.total == 0
+    # A drift below the hold distance is left alone.
+    pos, orn = p.getBasePositionAndOrientation(puck, physicsClientId=cid)
+    p.resetBasePositionAndOrientation(
+        puck, [pos[0], pos[1], pos[2] + 0.0003], orn, physicsClientId=cid
+    )
+    world.enforce_invariants()
+    assert world.height_holds == 2
+    world.reset()
+    assert world.height_holds == 0
 
 
 def test_an_escaped_robot_is_put_back(world, caplog):

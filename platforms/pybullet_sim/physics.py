@@ -13,17 +13,25 @@ Model
 The original simulator (JBox2D) is two-dimensional, and so in effect is this
 one, although every body is a 3-D pybullet body that a camera can render:
 
-- Pucks and robots stand on a frictionless floor under gravity, so nothing
-  has floor friction (robots cannot crawl or drift, pucks cannot creep) and
-  nothing leaves the floor.  Their roll and pitch are locked (zero inverse
-  inertia about x and y; the limit of "1000 times the inertia"), so nothing
-  tips over, and their friction acts only in the plane (anisotropic friction,
-  1/1000 along z), so nothing is lifted by friction.
+- The world is planar.  There is no gravity and the floor has no collision
+  shape (it is only seen), so nothing has floor friction (robots cannot
+  crawl or drift, pucks cannot creep) and no physics time goes on resting
+  contacts.  (Earlier versions had a frictionless floor under gravity; with
+  sleeping static bodies and fewer corner boxes, see below, the planar world
+  takes 36 % fewer physics instructions at the same solver iterations, for
+  wandering robots over 1050 control steps.)  Roll and pitch are locked
+  (zero inverse inertia about x and y; the limit of "1000 times the
+  inertia"), so nothing tips over, and friction acts only in the plane
+  (anisotropic friction, 1/1000 along z), so contacts between the vertical
+  faces of pucks, robots and walls push nothing up or down, except by
+  rounding: a body whose height drifts by more than 0.5 mm is put back on
+  its height, counted in :attr:`PhysicsWorld.height_holds` (0 to 23 times in
+  100,000 control steps of the stress runs).
 - Collision shapes are *proxies* that differ from the visible bodies out of
   the plane; in the plane they are exactly the original's shapes.  Every
-  puck is a vertical capsule of the puck's radius standing on the floor,
+  puck is a vertical capsule of the puck's radius with its foot at the floor,
   1.06 m tall.  Walls are boxes 1.3 m high and 20 cm thick.  A robot is a
-  compound of two layers and a skid: the hull (a convex prism), shoulders
+  compound of two layers: the hull (a convex prism), shoulders
   and 10-segment gripper arc from 6 to 16 cm, which pucks meet, and a *bow
   layer* from 1.10 to 1.20 m, above the pucks, with a copy of the hull and a
   solid disc filling the gripper.  As with the original's bow fixture,
@@ -37,8 +45,11 @@ one, although every body is a 3-D pybullet body that a camera can render:
   contact exists.
 - Each wall box is a separate static rigid body, and pucks are single
   capsules, because Bullet gives no speculative contacts to the children of a
-  compound shape.  (A robot has to be a compound; its contacts with pucks start
-  on touching, which costs at most a few millimetres of overlap for one step.)
+  compound shape.  (A robot has to be a compound; its contacts with pucks
+  start on touching, which costs at most a few millimetres of overlap for one
+  step.)  Static bodies are sent to sleep, as Bullet's own ``addRigidBody``
+  does (pybullet's does not), so that they cost little in a physics step
+  until something touches them.
 - Robots move by the original's force and torque law (REFERENCE section 1)
   under the original's damping: every physics step a force along the heading
   and a yaw torque are applied, and linear and angular damping of rate
@@ -52,25 +63,28 @@ one, although every body is a 3-D pybullet body that a camera can render:
 
 Solver settings (defaults of :class:`PhysicsWorld`) and why
 ------------------------------------------------------------
-- 3 physics steps of 71.3 ms per 0.214 s control step, and 25 solver
+- 3 physics steps of 71.3 ms per 0.214 s control step, and up to 40 solver
   iterations.  A robot moves at most 1.5 cm per physics step, within the
   speculative-contact distance.  A robot pushing pucks into walls, corners
   or another robot is a chain of contacts between a heavy body (the robot,
-  4.7 times a puck) and light ones, which Gauss-Seidel solves slowly.  With
-  3 steps of 15 iterations, robots pushing pucks into walls overlapped two
-  pucks by 2-3 mm 5 times in 100,000 control steps; without the bow layer,
-  4 steps of 15 iterations did so about once per 100,000 steps.
-- 3 x 25 kept every fault count at zero over 100,000 steps each of
-  wandering, mixed and pushing robots, over the 100,000-step standard
-  trial, and over 26 CACHECONS trials of 20,000 steps.  It takes about 0.8
-  times the time of 4 x 20 (0.84 with mixed robots, 0.78 with wandering
-  ones), which was the default until it was measured that
-  sorting does not suffer: CACHECONS's TWC over 20,000 steps, seeds 0-25, has
-  a median of 0.9956 with 3 x 25 against 0.9945 with 4 x 20 (minimum 0.977
-  against 0.962).  (An earlier 10-seed comparison, 0.992 against 0.997, was
-  within the seed-to-seed spread: any small change moves a seed's TWC by up
-  to 0.03.)  2 steps of 35 overlapped two pucks by 2.1 mm once in 100,000
-  mixed steps.
+  4.7 times a puck) and light ones, which Gauss-Seidel solves slowly; most
+  islands (a robot and what it touches) stop iterating early, after about 5
+  iterations on average, so the iteration limit costs time only in those
+  chains.  Robots pushing pucks into walls and corners, 32 seeds of 5000
+  control steps, in the planar world: the worst puck overlap was 0.83 mm
+  with 40 iterations (no step above 1 mm), 1.31 mm with 30 (1 step) and
+  1.70 mm with 25 (8 steps); the earlier world with a floor under gravity,
+  at 25 iterations, had 1.30 mm (5 steps).  40 iterations cost 3 % more
+  instructions than 25 in the CACHECONS trial loop.
+  With 3 steps of 15 iterations (and a floor), robots pushing pucks into
+  walls overlapped two pucks by 2-3 mm 5 times in 100,000 control steps;
+  without the bow layer, 4 steps of 15 iterations did so about once per
+  100,000 steps.  2 steps of 35 overlapped two pucks by 2.1 mm once in
+  100,000 mixed steps.
+- Sorting does not depend on these settings beyond the seed-to-seed spread:
+  CACHECONS's TWC over 20,000 steps, seeds 0-25, had a median of 0.9956
+  with 3 x 25 against 0.9945 with 4 x 20, in the world with a floor (any
+  small change moves a seed's TWC by up to 0.03).
 - The solver's early exit stays at pybullet's 1e-7 (``solver_residual``).
   1e-5 saves 10-25 % of the physics time (wandering robots 0.92 -> 0.68 ms
   per control step, mixed 0.64 -> 0.57; 2 % of the CACHECONS trial loop's
@@ -79,7 +93,7 @@ Solver settings (defaults of :class:`PhysicsWorld`) and why
   over the 100,000-step standard trial, but the worst puck overlap seen rose
   from 0.6-1.1 mm to 2.0 mm, at the fault limit: Gauss-Seidel converges
   slowly along a heavy robot's chain of pushed pucks, in small steps that an
-  early exit takes for convergence.
+  early exit takes for convergence.  (Measured in the world with a floor.)
 - Contact ERP 1.0 and warm-starting factor 1.0: full warm starting carries
   the last step's impulses over, so a sustained push converges over steps.
 - Cone friction off; resting pucks may sleep (threshold 5 mm/s); robots never
@@ -127,6 +141,7 @@ __all__ = [
     "ARENA_CORNER_RADIUS_M",
     "ARENA_WIDTH_M",
     "CONTROL_STEP_S",
+    "CORNER_BOXES",
     "CORNER_SEGMENTS",
     "DAMPING_RATE_PER_S",
     "FLOOR_RGB",
@@ -197,7 +212,11 @@ ARENA_WIDTH_M = 1.87
 ARENA_CORNER_RADIUS_M = 0.155
 """Radius of the arena's rounded corners at scale 1."""
 CORNER_SEGMENTS = 20
-"""Straight wall segments per rounded corner, as in the original."""
+"""Straight segments per rounded corner of the visible walls, as in the original."""
+CORNER_BOXES = 10
+"""Collision boxes per rounded corner.  Their inner faces, chords of the corner
+arc, lie within 0.12 mm of it at scale 1; the original's 20 segments would cost
+10-20 % more physics time, paid whenever a robot is in a corner."""
 WALL_THICKNESS_M = 0.2
 """Thickness of the wall collision boxes (thick, so nothing is squeezed through)."""
 WALL_HEIGHT_M = 0.15
@@ -319,7 +338,6 @@ MAX_PUCK_OVERLAP_M = 0.002
 # --------------------------------------------------------------------------- #
 # Physics model (private)
 # --------------------------------------------------------------------------- #
-_GRAVITY_M_S2 = 9.81
 _FRICTION_SQRT = math.sqrt(0.2)
 """Per-body friction; Bullet multiplies the two bodies' values, giving the original's 0.2."""
 _PLANAR_FRICTION = (1.0, 1.0, 0.001)
@@ -343,10 +361,10 @@ _BOW_BOTTOM_M = 1.10
 """Bottom of the robot's *bow layer*, above the puck capsules' tops (1.063 m)."""
 _BOW_TOP_M = 1.20
 """Top of the robot's bow layer."""
-_SKID_RADIUS_M = 0.01
-"""Radius of the sphere under a robot's centre of mass that rests on the floor."""
-_ROBOT_FRAME_Z_M = _SKID_RADIUS_M
-"""Height of a robot's body frame (the skid's centre) when it rests on the floor."""
+_ROBOT_FRAME_Z_M = 0.01
+"""Height of a robot's body frame (and centre of mass) above the floor."""
+_HOLD_Z_M = 0.0005
+"""A puck or robot this far off its height is put back on it (PhysicsWorld.step_control)."""
 _MESH_MARGIN_M = 0.001
 """Collision margin pybullet puts around convex mesh shapes; hull meshes are shrunk by it."""
 _WALL_BOX_BOTTOM_M = 0.0
@@ -422,8 +440,8 @@ class BodyIds:
         shape of their own; the stand-in that pybullet derives from the
         collision shape is fully transparent, so renderers skip it.
     floor : int
-        The floor: a white visual box with its top at ``z = 0`` and the
-        frictionless collision plane that everything rests on.
+        The floor: a white visual box with its top at ``z = 0``, without a
+        collision shape (the world is planar).
     dots : tuple of int
         One visual-only body per puck: its coloured dot (none without
         ``visuals``).  Cameras move them onto
@@ -789,7 +807,7 @@ def _wall_boxes(
 
     Four straight walls run the full outer length (their faces are supporting
     lines of the convex arena, so the extra length never enters it) and each
-    rounded corner is :data:`CORNER_SEGMENTS` boxes whose inner faces are the
+    rounded corner is :data:`CORNER_BOXES` boxes whose inner faces are the
     chords of the corner arc, lengthened to overlap behind the joints.
     """
     t = _WALL_BOX_THICKNESS_M
@@ -799,14 +817,14 @@ def _wall_boxes(
         d = np.array([math.cos(angle), math.sin(angle)])
         boxes.append(((t / 2.0, half_m + t), d * (half_m + t / 2.0), angle))
     if corner_m > 0.0:
-        step = (math.pi / 2.0) / CORNER_SEGMENTS
+        step = (math.pi / 2.0) / CORNER_BOXES
         extra = t * math.tan(step / 2.0) + 1e-4
         chord = 2.0 * corner_m * math.sin(step / 2.0)
         for corner in range(4):
             centre = np.array(
                 [core if corner in (0, 3) else -core, core if corner in (0, 1) else -core]
             )
-            for k in range(CORNER_SEGMENTS):
+            for k in range(CORNER_BOXES):
                 mid_angle = corner * math.pi / 2.0 + (k + 0.5) * step
                 normal = np.array([math.cos(mid_angle), math.sin(mid_angle)])
                 face = centre + normal * corner_m * math.cos(step / 2.0)
@@ -986,7 +1004,7 @@ class PhysicsWorld:
         Physics steps per control step, 1..100 (default 3).  The physics time
         step is ``CONTROL_STEP_S / physics_steps_per_control_step``.
     solver_iterations : int
-        Constraint-solver iterations per physics step, 1..1000 (default 25).
+        Most constraint-solver iterations per physics step, 1..1000 (default 40).
     solver_residual : float
         The solver stops iterating early once the squared velocity change of an
         iteration, summed over all contact rows, is at most this ((m/s)^2, in
@@ -1000,15 +1018,16 @@ class PhysicsWorld:
     visuals : bool
         Build the visual-only bodies that only renders need: each puck's
         coloured dot and each robot's treads and gripper (default True).
-        Without them a physics step costs about 8 % less (pybullet still
-        updates and pairs bodies that have no collision shape); the puck and
+        Without them a physics step costs about 8 % less (measured with the
+        earlier floor; pybullet still updates and pairs bodies that have no
+        collision shape); the puck and
         robot bodies themselves look the same.
 
-    The physics defaults are the cheapest found that keep every fault count
-    at zero over 100,000 control steps of robots wandering and of robots
-    pushing pucks into walls, corners and each other; see the module
-    docstring.  Fewer steps or iterations are faster and let pucks overlap
-    by 2 mm or more now and then.
+    The physics defaults keep every fault count at zero, and the worst puck
+    overlap under 1 mm, over 100,000 control steps each of robots wandering
+    and of robots pushing pucks into walls, corners and each other; see the
+    module docstring.  Fewer steps or iterations are faster and let pucks
+    overlap by more, up to 2 mm or more now and then.
 
     Notes
     -----
@@ -1045,7 +1064,7 @@ class PhysicsWorld:
         seed: int = 0,
         modified_puck_placement: bool = False,
         physics_steps_per_control_step: int = 3,
-        solver_iterations: int = 25,
+        solver_iterations: int = 40,
         solver_residual: float = SOLVER_RESIDUAL,
         contact_erp: float = 1.0,
         wall_height_m: float = WALL_HEIGHT_M,
@@ -1167,6 +1186,7 @@ class PhysicsWorld:
         self._escapes = 0
         self._flips = 0
         self._overlaps = 0
+        self._height_holds = 0
         self._read_state()
 
     # ------------------------------------------------------------------ #
@@ -1175,7 +1195,7 @@ class PhysicsWorld:
     def _build(self, robot_poses: np.ndarray, puck_xy: np.ndarray) -> None:
         cid = self._client
         p.resetSimulation(physicsClientId=cid)
-        p.setGravity(0.0, 0.0, -_GRAVITY_M_S2, physicsClientId=cid)
+        p.setGravity(0.0, 0.0, 0.0, physicsClientId=cid)  # planar: see the module docstring
         p.setPhysicsEngineParameter(
             fixedTimeStep=self._dt_s,
             numSubSteps=0,
@@ -1284,11 +1304,12 @@ class PhysicsWorld:
                 reset(b, st[:3], st[3:], physicsClientId=cid)
 
     def _build_floor(self) -> int:
+        """The floor: only a visual box, since nothing rests on it (see the module docstring)."""
         cid = self._client
         half = self._half_m + WALL_THICKNESS_M
         body = p.createMultiBody(
             baseMass=0.0,
-            baseCollisionShapeIndex=p.createCollisionShape(p.GEOM_PLANE, physicsClientId=cid),
+            baseCollisionShapeIndex=-1,
             baseVisualShapeIndex=p.createVisualShape(
                 p.GEOM_BOX,
                 halfExtents=[half, half, 0.0005],
@@ -1296,18 +1317,10 @@ class PhysicsWorld:
                 rgbaColor=[*FLOOR_RGB, 1.0],
                 physicsClientId=cid,
             ),
-            useMaximalCoordinates=True,  # a rigid body: multibodies solve slower and worse
+            useMaximalCoordinates=True,
             physicsClientId=cid,
         )
-        p.changeDynamics(
-            body,
-            -1,
-            lateralFriction=0.0,
-            spinningFriction=0.0,
-            rollingFriction=0.0,
-            restitution=0.0,
-            physicsClientId=cid,
-        )
+        _sleep(body, cid)
         return body
 
     def _build_walls(self) -> tuple[int, tuple[int, ...]]:
@@ -1328,6 +1341,7 @@ class PhysicsWorld:
             useMaximalCoordinates=True,
             physicsClientId=cid,
         )
+        _sleep(visual, cid)
         shapes: dict[tuple[float, float], int] = {}
         boxes = []
         half_z = (_WALL_BOX_TOP_M - _WALL_BOX_BOTTOM_M) / 2.0
@@ -1350,6 +1364,7 @@ class PhysicsWorld:
             p.changeDynamics(
                 body, -1, lateralFriction=_FRICTION_SQRT, restitution=0.0, physicsClientId=cid
             )
+            _sleep(body, cid)
             # pybullet renders a body without a visual shape by its collision shape;
             # a fully transparent colour keeps these tall boxes out of camera images.
             p.changeVisualShape(body, -1, rgbaColor=[0.0, 0.0, 0.0, 0.0], physicsClientId=cid)
@@ -1452,8 +1467,7 @@ class PhysicsWorld:
         meet robots and walls with their bows, as in the original: grippers
         cannot hook into each other or into hulls (a 6 mm arc would tunnel
         through another in one physics step), and two robots carrying pucks
-        head-on meet bow to bow before the pucks touch.  A small skid sphere
-        rests on the floor.
+        head-on meet bow to bow before the pucks touch.
         """
         cid = self._client
         if self._n_robots == 0:
@@ -1473,9 +1487,7 @@ class PhysicsWorld:
         box_z = (_ROBOT_BOX_TOP_M + _ROBOT_BOX_BOTTOM_M) / 2.0 - frame_z
         bow_z = (_BOW_TOP_M + _BOW_BOTTOM_M) / 2.0 - frame_z
         n = len(boxes)
-        shape_types = (
-            [p.GEOM_MESH, p.GEOM_MESH] + [p.GEOM_BOX] * n + [p.GEOM_SPHERE, p.GEOM_CYLINDER]
-        )
+        shape_types = [p.GEOM_MESH, p.GEOM_MESH] + [p.GEOM_BOX] * n + [p.GEOM_CYLINDER]
         if len(shape_types) > _MAX_COMPOUND_CHILDREN:  # pragma: no cover - a bad geometry edit
             raise RuntimeError(
                 f"a robot needs {len(shape_types)} collision shapes; pybullet keeps 16"
@@ -1484,22 +1496,17 @@ class PhysicsWorld:
         identity = [0.0, 0.0, 0.0, 1.0]
         collision = p.createCollisionShapeArray(
             shapeTypes=shape_types,
-            fileNames=[low_obj, high_obj] + [""] * (n + 2),
-            meshScales=[[1.0, 1.0, 1.0]] * (n + 4),
-            halfExtents=[zero, zero]
-            + [[hx, hy, half_z] for (hx, hy), _, _ in boxes]
-            + [zero, zero],
-            radii=[0.0] * (n + 2) + [_SKID_RADIUS_M, GRIPPER_OUTER_RADIUS_M],
-            lengths=[0.0] * (n + 3) + [_BOW_TOP_M - _BOW_BOTTOM_M],
+            fileNames=[low_obj, high_obj] + [""] * (n + 1),
+            meshScales=[[1.0, 1.0, 1.0]] * (n + 3),
+            halfExtents=[zero, zero] + [[hx, hy, half_z] for (hx, hy), _, _ in boxes] + [zero],
+            radii=[0.0] * (n + 2) + [GRIPPER_OUTER_RADIUS_M],
+            lengths=[0.0] * (n + 2) + [_BOW_TOP_M - _BOW_BOTTOM_M],
             collisionFramePositions=[zero, zero]
             + [[float(c[0]), float(c[1]), box_z] for _, c, _ in boxes]
-            + [
-                [ROBOT_COM_XY_M[0], ROBOT_COM_XY_M[1], 0.0],
-                [GRIPPER_CENTRE_XY_M[0], GRIPPER_CENTRE_XY_M[1], bow_z],
-            ],
+            + [[GRIPPER_CENTRE_XY_M[0], GRIPPER_CENTRE_XY_M[1], bow_z]],
             collisionFrameOrientations=[identity, identity]
             + [list(_yaw_quat(yaw)) for _, _, yaw in boxes]
-            + [identity, identity],
+            + [identity],
             physicsClientId=cid,
         )
         visual, treads, gripper = self._robot_visuals()
@@ -1757,6 +1764,10 @@ class PhysicsWorld:
         - a puck or robot tilted past 5 degrees, or more than 5 mm off its
           resting height, is set upright on the floor;
         - two pucks that overlap by more than 2 mm are pushed apart.
+
+        A puck or robot whose height has only drifted, by 0.5 to 5 mm, is put
+        back on its height with its vertical speed zeroed; that is not a fault
+        (see :attr:`height_holds`).
         """
         self._require_open()
         cid = self._client
@@ -1905,6 +1916,12 @@ class PhysicsWorld:
     def faults(self) -> FaultCounts:
         """Invariant faults found (and corrected) since the last reset."""
         return FaultCounts(escapes=self._escapes, flips=self._flips, overlaps=self._overlaps)
+
+    @property
+    def height_holds(self) -> int:
+        """How often a puck or robot drifted more than 0.5 mm off its height and was
+        put back on it since the last reset (not a fault; see :meth:`step_control`)."""
+        return self._height_holds
 
     def body_ids(self) -> BodyIds:
         """pybullet body ids of the robots, pucks, walls and floor (see :class:`BodyIds`)."""
@@ -2138,8 +2155,8 @@ class PhysicsWorld:
         quat_xy = state[:, 3:5]
         if np.einsum("ij,ij->i", quat_xy, quat_xy).max(initial=0.0) > _COS_MAX_TILT_HALF:
             return True
-        if np.abs(state[:, 2] - self._rest_z).max(initial=0.0) > MAX_LIFT_M:
-            return True
+        if np.abs(state[:, 2] - self._rest_z).max(initial=0.0) > _HOLD_Z_M:
+            return True  # a flip, or only a drift to hold (_fix_flips)
         points = state[:, :2]
         if self._n_robots:
             robot = self._robot_state
@@ -2179,7 +2196,29 @@ class PhysicsWorld:
                 continue
             tilt = _quat_tilt(state[:, 3:7])
             lift = state[:, 2] - rest_z
-            for k in np.flatnonzero((tilt > MAX_TILT_RAD) | (np.abs(lift) > MAX_LIFT_M)).tolist():
+            flipped = (tilt > MAX_TILT_RAD) | (np.abs(lift) > MAX_LIFT_M)
+            for k in np.flatnonzero(~flipped & (np.abs(lift) > _HOLD_Z_M)).tolist():
+                self._height_holds += 1
+                logger.debug(
+                    "step %d: %s %d drifted %.5f m off its height; put back",
+                    self._step_count,
+                    kind,
+                    k,
+                    lift[k],
+                )
+                # Read the speed first: resetting the position zeroes it.
+                linear, angular = p.getBaseVelocity(bodies[k], physicsClientId=cid)
+                p.resetBasePositionAndOrientation(
+                    bodies[k],
+                    [float(state[k, 0]), float(state[k, 1]), rest_z],
+                    state[k, 3:7].tolist(),
+                    physicsClientId=cid,
+                )
+                p.resetBaseVelocity(
+                    bodies[k], [linear[0], linear[1], 0.0], angular, physicsClientId=cid
+                )
+                state[k, 2] = rest_z
+            for k in np.flatnonzero(flipped).tolist():
                 self._flips += 1
                 yaw = float(_quat_yaw(state[k, 3:7]))
                 logger.warning(
@@ -2308,6 +2347,17 @@ class PhysicsWorld:
 def _camera_to_com(pose: np.ndarray) -> np.ndarray:
     """World (x, y) of the centre of mass of a robot whose camera pose is ``pose``."""
     return pose[:2] + _rotate(_COM, pose[2])
+
+
+def _sleep(body: int, client: int) -> None:
+    """Send a static body to sleep, as Bullet's own ``addRigidBody`` does and pybullet's not.
+
+    An awake static body has its bounding box renewed and its transform
+    reported in every physics step (with 80 wall boxes, 8 % of the physics
+    instructions), and pairs with every sleeping puck near it.  Asleep, it
+    still stops everything that moves.
+    """
+    p.changeDynamics(body, -1, activationState=p.ACTIVATION_STATE_SLEEP, physicsClientId=client)
 
 
 def _release(client: int, mesh_dir: str) -> None:
