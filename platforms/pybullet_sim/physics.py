@@ -25,7 +25,7 @@ one, although every body is a 3-D pybullet body that a camera can render:
   (anisotropic friction, 1/1000 along z), so contacts between the vertical
   faces of pucks, robots and walls push nothing up or down, except by
   rounding: a body whose height drifts by more than 0.5 mm is put back on
-  its height, counted in :attr:`PhysicsWorld.height_holds` (0 to 23 times in
+  its height, counted in :attr:`PhysicsWorld.height_holds` (0 to 8 times in
   100,000 control steps of the stress runs).
 - Collision shapes are *proxies* that differ from the visible bodies out of
   the plane; in the plane they are exactly the original's shapes.  Every
