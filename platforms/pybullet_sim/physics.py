@@ -25,15 +25,15 @@ one, although every body is a 3-D pybullet body that a camera can render:
   (anisotropic friction, 1/1000 along z), so contacts between the vertical
   faces of pucks, robots and walls push nothing up or down, except by
   rounding: a body whose height drifts by more than 0.5 mm is put back on
-  its height, counted in :attr:`PhysicsWorld.height_holds` (0 to 8 times in
+  its height, counted in :attr:`PhysicsWorld.height_holds` (0 to 4 times in
   100,000 control steps of the stress runs).
 - Collision shapes are *proxies* that differ from the visible bodies out of
   the plane; in the plane they are exactly the original's shapes.  Every
   puck is a vertical capsule of the puck's radius with its foot at the floor,
-  1.06 m tall.  Walls are boxes 1.3 m high and 20 cm thick.  A robot is a
+  1.06 m tall.  Walls are boxes 1.4 m high and 20 cm thick.  A robot is a
   compound of two layers: the hull (a convex prism), shoulders
   and 10-segment gripper arc from 6 to 16 cm, which pucks meet, and a *bow
-  layer* from 1.10 to 1.20 m, above the pucks, with a copy of the hull and a
+  layer* from 1.20 to 1.30 m, well above the pucks, with a copy of the hull and a
   solid disc filling the gripper.  As with the original's bow fixture,
   robots meet other robots and walls with it, so grippers cannot hook into
   each other (a 6 mm arc would tunnel through another in one physics step)
@@ -74,8 +74,11 @@ Solver settings (defaults of :class:`PhysicsWorld`) and why
   control steps, in the planar world: the worst puck overlap was 0.83 mm
   with 40 iterations (no step above 1 mm), 1.31 mm with 30 (1 step) and
   1.70 mm with 25 (8 steps); the earlier world with a floor under gravity,
-  at 25 iterations, had 1.30 mm (5 steps).  40 iterations cost 3 % more
-  instructions than 25 in the CACHECONS trial loop.
+  at 25 iterations, had 1.30 mm (5 steps).  (These runs had the bow layer
+  at 1.10 m.)  40 iterations cost 3 % more instructions than 25 in the
+  CACHECONS trial loop.  With the final settings, six 100,000-step runs of
+  wandering, mixed and pushing robots had no fault, a worst puck overlap of
+  0.55-0.69 mm and a worst wall penetration of 0.32-0.54 mm.
   With 3 steps of 15 iterations (and a floor), robots pushing pucks into
   walls overlapped two pucks by 2-3 mm 5 times in 100,000 control steps;
   without the bow layer, 4 steps of 15 iterations did so about once per
@@ -357,9 +360,12 @@ _ROBOT_BOX_BOTTOM_M = 0.06
 further above the floor than the robot's speculative margin reaches."""
 _ROBOT_BOX_TOP_M = 0.16
 """Top of the robot's collision layer (hull, shoulders and gripper arc)."""
-_BOW_BOTTOM_M = 1.10
-"""Bottom of the robot's *bow layer*, above the puck capsules' tops (1.063 m)."""
-_BOW_TOP_M = 1.20
+_BOW_BOTTOM_M = 1.20
+"""Bottom of the robot's *bow layer*, 14 cm above the puck capsules' tops (1.063 m):
+far enough that no puck's bounding box reaches the bow's shapes, which would
+cost a closest-point test per nearby puck and child shape in every physics
+step (8 % of the physics instructions at 1.10 m)."""
+_BOW_TOP_M = 1.30
 """Top of the robot's bow layer."""
 _ROBOT_FRAME_Z_M = 0.01
 """Height of a robot's body frame (and centre of mass) above the floor."""
@@ -369,7 +375,7 @@ _MESH_MARGIN_M = 0.001
 """Collision margin pybullet puts around convex mesh shapes; hull meshes are shrunk by it."""
 _WALL_BOX_BOTTOM_M = 0.0
 """Bottom of the wall collision boxes."""
-_WALL_BOX_TOP_M = 1.3
+_WALL_BOX_TOP_M = 1.4
 """Top of the wall collision boxes (above the robots' bow layer)."""
 _WALL_BOX_THICKNESS_M = WALL_THICKNESS_M
 """Thickness of the wall collision boxes."""
