@@ -2359,8 +2359,8 @@ def _sleep(body: int, client: int) -> None:
     """Send a static body to sleep, as Bullet's own ``addRigidBody`` does and pybullet's not.
 
     An awake static body has its bounding box renewed and its transform
-    reported in every physics step (with 80 wall boxes, 8 % of the physics
-    instructions), and pairs with every sleeping puck near it.  Asleep, it
+    reported in every physics step (with 84 wall boxes, 20 per corner, 8 % of
+    the physics instructions), and pairs with every sleeping puck near it.  Asleep, it
     still stops everything that moves.
     """
     p.changeDynamics(body, -1, activationState=p.ACTIVATION_STATE_SLEEP, physicsClientId=client)
