@@ -19,7 +19,8 @@ one, although every body is a 3-D pybullet body that a camera can render:
   contacts.  (Earlier versions had a frictionless floor under gravity; with
   sleeping static bodies and fewer corner boxes, see below, the planar world
   takes 36 % fewer physics instructions at the same solver iterations, for
-  wandering robots over 1050 control steps.)  Roll and pitch are locked
+  wandering robots over 1050 control steps, measured with the bow layer at
+  1.10 m.)  Roll and pitch are locked
   (zero inverse inertia about x and y; the limit of "1000 times the
   inertia"), so nothing tips over, and friction acts only in the plane
   (anisotropic friction, 1/1000 along z), so contacts between the vertical
