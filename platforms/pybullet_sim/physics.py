@@ -76,7 +76,8 @@ Solver settings (defaults of :class:`PhysicsWorld`) and why
   with 40 iterations (no step above 1 mm), 1.31 mm with 30 (1 step) and
   1.70 mm with 25 (8 steps); the earlier world with a floor under gravity,
   at 25 iterations, had 1.30 mm (5 steps).  (These runs had the bow layer
-  at 1.10 m.)  40 iterations cost 3 % more instructions than 25 in the
+  at 1.10 m; with it at 1.20 m and 40 iterations, the same 32 seeds: worst
+  0.90 mm, no step above 1 mm.)  40 iterations cost 3 % more instructions than 25 in the
   CACHECONS trial loop.  With the final settings, six 100,000-step runs of
   wandering, mixed and pushing robots had no fault, a worst puck overlap of
   0.55-0.69 mm and a worst wall penetration of 0.32-0.54 mm.
