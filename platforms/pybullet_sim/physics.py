@@ -1233,7 +1233,6 @@ class PhysicsWorld:
             dots=tuple(dots),
             robot_parts=tuple(parts),
         )
-        self._dynamic_ids = tuple(pucks) + tuple(robots)
 
     def _build_dots(self, puck_xy: np.ndarray) -> list[int]:
         """One static, visual-only body per puck: its coloured dot, just above its top."""
@@ -1845,29 +1844,32 @@ class PhysicsWorld:
         n = self._n_pucks
         values: list[float] = []
         extend = values.extend
+        pucks = self._body_ids.pucks
         if exact:
-            for body in self._dynamic_ids:
+            for body in pucks:
                 position, orientation = get(body, cid)
                 extend(position)
                 extend(orientation)
-            state = np.array(values).reshape(len(self._dynamic_ids), 7)
         else:
             aabb = p.getAABB
-            for body in self._body_ids.pucks:
+            for body in pucks:
                 low, high = aabb(body, -1, cid)
                 extend(low)
                 extend(high)
-            for body in self._body_ids.robots:
-                position, orientation = get(body, cid)
-                extend(position)
-                extend(orientation)
-            raw = np.array(values)
+        for body in self._body_ids.robots:
+            position, orientation = get(body, cid)
+            extend(position)
+            extend(orientation)
+        raw = np.array(values)
+        if exact:
+            state = raw.reshape(n + self._n_robots, 7)
+        else:
             centre_size = raw[: 6 * n].reshape(n, 6) @ _BOX_TO_CENTRE_SIZE
             state = self._upright_state.copy()
             state[:n, :3] = centre_size[:, :3]
             state[n:] = raw[6 * n :].reshape(self._n_robots, 7)
             for k in _tilted_capsules(centre_size[:, 3:]).tolist():
-                position, orientation = get(self._body_ids.pucks[k], cid)
+                position, orientation = get(pucks[k], cid)
                 state[k] = (*position, *orientation)
         self._state = state
         self._puck_state = state[:n]
@@ -2205,49 +2207,42 @@ class PhysicsWorld:
             tilt = _quat_tilt(state[:, 3:7])
             lift = state[:, 2] - rest_z
             flipped = (tilt > MAX_TILT_RAD) | (np.abs(lift) > MAX_LIFT_M)
-            for k in np.flatnonzero(~flipped & (np.abs(lift) > _HOLD_Z_M)).tolist():
-                self._height_holds += 1
-                logger.debug(
-                    "step %d: %s %d drifted %.5f m off its height; put back",
-                    self._step_count,
-                    kind,
-                    k,
-                    lift[k],
-                )
-                # Read the speed first: resetting the position zeroes it.
-                linear, angular = p.getBaseVelocity(bodies[k], physicsClientId=cid)
+            held = ~flipped & (np.abs(lift) > _HOLD_Z_M)
+            for k in np.flatnonzero(flipped | held).tolist():
+                if flipped[k]:
+                    self._flips += 1
+                    logger.warning(
+                        "step %d: %s %d flipped (tilt %.2f deg, %.4f m off the floor); set upright",
+                        self._step_count,
+                        kind,
+                        k,
+                        math.degrees(float(tilt[k])),
+                        lift[k],
+                    )
+                    orientation = _yaw_quat(float(_quat_yaw(state[k, 3:7])))
+                    linear, angular = (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)
+                else:
+                    self._height_holds += 1
+                    logger.debug(
+                        "step %d: %s %d drifted %.5f m off its height; put back",
+                        self._step_count,
+                        kind,
+                        k,
+                        lift[k],
+                    )
+                    orientation = tuple(state[k, 3:7].tolist())
+                    # Read the speed first: resetting the position zeroes it.
+                    (vx, vy, _), angular = p.getBaseVelocity(bodies[k], physicsClientId=cid)
+                    linear = (vx, vy, 0.0)
                 p.resetBasePositionAndOrientation(
                     bodies[k],
                     [float(state[k, 0]), float(state[k, 1]), rest_z],
-                    state[k, 3:7].tolist(),
+                    orientation,
                     physicsClientId=cid,
                 )
-                p.resetBaseVelocity(
-                    bodies[k], [linear[0], linear[1], 0.0], angular, physicsClientId=cid
-                )
+                p.resetBaseVelocity(bodies[k], linear, angular, physicsClientId=cid)
                 state[k, 2] = rest_z
-            for k in np.flatnonzero(flipped).tolist():
-                self._flips += 1
-                yaw = float(_quat_yaw(state[k, 3:7]))
-                logger.warning(
-                    "step %d: %s %d flipped (tilt %.2f deg, %.4f m off the floor); set upright",
-                    self._step_count,
-                    kind,
-                    k,
-                    math.degrees(float(tilt[k])),
-                    lift[k],
-                )
-                p.resetBasePositionAndOrientation(
-                    bodies[k],
-                    [float(state[k, 0]), float(state[k, 1]), rest_z],
-                    _yaw_quat(yaw),
-                    physicsClientId=cid,
-                )
-                p.resetBaseVelocity(
-                    bodies[k], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0], physicsClientId=cid
-                )
-                state[k, 2] = rest_z
-                state[k, 3:7] = _yaw_quat(yaw)
+                state[k, 3:7] = orientation
 
     def _fix_escapes(self) -> None:
         core = self._half_m - self._corner_m
