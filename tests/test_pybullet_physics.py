@@ -517,6 +517,41 @@ def test_a_lifted_robot_is_counted_as_flipped(world):
     assert world.enforce_invariants().total == 0
 
 
+@pytest.mark.parametrize("what", ["gripper", "centre", "tilt"])
+def test_a_robot_beyond_the_wall_or_tilted_is_a_fault(world, what):
+    """The robots' part of the fault check: a robot whose gripper centre or centre of
+    mass is beyond the wall is an escape, a tilted one a flip."""
+    body = world.body_ids().robots[1]
+    cid = world.client_id
+    pos, _ = p.getBasePositionAndOrientation(body, physicsClientId=cid)
+    edge = world.arena_half_width_m
+    if what == "gripper":  # centre of mass inside, gripper centre 1 cm beyond the wall
+        reach = float(ph._GRIPPER_FROM_COM[0])
+        new, orn = [edge + 0.01 - reach, 0.0, pos[2]], p.getQuaternionFromEuler([0, 0, 0])
+    elif what == "centre":  # facing in, centre of mass 1 cm beyond the wall
+        new, orn = [edge + 0.01, 0.0, pos[2]], p.getQuaternionFromEuler([0, 0, math.pi])
+    else:
+        new, orn = list(pos), p.getQuaternionFromEuler([0.2, 0.0, 0.0])
+    p.resetBasePositionAndOrientation(body, new, orn, physicsClientId=cid)
+    want = ph.FaultCounts(flips=1) if what == "tilt" else ph.FaultCounts(escapes=1)
+    assert world.enforce_invariants() == want
+    assert world.enforce_invariants().total == 0
+
+
+def test_robot_poses_equal_the_vectorised_formula(world):
+    """robot_poses works robot by robot in plain Python; it must give exactly the
+    vectorised yaw and camera offset (bit for bit: trials are reproducible)."""
+    rng = np.random.default_rng(2)
+    for _ in range(60):
+        for k in range(world.n_robots):
+            world.set_command(k, float(rng.uniform(-1, 1)), float(rng.normal(0.0, 1.0)))
+        world.step_control()
+        state = world._robot_state
+        theta = ph._quat_yaw(state[:, 3:7])
+        want = np.column_stack([state[:, :2] + ph._rotate(ph._CAMERA_FROM_COM, theta), theta])
+        assert np.array_equal(world.robot_poses(), want)
+
+
 def test_a_small_height_drift_is_held_without_a_fault(world):
     """The world is planar: a body whose height drifts by 0.5-5 mm is put back on
     its height, keeping its position, heading and speed in the plane, and that is

@@ -741,6 +741,7 @@ _FOOTPRINT_AREA_M2 = (
 _FOOTPRINT_PERIMETER_M = _polygon_perimeter(_HULL) + 2.0 * math.pi * GRIPPER_OUTER_RADIUS_M
 _GRIPPER_FROM_COM = _GRIPPER_CENTRE - _COM
 _CAMERA_FROM_COM = -_COM
+_CAMERA_FROM_COM_XY = (float(_CAMERA_FROM_COM[0]), float(_CAMERA_FROM_COM[1]))
 
 
 def _robot_clearance(points_m: np.ndarray, poses: np.ndarray) -> np.ndarray:
@@ -1121,9 +1122,6 @@ class PhysicsWorld:
         self._pairs = np.triu_indices(self._n_pucks, k=1)
         self._self_pairs = np.diag(np.full(self._n_pucks, np.inf))  # masks i == j
         self._overlap_limit2 = (PUCK_SPACING_M - MAX_PUCK_OVERLAP_M) ** 2
-        self._rest_z = np.concatenate(
-            [np.full(self._n_pucks, _PUCK_PROXY_Z_M), np.full(self._n_robots, _ROBOT_FRAME_Z_M)]
-        )
         self._upright_state = np.zeros((self._n_pucks + self._n_robots, 7))
         self._upright_state[:, 6] = 1.0
 
@@ -1868,9 +1866,11 @@ class PhysicsWorld:
             state = self._upright_state.copy()
             state[:n, :3] = centre_size[:, :3]
             state[n:] = raw[6 * n :].reshape(self._n_robots, 7)
-            for k in _tilted_capsules(centre_size[:, 3:]).tolist():
-                position, orientation = get(pucks[k], cid)
-                state[k] = (*position, *orientation)
+            sizes = centre_size[:, 3:]
+            if not ((sizes >= _UPRIGHT_BOX_LOW) & (sizes <= _UPRIGHT_BOX_HIGH)).all():
+                for k in _tilted_capsules(sizes).tolist():
+                    position, orientation = get(pucks[k], cid)
+                    state[k] = (*position, *orientation)
         self._state = state
         self._puck_state = state[:n]
         self._robot_state = state[n:]
@@ -1912,10 +1912,20 @@ class PhysicsWorld:
             and radians.
         """
         self._require_open()
-        state = self._robot_state
-        theta = _quat_yaw(state[:, 3:7])
-        xy = state[:, :2] + _rotate(_CAMERA_FROM_COM, theta)
-        return np.column_stack([xy, theta])
+        # A few robots: plain Python, with numpy's arctan2 (as _quat_yaw; its results
+        # differ from math.atan2's in the last bit) and math's cos and sin (the same
+        # as numpy's).
+        rows = self._robot_state.tolist()
+        theta = np.arctan2(
+            [2.0 * (w * z + x * y) for *_, x, y, z, w in rows],
+            [1.0 - 2.0 * (y * y + z * z) for *_, x, y, z, w in rows],
+        ).tolist()
+        cx, cy = _CAMERA_FROM_COM_XY
+        poses = []
+        for (px, py, *_), th in zip(rows, theta, strict=True):
+            c, s = math.cos(th), math.sin(th)
+            poses.append((px + (c * cx - s * cy), py + (s * cx + c * cy), th))
+        return np.array(poses, dtype=np.float64).reshape(-1, 3)
 
     def robot_tilts_rad(self) -> np.ndarray:
         """Angle of each robot's z axis from the vertical, radians: (n_robots,) float64."""
@@ -2156,35 +2166,49 @@ class PhysicsWorld:
     # Invariants
     # ------------------------------------------------------------------ #
     def _any_fault(self) -> bool:
-        """Cheap vectorised check of all invariants on the state just read.
+        """Cheap check of all invariants on the state just read.
 
-        A few whole-array numpy operations; the exact, per-body tests run
-        only when this finds something.
+        A few whole-array numpy operations on the pucks, and plain Python on
+        the few robots; the exact, per-body tests run only when this finds
+        something.
         """
-        state = self._state
-        quat_xy = state[:, 3:5]
-        if np.einsum("ij,ij->i", quat_xy, quat_xy).max(initial=0.0) > _COS_MAX_TILT_HALF:
-            return True
-        if np.abs(state[:, 2] - self._rest_z).max(initial=0.0) > _HOLD_Z_M:
-            return True  # a flip, or only a drift to hold (_fix_flips)
-        points = state[:, :2]
-        if self._n_robots:
-            robot = self._robot_state
-            z, w = robot[:, 5], robot[:, 6]  # yaw quaternion: cos = 1 - 2 z^2, sin = 2 z w
-            reach = _GRIPPER_FROM_COM[0]
-            grip = robot[:, :2] + np.column_stack(
-                [reach - 2.0 * reach * z * z, 2.0 * reach * z * w]
-            )
-            points = np.concatenate([points, grip])
-        beyond = np.maximum(np.abs(points) - (self._half_m - self._corner_m), 0.0)
-        if np.einsum("ij,ij->i", beyond, beyond).max(initial=0.0) > self._corner_m**2:
-            return True
-        if self._n_pucks > 1:
-            x, y = self._puck_state[:, 0], self._puck_state[:, 1]
-            dx = x[:, None] - x[None, :]
-            dy = y[:, None] - y[None, :]
-            if (dx * dx + dy * dy + self._self_pairs).min() < self._overlap_limit2:
+        core = self._half_m - self._corner_m
+        corner2 = self._corner_m**2
+        if self._n_pucks:
+            pucks = self._puck_state
+            quat_xy = pucks[:, 3:5]
+            if (quat_xy * quat_xy).sum(axis=1).max() > _COS_MAX_TILT_HALF:
                 return True
+            if np.abs(pucks[:, 2] - _PUCK_PROXY_Z_M).max() > _HOLD_Z_M:
+                return True  # a flip, or only a drift to hold (_fix_flips)
+            beyond = np.abs(pucks[:, :2]) - core
+            np.maximum(beyond, 0.0, out=beyond)
+            if (beyond * beyond).sum(axis=1).max() > corner2:
+                return True
+            if self._n_pucks > 1:
+                x, y = pucks[:, 0], pucks[:, 1]
+                d2 = x[:, None] - x[None, :]
+                d2 *= d2
+                dy = y[:, None] - y[None, :]
+                dy *= dy
+                d2 += dy
+                d2 += self._self_pairs
+                if d2.min() < self._overlap_limit2:
+                    return True
+        reach = float(_GRIPPER_FROM_COM[0])
+        for x, y, z, qx, qy, qz, qw in self._robot_state.tolist():
+            if qx * qx + qy * qy > _COS_MAX_TILT_HALF:
+                return True
+            if abs(z - _ROBOT_FRAME_Z_M) > _HOLD_Z_M:
+                return True
+            # The centre of mass, and the gripper centre (yaw quaternion: cos = 1 - 2
+            # qz^2, sin = 2 qz qw).
+            grip = (x + (reach - 2.0 * reach * qz * qz), y + 2.0 * reach * qz * qw)
+            for px, py in ((x, y), grip):
+                bx = max(abs(px) - core, 0.0)
+                by = max(abs(py) - core, 0.0)
+                if bx * bx + by * by > corner2:
+                    return True
         return False
 
     def _correct_faults(self) -> None:
