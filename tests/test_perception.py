@@ -187,6 +187,41 @@ def test_clusters_match_a_brute_force_graph(xy, seed):
         assert np.allclose(c.centroid_m, xy[list(c.members)].mean(axis=0))
 
 
+@settings(max_examples=80, deadline=None)
+@given(
+    image=arrays(
+        np.uint8,
+        st.tuples(st.integers(1, 40), st.integers(1, 12)),
+        elements=st.sampled_from([0, 0, 0, 0, 3, 3, 4, 5]),
+    )
+)
+def test_blobs_match_a_plain_labelling_of_each_colour(image):
+    """The blob finder labels a row-compacted image, all colours at once; that must give
+    exactly the 8-connected components of each colour in the full image, numbered in
+    raster order of their first pixel."""
+    import cv2
+
+    from visionmap.perceive import _blobs_core
+
+    h, w = image.shape
+    flat = image.ravel()
+    pix = np.flatnonzero(flat >= L.PUCK_BASE)
+    colour, area, cent, got_pix, blob = _blobs_core(pix, flat[pix], h, w)
+    want = []  # (first pixel, colour, pixels) per component
+    for k in np.unique(flat[pix]).tolist():
+        _, comp = cv2.connectedComponents((image == k).astype(np.uint8), connectivity=8)
+        for c in range(1, int(comp.max()) + 1):
+            members = np.flatnonzero(comp.ravel() == c)
+            want.append((int(members[0]), k - L.PUCK_BASE, members))
+    want.sort(key=lambda b: b[0])
+    assert np.array_equal(got_pix, pix)
+    assert colour.tolist() == [b[1] for b in want]
+    for i, (_, _, members) in enumerate(want):
+        assert np.array_equal(pix[blob == i], members)
+        assert area[i] == len(members)
+        assert cent[i, 0] == np.mean(members % w) and cent[i, 1] == np.mean(members // w)
+
+
 def test_bad_inputs_to_perceive(cal):
     pal = load_palette(visionmap.builtin_palette_path("sim"))
     with pytest.raises(ValueError, match="label_image must be uint8"):

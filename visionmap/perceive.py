@@ -329,10 +329,20 @@ def _blobs_core(
     if len(pix) == 0:
         z = np.zeros(0, np.int64)
         return z, z, np.zeros((0, 2)), z, z
-    mask = np.zeros(h * w, np.uint8)
-    mask[pix] = 1
-    n, comp = cv2.connectedComponents(mask.reshape(h, w), connectivity=8, ltype=cv2.CV_32S)
-    blob = comp.ravel()[pix].astype(np.intp) - 1
+    row, col = np.divmod(pix, w)
+    # Label a compacted image (puck pixels are sparse: about 250 in 27 of 216 rows for
+    # 4 robots): only the rows that hold puck pixels, adjacent rows kept adjacent and
+    # one empty row wherever rows were left out, which keeps every 8-connected
+    # component as it is (and the raster order of the pixels).
+    crow = np.empty(len(pix), np.intp)
+    crow[0] = 0
+    np.cumsum(np.minimum(np.diff(row), 2), out=crow[1:])
+    cpix = crow * w + col
+    hc = int(crow[-1]) + 1
+    mask = np.zeros(hc * w, np.uint8)
+    mask[cpix] = 1
+    n, comp = cv2.connectedComponents(mask.reshape(hc, w), connectivity=8, ltype=cv2.CV_32S)
+    blob = comp.ravel()[cpix].astype(np.intp) - 1
     nb = n - 1
     first = _first_index(blob, nb)
     colour = labels[first]
@@ -366,7 +376,6 @@ def _blobs_core(
         blob = rank[blob]
         colour = colour[order]
     area = np.bincount(blob, minlength=nb)
-    row, col = np.divmod(pix, w)
     cent = np.empty((nb, 2))
     cent[:, 0] = np.bincount(blob, col, nb) / area
     cent[:, 1] = np.bincount(blob, row, nb) / area
@@ -483,12 +492,23 @@ def _flat(
         src, dst = {
             "valid": (t.valid_pix, np.arange(len(t.valid_pix))),
             "seen": (np.arange(len(t.valid_pix)), t.valid_cropped),
-            "hole": (t.hole_sample, np.zeros(len(t.hole_sample), np.intp)),
         }[name]
         r = np.arange(nr)[:, None]
         return (src[None, :] + r * stride_in).ravel(), (dst[None, :] + r * stride_out).ravel()
 
     return _per_batch(t, (name, nr, stride_in, stride_out), make)
+
+
+def _hole_samples(t: _Tables, nr: int) -> np.ndarray:
+    """``(nr * n,)`` bool: which of ``nr`` stacked robots' samples lie in the gripper hole
+    (cached per batch size)."""
+
+    def make() -> np.ndarray:
+        one = np.zeros(len(t.valid_pix), bool)
+        one[t.hole_sample] = True
+        return np.tile(one, nr)
+
+    return _per_batch(t, ("hole_samples", nr), make)
 
 
 def _not_own_edge(t: _Tables, nr: int) -> np.ndarray:
@@ -603,7 +623,8 @@ def _perceive_samples(
     sel_labels = flat_s[sel]
     is_puck = sel_labels != L.ROBOT
     ip = sel[is_puck]
-    col, area, cent, pix, blob = _blobs_core(to_view[ip], sel_labels[is_puck], nr * (hr + 1), w)
+    puck_labels = sel_labels[is_puck]
+    col, area, cent, pix, blob = _blobs_core(to_view[ip], puck_labels, nr * (hr + 1), w)
     nb = len(col)
     near = np.zeros(nb, bool)
     if nb and params.robot_clearance_px > 0:
@@ -670,9 +691,10 @@ def _perceive_samples(
     # uses the previous step's state and colour, so no other colour can take over).
     nh = len(t.hole_sample)
     if nh:
-        hole_abs, hole_off = _flat(t, "hole", nr, ns, 256)
-        counts = np.bincount(flat_s[hole_abs] + hole_off, minlength=256 * nr).reshape(nr, 256)
-        frac = counts[:, L.PUCK_BASE : L.PUCK_BASE + n_col] / nh
+        # Per robot and colour, the puck samples in the hole.
+        in_hole_s = _hole_samples(t, nr).take(ip)
+        code = (ip[in_hole_s] // ns) * n_col + (puck_labels[in_hole_s] - L.PUCK_BASE)
+        frac = np.bincount(code, minlength=nr * n_col).reshape(nr, n_col) / nh
     else:
         frac = np.zeros((nr, n_col))
     best = frac.argmax(axis=1).tolist()
