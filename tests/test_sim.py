@@ -245,6 +245,31 @@ def test_projected_raster_redraw_matches_a_fresh_draw():
             assert np.array_equal(cam.raster, fresh.raster)
 
 
+def test_projected_raster_redraw_restores_walls_under_discs():
+    """A disc drawn over the wall (not only floor in the base raster) is reset from the
+    base raster, not to floor, when it moves on."""
+    from platforms.pybullet_sim.cameras import ProjectedCamera
+
+    with PyBulletSim(n_robots=1, n_pucks=2, n_colours=2, camera="projected", seed=0) as sim:
+        cam = sim._projected
+        half = cam.half_width_m
+        poses = np.array([[0.0, 0.0, 0.0]])
+        colours = np.array([0, 1])
+        wall = np.array([[half - 0.005, 0.0], [0.3, 0.3]])  # the first disc over the wall
+        inside = np.array([[0.2, 0.0], [0.3, 0.3]])
+        for a, b in ((inside, wall), (wall, inside), (wall, wall)):
+            cam.draw(a, colours, poses, disc_radius_m=0.021)
+            cam.draw(b, colours, poses, disc_radius_m=0.021)
+            fresh = ProjectedCamera(
+                cam.cal, half_width_m=half, corner_radius_m=sim.arena_corner_radius_m
+            )
+            fresh.draw(b, colours, poses, disc_radius_m=0.021)
+            assert np.array_equal(cam.raster, fresh.raster)
+        # And the wall cells under the first disc hold the wall again once it has gone.
+        cam.draw(inside, colours, poses, disc_radius_m=0.021)
+        assert np.array_equal(cam.raster == L.OBSTACLE, cam.base == L.OBSTACLE)
+
+
 def test_perception_does_not_depend_on_opencv_threads():
     """Blobs are renumbered in raster order, so OpenCV's parallel labelling (which
     numbers components differently) gives the same local maps as its serial one."""

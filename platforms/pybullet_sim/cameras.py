@@ -143,6 +143,7 @@ class ProjectedCamera:
         hull = _hull_polygon_m()
         inside_own = _points_in_convex_polygon(pts, hull)
         self.own = inside_own
+        self._own_pix = np.flatnonzero(inside_own)
         self._pts_h = np.vstack([pts.T, np.ones(len(pts))]).astype(np.float32)
         margin = 0.05
         n = math.ceil(2 * (half_width_m + margin) / cell_m)
@@ -161,13 +162,15 @@ class ProjectedCamera:
         self.base = np.where(sdf > 0, L.OBSTACLE, L.FLOOR).astype(np.uint8)
         self.raster = self.base.copy()
         self._hull_xy = [tuple(v) for v in _hull_polygon_m().tolist()]
-        # What the last draw() changed (raster cells, and robot bounding boxes).
-        self._dirty: tuple[np.ndarray, list[tuple[int, int, int, int]]] = (
+        # What the last draw() changed (raster cells, robot bounding boxes, and whether
+        # those cells are all floor in the base raster).
+        self._dirty: tuple[np.ndarray, list[tuple[int, int, int, int]], bool] = (
             np.zeros(0, np.intp),
             [],
+            True,
         )
         self._labels: tuple[tuple[bytes, int], np.ndarray] | None = None
-        self._stamps: dict[float, np.ndarray] = {}  # disc offsets, per radius
+        self._stamps: dict[float, tuple[np.ndarray, np.ndarray]] = {}  # per disc radius
         self._flat_pix: dict[int, np.ndarray] = {}  # image indices, per robot count
 
     def draw(
@@ -180,55 +183,65 @@ class ProjectedCamera:
     ) -> None:
         """Redraw the world raster: visible puck discs and robot hulls.
 
-        Only the cells drawn last time are reset to the base raster (not the
-        whole 0.4 MB raster, whose copy also evicts the perception tables from
-        the CPU caches); the result is the same.
+        Only the cells drawn last time are reset (not the whole 0.4 MB raster,
+        whose copy also evicts the perception tables from the CPU caches): to
+        floor where the base raster is floor there, which saves reading it;
+        the result is the same.
         """
         r = self.raster
         flat = r.reshape(-1)
         base = self.base
-        old_cells, old_boxes = self._dirty
-        flat[old_cells] = base.reshape(-1)[old_cells]
+        old_cells, old_boxes, old_on_floor = self._dirty
+        if old_on_floor:
+            flat[old_cells] = L.FLOOR  # (no read of the base raster)
+        else:
+            flat[old_cells] = base.reshape(-1)[old_cells]
         for r0, r1, c0, c1 in old_boxes:
             r[r0:r1, c0:c1] = base[r0:r1, c0:c1]
         xy = np.asarray(puck_xy_m, dtype=np.float64).reshape(-1, 2)
+        poses = np.asarray(robot_poses, dtype=np.float64).reshape(-1, 3).tolist()
         n = self.raster_n
         inv = 1.0 / self.cell_m
         o = self.origin_m
         cells = np.zeros(0, np.intp)
+        on_floor = True
         if len(xy):
             # Stamp every disc at once: precomputed cell offsets of a disc, placed at
             # each puck's cell (3 mm cells, a third of a pixel's footprint at 20 cm).
-            off = self._stamp(disc_radius_m)
+            off, floor_around = self._stamp(disc_radius_m)
             cell = ((o - xy[:, 1]) * inv).astype(np.intp) * n + ((xy[:, 0] + o) * inv).astype(
                 np.intp
             )
             cells = (cell[:, None] + off[None, :]).ravel()
             if np.abs(xy).max() > o - disc_radius_m - 2.0 * self.cell_m:
                 cells = np.clip(cells, 0, n * n - 1)  # a disc reaches the raster's edge
+                on_floor = False
+            else:
+                on_floor = bool(floor_around.take(cell).all())
             flat[cells] = self._stamp_labels(puck_colour, off.size)
         boxes: list[tuple[int, int, int, int]] = []
         polys = []
         # A few robots of a few vertices each: plain Python beats small numpy calls.
-        for x, y, th in np.asarray(robot_poses, dtype=np.float64).reshape(-1, 3).tolist():
+        # Vertices in 1/16 cells (fillPoly's 4 bits of sub-cell precision), cell
+        # centres at integers.
+        hull = self._hull_xy
+        for x, y, th in poses:
             c, s = math.cos(th), math.sin(th)
-            cols = [(x + c * hx - s * hy + o) * inv - 0.5 for hx, hy in self._hull_xy]
-            rows = [(o - (y + s * hx + c * hy)) * inv - 0.5 for hx, hy in self._hull_xy]
-            # 4 bits of sub-cell precision.
-            vertices = [[round(u * 16.0), round(v * 16.0)] for u, v in zip(cols, rows, strict=True)]
-            polys.append(np.array(vertices, np.int32))
+            us = [round(((x + c * hx - s * hy + o) * inv - 0.5) * 16.0) for hx, hy in hull]
+            vs = [round(((o - (y + s * hx + c * hy)) * inv - 0.5) * 16.0) for hx, hy in hull]
+            polys.append(list(zip(us, vs, strict=True)))
             # The cells fillPoly may have drawn: the hull's bounding box, widened.
             boxes.append(
                 (
-                    min(max(math.floor(min(rows)) - 1, 0), n),
-                    min(max(math.ceil(max(rows)) + 2, 0), n),
-                    min(max(math.floor(min(cols)) - 1, 0), n),
-                    min(max(math.ceil(max(cols)) + 2, 0), n),
+                    min(max((min(vs) >> 4) - 2, 0), n),
+                    min(max((max(vs) >> 4) + 3, 0), n),
+                    min(max((min(us) >> 4) - 2, 0), n),
+                    min(max((max(us) >> 4) + 3, 0), n),
                 )
             )
         if polys:
-            cv2.fillPoly(r, polys, L.ROBOT, cv2.LINE_8, 4)
-        self._dirty = (cells, boxes)
+            cv2.fillPoly(r, list(np.array(polys, np.int32)), L.ROBOT, cv2.LINE_8, 4)
+        self._dirty = (cells, boxes, on_floor)
 
     def _stamp_labels(self, puck_colour: np.ndarray, size: int) -> np.ndarray:
         """The label of every stamped cell, ``size`` per puck (cached per colour list)."""
@@ -240,15 +253,24 @@ class ProjectedCamera:
             self._labels = got
         return got[1]
 
-    def _stamp(self, radius_m: float) -> np.ndarray:
-        """Flat raster offsets of the cells a disc of ``radius_m`` covers."""
+    def _stamp(self, radius_m: float) -> tuple[np.ndarray, np.ndarray]:
+        """Flat raster offsets of the cells a disc of ``radius_m`` covers, and per raster
+        cell (flat) whether a disc placed there covers only floor of the base raster."""
         got = self._stamps.get(radius_m)
         if got is None:
             k = math.ceil(radius_m / self.cell_m) + 1
             off = np.arange(-k, k + 1)
             dr, dc = np.meshgrid(off, off, indexing="ij")
             inside = (dr**2 + dc**2) * self.cell_m**2 <= radius_m**2
-            got = (dr[inside] * self.raster_n + dc[inside]).astype(np.intp)
+            offsets = (dr[inside] * self.raster_n + dc[inside]).astype(np.intp)
+            # The disc is symmetric: an erosion by it is the minimum over its cells.
+            floor_around = cv2.erode(
+                (self.base == L.FLOOR).astype(np.uint8),
+                inside.astype(np.uint8),
+                borderType=cv2.BORDER_CONSTANT,
+                borderValue=0,
+            )
+            got = (offsets, floor_around.reshape(-1) > 0)
             self._stamps[radius_m] = got
         return got
 
@@ -280,7 +302,8 @@ class ProjectedCamera:
             borderMode=cv2.BORDER_CONSTANT,
             borderValue=L.OBSTACLE,
         ).reshape(nr, -1)
-        got[:, self.own] = L.FLOOR
+        if len(self._own_pix):
+            got[:, self._own_pix] = L.FLOOR
         return got
 
     def images(self, samples: np.ndarray) -> np.ndarray:
