@@ -455,7 +455,7 @@ class VFHPlus:
         self._alpha = p.sector_width_rad
         self._angles = p.sector_angles_rad().tolist()
         self._geometries: dict[tuple[int, int, float, float, float], _Geometry] = {}
-        self._luts: dict[frozenset[int], np.ndarray] = {}
+        self._luts: dict[frozenset[int], np.ndarray | tuple[int, int]] = {}
         self.state = VFHState(binary_bits=0, last_sector=self._half)
 
     def reset(self) -> None:
@@ -481,7 +481,10 @@ class VFHPlus:
             self._geometries[key] = geo
         return geo
 
-    def _lut(self, obstacle_labels: Iterable[int]) -> np.ndarray:
+    def _lut(self, obstacle_labels: Iterable[int]) -> np.ndarray | tuple[int, int]:
+        """The obstacle test of a label set: a lookup table, or for a run of labels
+        ``lo..lo+n-1`` the pair ``(lo, n)`` (one wrapping uint8 comparison instead of
+        a table lookup per cell)."""
         key = (
             obstacle_labels
             if isinstance(obstacle_labels, frozenset)
@@ -492,8 +495,11 @@ class VFHPlus:
             values = [int(v) for v in key]
             if any(not 0 <= v <= 255 for v in values):
                 raise ValueError(f"obstacle_labels must be labels in 0..255, got {sorted(values)}")
-            lut = np.zeros(256, dtype=bool)
-            lut[values] = True
+            if values and max(values) - min(values) + 1 == len(values):
+                lut = (min(values), len(values))
+            else:
+                lut = np.zeros(256, dtype=bool)
+                lut[values] = True
             if len(self._luts) >= _LUT_CACHE_SIZE:
                 del self._luts[next(iter(self._luts))]
             self._luts[key] = lut
@@ -512,7 +518,12 @@ class VFHPlus:
         if not math.isfinite(target_rad):
             raise ValueError(f"target_rad must be finite, got {target_rad}")
         geo = self._geometry(grid, lab)
-        cells = np.flatnonzero(self._lut(obstacle_labels).take(lab))
+        test = self._lut(obstacle_labels)
+        if isinstance(test, tuple):
+            lo, count = test
+            cells = np.flatnonzero(lab - np.uint8(lo) < count)  # uint8 wraps below lo
+        else:
+            cells = np.flatnonzero(test.take(lab))
 
         # Steps 2-4 as bit sets over sectors: OR the per-cell sets of the obstacle cells.
         w = geo.words
