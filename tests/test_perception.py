@@ -196,9 +196,9 @@ def test_clusters_match_a_brute_force_graph(xy, seed):
     )
 )
 def test_blobs_match_a_plain_labelling_of_each_colour(image):
-    """The blob finder labels a row-compacted image, all colours at once; that must give
-    exactly the 8-connected components of each colour in the full image, numbered in
-    raster order of their first pixel."""
+    """The blob finder labels all colours at once and splits mixed components; that must
+    give exactly the 8-connected components of each colour, numbered in raster order of
+    their first pixel."""
     import cv2
 
     from visionmap.perceive import _blobs_core

@@ -14,6 +14,7 @@ to ``perceive_labels``, which simulators call directly.  The steps:
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -329,20 +330,10 @@ def _blobs_core(
     if len(pix) == 0:
         z = np.zeros(0, np.int64)
         return z, z, np.zeros((0, 2)), z, z
-    row, col = np.divmod(pix, w)
-    # Label a compacted image (puck pixels are sparse: about 250 in 27 of 216 rows for
-    # 4 robots): only the rows that hold puck pixels, adjacent rows kept adjacent and
-    # one empty row wherever rows were left out, which keeps every 8-connected
-    # component as it is (and the raster order of the pixels).
-    crow = np.empty(len(pix), np.intp)
-    crow[0] = 0
-    np.cumsum(np.minimum(np.diff(row), 2), out=crow[1:])
-    cpix = crow * w + col
-    hc = int(crow[-1]) + 1
-    mask = np.zeros(hc * w, np.uint8)
-    mask[cpix] = 1
-    n, comp = cv2.connectedComponents(mask.reshape(hc, w), connectivity=8, ltype=cv2.CV_32S)
-    blob = comp.ravel()[cpix].astype(np.intp) - 1
+    mask = np.zeros(h * w, np.uint8)
+    mask[pix] = 1
+    n, comp = cv2.connectedComponents(mask.reshape(h, w), connectivity=8, ltype=cv2.CV_32S)
+    blob = comp.ravel()[pix].astype(np.intp) - 1
     nb = n - 1
     first = _first_index(blob, nb)
     colour = labels[first]
@@ -376,6 +367,7 @@ def _blobs_core(
         blob = rank[blob]
         colour = colour[order]
     area = np.bincount(blob, minlength=nb)
+    row, col = np.divmod(pix, w)
     cent = np.empty((nb, 2))
     cent[:, 0] = np.bincount(blob, col, nb) / area
     cent[:, 1] = np.bincount(blob, row, nb) / area
@@ -639,53 +631,74 @@ def _perceive_samples(
                 robot.reshape(nr * (hr + 1), w), np.ones((2 * r + 1, 2 * r + 1), np.uint8)
             )
             near[blob[grown.ravel()[pix] > 0]] = True
-    keep = np.ones(nb, bool)
-    if min_area is not None and nb:
-        keep &= area >= min_area[col]
     which = (cent[:, 1] // (hr + 1)).astype(np.intp)
     local = cent.copy()
     local[:, 1] -= which * (hr + 1)
     xy = _bilinear_all(t.lut, local) if nb else np.zeros((0, 2))
-    iu = np.minimum((local[:, 0] + 0.5).astype(np.intp), w - 1)
-    iv = np.minimum((local[:, 1] + 0.5).astype(np.intp), hr - 1)
-    in_hole = t.hole_mask[iv, iu] if nb else np.zeros(0, bool)
-    keep &= ~np.isnan(xy[:, 0])  # blobs centred where the floor is not seen are dropped
 
-    gripper = np.zeros(nb, bool)
-    # Squared ground distances between all blobs (a 3-D einsum costs 4 times this).
-    dx = xy[:, 0:1] - xy[:, 0:1].T
-    dy = xy[:, 1:2] - xy[:, 1:2].T
-    d2 = dx * dx + dy * dy
+    # The rules per blob run in plain Python, robot by robot: a step has a few blobs
+    # per robot, where whole-array numpy calls cost more than the work they do.
+    # (Squared distances are (x_i - x_j)^2 + (y_i - y_j)^2 throughout, in this order.)
+    xs = xy[:, 0].tolist()
+    ys = xy[:, 1].tolist()
+    col_b = col.tolist()
+    area_b = area.tolist()
+    which_b = which.tolist()
+    near_b = near.tolist()
+    uv_b = local.tolist()
+    hole_rows = _per_batch(t, ("hole_rows",), t.hole_mask.tolist)
+    min_area_b = None if min_area is None else min_area.tolist()
+    hole_b = []
+    keep_b = []
+    for i in range(nb):
+        u, v = uv_b[i]
+        hole_b.append(hole_rows[min(int(v + 0.5), hr - 1)][min(int(u + 0.5), w - 1)])
+        # Blobs below the minimum area, or centred where the floor is not seen, go.
+        keep_b.append(
+            (min_area_b is None or area_b[i] >= min_area_b[col_b[i]]) and not math.isnan(xs[i])
+        )
+    blobs_of: list[list[int]] = [[] for _ in range(nr)]
+    for i, r in enumerate(which_b):
+        blobs_of[r].append(i)
     if nb > 1 and params.fragment_m > 0:
         # A blob next to a much larger blob of its colour is part of that puck.
-        frag = (
-            (which[:, None] == which[None, :])
-            & keep[None, :]
-            & (col[:, None] == col[None, :])
-            & (area[None, :] >= params.fragment_area_ratio * area[:, None])
-            & (d2 < params.fragment_m**2)
-        ).any(axis=1)
-        keep &= ~frag
-    cand = np.flatnonzero(keep & in_hole)
-    if len(cand):
-        # Per robot, the largest blob centred in its gripper hole is its gripper puck;
-        # its other hole blobs, and blobs within a disc of it, are fragments of it.
-        order = np.lexsort((-area[cand], which[cand]))
-        cs = cand[order]
-        ws = which[cs]
-        first = np.ones(len(cs), bool)
-        first[1:] = ws[1:] != ws[:-1]
-        g = cs[first]
-        gripper[g] = True
-        of_robot = np.full(nr, -1, np.intp)
-        of_robot[which[g]] = g
-        gi = of_robot[which]
-        has = gi >= 0
-        d_g = d2[np.arange(nb), np.maximum(gi, 0)]
-        keep &= ~(has & ~gripper & (in_hole | (d_g < params.gripper_fragment_m**2)))
-        near &= ~gripper  # our own gripper puck is never held by another robot
-    removed = np.bincount(which[keep & near], minlength=nr)
-    keep &= ~near
+        f2 = params.fragment_m**2
+        ratio = params.fragment_area_ratio
+        frag = []
+        for i in range(nb):
+            x, y, ci, a = xs[i], ys[i], col_b[i], ratio * area_b[i]
+            hit = False
+            for j in blobs_of[which_b[i]]:
+                if keep_b[j] and col_b[j] == ci and area_b[j] >= a:
+                    dx, dy = x - xs[j], y - ys[j]
+                    if dx * dx + dy * dy < f2:
+                        hit = True
+                        break
+            frag.append(hit)
+        keep_b = [k and not g for k, g in zip(keep_b, frag, strict=True)]
+    # Per robot, the largest blob centred in its gripper hole (the first of equals) is
+    # its gripper puck; its other hole blobs, and blobs within a disc of it, are
+    # fragments of it, and it is never held by another robot.
+    gripper_b = [False] * nb
+    gf2 = params.gripper_fragment_m**2
+    removed = [0] * nr
+    for r, blobs in enumerate(blobs_of):
+        g = -1
+        for i in blobs:
+            if keep_b[i] and hole_b[i] and (g < 0 or area_b[i] > area_b[g]):
+                g = i
+        if g >= 0:
+            gripper_b[g] = True
+            near_b[g] = False
+            for i in blobs:
+                if i != g:
+                    dx, dy = xs[i] - xs[g], ys[i] - ys[g]
+                    if hole_b[i] or dx * dx + dy * dy < gf2:
+                        keep_b[i] = False
+        for i in blobs:
+            if keep_b[i] and near_b[i]:
+                removed[r] += 1
+                keep_b[i] = False
 
     # Carried colour, with hysteresis (fixes the original's bug 4: the hold test
     # uses the previous step's state and colour, so no other colour can take over).
@@ -713,82 +726,71 @@ def _perceive_samples(
             c = names[best[r]]
         carried.append(c)
 
-    # Clusters of the kept pucks of every robot at once.
-    idx = np.flatnonzero(keep)
-    k_xy = xy[idx]
-    k_col = col[idx]
-    k_which = which[idx]
-    n = len(idx)
-    if n:
-        adj = (
-            (d2.take(idx, 0).take(idx, 1) < params.link_distance_m**2)
-            & (k_col[:, None] == k_col[None, :])
-            & (k_which[:, None] == k_which[None, :])
-        )
-        ii, jj = np.nonzero(adj)
-        up = ii < jj
-        comp, degree = _components(n, list(zip(ii[up].tolist(), jj[up].tolist(), strict=True)))
-    else:
-        comp, degree = [], []
-    if n:
-        comp_a = np.asarray(comp, np.intp)
-        csize = np.bincount(comp_a, minlength=n)
-        safe = np.maximum(csize, 1)
-        cx_l = (np.bincount(comp_a, k_xy[:, 0], n) / safe).tolist()
-        cy_l = (np.bincount(comp_a, k_xy[:, 1], n) / safe).tolist()
-    else:
-        cx_l = cy_l = []
-    xy_l = k_xy.tolist()
-    col_l = k_col.tolist()
-    which_l = k_which.tolist()
-    uv_l = local[idx].tolist()
-    area_l = area[idx].tolist()
-    grip_l = gripper[idx].tolist()
+    # Pucks and clusters, robot by robot (the kept blobs, in order).
+    link2 = params.link_distance_m**2
     off = float(t.rows.start)
-    per_pucks: list[list] = [[] for _ in range(nr)]
-    local_index = [0] * n
-    for k in range(n):
-        r = which_l[k]
-        local_index[k] = len(per_pucks[r])
-        x, y = xy_l[k]
-        u, v = uv_l[k]
-        per_pucks[r].append(
-            _new(
-                Puck,
-                {
-                    "xy_m": (x, y),
-                    "colour": names[col_l[k]],
-                    "colour_index": col_l[k],
-                    "uv_px": (u, v + off),
-                    "area_px": area_l[k],
-                    "in_gripper": grip_l[k],
-                },
+    per_pucks: list[tuple] = []
+    per_clusters: list[tuple] = []
+    for blobs in blobs_of:
+        kept = [i for i in blobs if keep_b[i]]
+        n = len(kept)
+        if not n:
+            per_pucks.append(())
+            per_clusters.append(())
+            continue
+        pucks = []
+        edges = []
+        for k, i in enumerate(kept):
+            u, v = uv_b[i]
+            pucks.append(
+                _new(
+                    Puck,
+                    {
+                        "xy_m": (xs[i], ys[i]),
+                        "colour": names[col_b[i]],
+                        "colour_index": col_b[i],
+                        "uv_px": (u, v + off),
+                        "area_px": area_b[i],
+                        "in_gripper": gripper_b[i],
+                    },
+                )
             )
-        )
-    groups: dict[int, list[int]] = {}
-    for k in range(n):
-        groups.setdefault(comp[k], []).append(k)
-    per_clusters: list[list] = [[] for _ in range(nr)]
-    # Components are numbered by their lowest member: order by robot, colour, then that.
-    for root in sorted(groups, key=lambda g: (which_l[g], col_l[g], g)):
-        mem = groups[root]
-        m = len(mem)
-        kc = col_l[root]
-        per_clusters[which_l[root]].append(
-            _new(
-                Cluster,
-                {
-                    "colour": names[kc],
-                    "colour_index": kc,
-                    "size": m,
-                    "centroid_m": (cx_l[root], cy_l[root]),
-                    "members": tuple(local_index[i] for i in mem),
-                    "degrees": tuple(degree[i] for i in mem),
-                    "contains_gripper": any(grip_l[i] for i in mem),
-                },
+            x, y, ci = xs[i], ys[i], col_b[i]
+            for k2 in range(k + 1, n):
+                j = kept[k2]
+                if col_b[j] == ci:
+                    dx, dy = x - xs[j], y - ys[j]
+                    if dx * dx + dy * dy < link2:
+                        edges.append((k, k2))
+        per_pucks.append(tuple(pucks))
+        comp, degree = _components(n, edges)
+        groups: dict[int, list[int]] = {}
+        for k in range(n):
+            groups.setdefault(comp[k], []).append(k)
+        clusters = []
+        # Components are numbered by their lowest member: order by colour, then that.
+        for root in sorted(groups, key=lambda g: (col_b[kept[g]], g)):
+            mem = groups[root]
+            sx = sy = 0.0
+            for k in mem:
+                sx += xs[kept[k]]
+                sy += ys[kept[k]]
+            kc = col_b[kept[root]]
+            clusters.append(
+                _new(
+                    Cluster,
+                    {
+                        "colour": names[kc],
+                        "colour_index": kc,
+                        "size": len(mem),
+                        "centroid_m": (sx / len(mem), sy / len(mem)),
+                        "members": tuple(mem),
+                        "degrees": tuple([degree[k] for k in mem]),
+                        "contains_gripper": any([gripper_b[kept[k]] for k in mem]),
+                    },
+                )
             )
-        )
-    removed_l = removed.tolist()
+        per_clusters.append(tuple(clusters))
     return [
         _new(
             LocalMap,
@@ -802,11 +804,11 @@ def _perceive_samples(
                         "y_max_m": t.y_max_m,
                     },
                 ),
-                "pucks": tuple(per_pucks[r]),
-                "clusters": tuple(per_clusters[r]),
+                "pucks": per_pucks[r],
+                "clusters": per_clusters[r],
                 "carried": carried[r],
                 "hole_fraction": frac_l[r][best[r]],
-                "removed_near_robot": removed_l[r],
+                "removed_near_robot": removed[r],
                 "colours": names,
             },
         )
