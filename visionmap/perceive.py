@@ -384,18 +384,21 @@ def _first_index(blob: np.ndarray, nb: int) -> np.ndarray:
 assert L.ROBOT == L.PUCK_BASE - 1  # robot and puck samples are found in one pass
 
 
-def _bilinear_all(lut: np.ndarray, cent: np.ndarray) -> np.ndarray:
-    """Bilinear ground lookup ``(B, 2)`` at sub-pixel points; where a neighbour does not
-    see the floor, the nearest pixel's value (NaN when that does not see it either)."""
-    mx = np.ascontiguousarray(cent[:, 0], dtype=np.float32).reshape(1, -1)
-    my = np.ascontiguousarray(cent[:, 1], dtype=np.float32).reshape(1, -1)
-    out = cv2.remap(lut, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+def _bilinear_all(lut: np.ndarray, uv: list) -> tuple[list[float], list[float]]:
+    """Bilinear ground lookup ``(x, y)`` at sub-pixel points ``uv`` (a list of ``(u, v)``);
+    where a neighbour does not see the floor, the nearest pixel's value (NaN when that
+    does not see it either)."""
+    if not uv:
+        return [], []
+    # One two-channel map (the same lookups as separate x and y maps).
+    m = np.array(uv, np.float32).reshape(1, -1, 2)
+    out = cv2.remap(lut, m, None, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
     out = out.reshape(-1, 2).astype(float)
     bad = np.isnan(out[:, 0])
     if bad.any():
-        near = cv2.remap(lut, mx, my, cv2.INTER_NEAREST, borderMode=cv2.BORDER_REPLICATE)
+        near = cv2.remap(lut, m, None, cv2.INTER_NEAREST, borderMode=cv2.BORDER_REPLICATE)
         out[bad] = near.reshape(-1, 2)[bad]
-    return out
+    return out[:, 0].tolist(), out[:, 1].tolist()
 
 
 def _new(cls: type, values: dict) -> Any:
@@ -491,16 +494,20 @@ def _flat(
     return _per_batch(t, (name, nr, stride_in, stride_out), make)
 
 
-def _hole_samples(t: _Tables, nr: int) -> np.ndarray:
-    """``(nr * n,)`` bool: which of ``nr`` stacked robots' samples lie in the gripper hole
-    (cached per batch size)."""
+def _hole_codes(t: _Tables, nr: int, n_col: int) -> np.ndarray:
+    """Per sample of ``nr`` stacked robots, the offset that turns its puck label into a
+    bin of ``bincount``: ``robot * n_col + colour`` in the gripper hole, ``nr * n_col +
+    colour`` elsewhere (cached per batch size and colour count)."""
 
     def make() -> np.ndarray:
-        one = np.zeros(len(t.valid_pix), bool)
-        one[t.hole_sample] = True
-        return np.tile(one, nr)
+        one = np.full(len(t.valid_pix), nr * n_col - L.PUCK_BASE, np.intp)
+        rows = []
+        for r in range(nr):
+            one[t.hole_sample] = r * n_col - L.PUCK_BASE
+            rows.append(one.copy())
+        return np.concatenate(rows)
 
-    return _per_batch(t, ("hole_samples", nr), make)
+    return _per_batch(t, ("hole_codes", nr, n_col), make)
 
 
 def _not_own_edge(t: _Tables, nr: int) -> np.ndarray:
@@ -611,7 +618,7 @@ def _perceive_samples(
     _, to_view = _flat(t, "seen", nr, ns, band)
     # Robot and puck samples in one pass (uint8 arithmetic wraps the other labels past
     # n_col), then blobs of the puck samples, scattered into the stacked view.
-    sel = np.flatnonzero(flat_s - np.uint8(L.ROBOT) <= n_col)
+    sel = (flat_s - np.uint8(L.ROBOT) <= n_col).nonzero()[0]  # (flat_s is 1-D)
     sel_labels = flat_s[sel]
     is_puck = sel_labels != L.ROBOT
     ip = sel[is_puck]
@@ -631,21 +638,23 @@ def _perceive_samples(
                 robot.reshape(nr * (hr + 1), w), np.ones((2 * r + 1, 2 * r + 1), np.uint8)
             )
             near[blob[grown.ravel()[pix] > 0]] = True
-    which = (cent[:, 1] // (hr + 1)).astype(np.intp)
-    local = cent.copy()
-    local[:, 1] -= which * (hr + 1)
-    xy = _bilinear_all(t.lut, local) if nb else np.zeros((0, 2))
+    # Each blob's robot, from its centroid's row in the stacked view, and the centroid
+    # in that robot's cropped view.
+    rows_per_robot = hr + 1
+    which_b = []
+    uv_b = []
+    for u, v in cent.tolist():
+        r = int(v // rows_per_robot)
+        which_b.append(r)
+        uv_b.append((u, v - r * rows_per_robot))
+    xs, ys = _bilinear_all(t.lut, uv_b)
 
     # The rules per blob run in plain Python, robot by robot: a step has a few blobs
     # per robot, where whole-array numpy calls cost more than the work they do.
     # (Squared distances are (x_i - x_j)^2 + (y_i - y_j)^2 throughout, in this order.)
-    xs = xy[:, 0].tolist()
-    ys = xy[:, 1].tolist()
     col_b = col.tolist()
     area_b = area.tolist()
-    which_b = which.tolist()
     near_b = near.tolist()
-    uv_b = local.tolist()
     hole_rows = _per_batch(t, ("hole_rows",), t.hole_mask.tolist)
     min_area_b = None if min_area is None else min_area.tolist()
     hole_b = []
@@ -704,10 +713,11 @@ def _perceive_samples(
     # uses the previous step's state and colour, so no other colour can take over).
     nh = len(t.hole_sample)
     if nh:
-        # Per robot and colour, the puck samples in the hole.
-        in_hole_s = _hole_samples(t, nr).take(ip)
-        code = (ip[in_hole_s] // ns) * n_col + (puck_labels[in_hole_s] - L.PUCK_BASE)
-        frac = np.bincount(code, minlength=nr * n_col).reshape(nr, n_col) / nh
+        # Per robot and colour, the puck samples in the hole (the others count in a
+        # spare row).
+        code = _hole_codes(t, nr, n_col).take(ip) + puck_labels
+        counts = np.bincount(code, minlength=(nr + 1) * n_col)
+        frac = counts[: nr * n_col].reshape(nr, n_col) / nh
     else:
         frac = np.zeros((nr, n_col))
     best = frac.argmax(axis=1).tolist()
