@@ -521,9 +521,9 @@ class VFHPlus:
         test = self._lut(obstacle_labels)
         if isinstance(test, tuple):
             lo, count = test
-            cells = np.flatnonzero(lab - np.uint8(lo) < count)  # uint8 wraps below lo
+            cells = (lab - np.uint8(lo) < count).ravel().nonzero()[0]  # uint8 wraps below lo
         else:
-            cells = np.flatnonzero(test.take(lab))
+            cells = test.take(lab).ravel().nonzero()[0]
 
         # Steps 2-4 as bit sets over sectors: OR the per-cell sets of the obstacle cells.
         w = geo.words

@@ -1124,6 +1124,7 @@ class PhysicsWorld:
         self._overlap_limit2 = (PUCK_SPACING_M - MAX_PUCK_OVERLAP_M) ** 2
         self._upright_state = np.zeros((self._n_pucks + self._n_robots, 7))
         self._upright_state[:, 6] = 1.0
+        self._pucks_upright = False
 
         self._mesh_dir = tempfile.mkdtemp(prefix="cachecons_physics_")
         client = p.connect(p.DIRECT)
@@ -1859,6 +1860,9 @@ class PhysicsWorld:
             extend(position)
             extend(orientation)
         raw = np.array(values)
+        # Whether every puck's orientation is known to be exactly upright (then the
+        # fault check need not look at it).
+        self._pucks_upright = False
         if exact:
             state = raw.reshape(n + self._n_robots, 7)
         else:
@@ -1867,7 +1871,9 @@ class PhysicsWorld:
             state[:n, :3] = centre_size[:, :3]
             state[n:] = raw[6 * n :].reshape(self._n_robots, 7)
             sizes = centre_size[:, 3:]
-            if not ((sizes >= _UPRIGHT_BOX_LOW) & (sizes <= _UPRIGHT_BOX_HIGH)).all():
+            if ((sizes >= _UPRIGHT_BOX_LOW) & (sizes <= _UPRIGHT_BOX_HIGH)).all():
+                self._pucks_upright = True
+            else:
                 for k in _tilted_capsules(sizes).tolist():
                     position, orientation = get(pucks[k], cid)
                     state[k] = (*position, *orientation)
@@ -2176,9 +2182,10 @@ class PhysicsWorld:
         corner2 = self._corner_m**2
         if self._n_pucks:
             pucks = self._puck_state
-            quat_xy = pucks[:, 3:5]
-            if (quat_xy * quat_xy).sum(axis=1).max() > _COS_MAX_TILT_HALF:
-                return True
+            if not self._pucks_upright:
+                quat_xy = pucks[:, 3:5]
+                if (quat_xy * quat_xy).sum(axis=1).max() > _COS_MAX_TILT_HALF:
+                    return True
             if np.abs(pucks[:, 2] - _PUCK_PROXY_Z_M).max() > _HOLD_Z_M:
                 return True  # a flip, or only a drift to hold (_fix_flips)
             beyond = np.abs(pucks[:, :2]) - core
