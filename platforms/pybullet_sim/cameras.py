@@ -209,11 +209,15 @@ class ProjectedCamera:
             # Stamp every disc at once: precomputed cell offsets of a disc, placed at
             # each puck's cell (3 mm cells, a third of a pixel's footprint at 20 cm).
             off, floor_around = self._stamp(disc_radius_m)
-            cell = ((o - xy[:, 1]) * inv).astype(np.intp) * n + ((xy[:, 0] + o) * inv).astype(
-                np.intp
-            )
+            # (40 pucks: plain Python beats a dozen small numpy calls.)
+            reach = 0.0
+            cell_l = []
+            for x, y in xy.tolist():
+                cell_l.append(int((o - y) * inv) * n + int((x + o) * inv))
+                reach = max(reach, abs(x), abs(y))
+            cell = np.array(cell_l, np.intp)
             cells = (cell[:, None] + off[None, :]).ravel()
-            if np.abs(xy).max() > o - disc_radius_m - 2.0 * self.cell_m:
+            if reach > o - disc_radius_m - 2.0 * self.cell_m:
                 cells = np.clip(cells, 0, n * n - 1)  # a disc reaches the raster's edge
                 on_floor = False
             else:
