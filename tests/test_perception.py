@@ -215,11 +215,11 @@ def test_blobs_match_a_plain_labelling_of_each_colour(image):
             want.append((int(members[0]), k - L.PUCK_BASE, members))
     want.sort(key=lambda b: b[0])
     assert np.array_equal(got_pix, pix)
-    assert colour.tolist() == [b[1] for b in want]
+    assert colour == [b[1] for b in want]
     for i, (_, _, members) in enumerate(want):
         assert np.array_equal(pix[blob == i], members)
         assert area[i] == len(members)
-        assert cent[i, 0] == np.mean(members % w) and cent[i, 1] == np.mean(members // w)
+        assert cent[i] == (np.mean(members % w), np.mean(members // w))
 
 
 def test_bad_inputs_to_perceive(cal):

@@ -314,14 +314,14 @@ def _check_size(img: np.ndarray, cal: Calibration, name: str) -> None:
 
 def _blobs_core(
     pix: np.ndarray, labels: np.ndarray, h: int, w: int
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+) -> tuple[list[int], list[int], list[tuple[float, float]], np.ndarray, np.ndarray]:
     """8-connected blobs of each puck colour, given the flat indices ``pix``
     (ascending) of the puck pixels of a label image of ``h`` rows and ``w``
     columns, and their ``labels``.
 
-    Returns ``(colour, area, centroid (B, 2), pixel_index, pixel_blob)``: per
-    blob its colour index, area and centroid ``(u, v)``, and for every puck
-    pixel its flat index and blob number.
+    Returns ``(colour, area, centroid, pixel_index, pixel_blob)``: per blob (lists)
+    its colour index, area and centroid ``(u, v)``, and for every puck pixel (arrays)
+    its flat index and blob number.
 
     One labelling pass runs over all puck colours together, which is exact
     whenever discs of different colours do not touch in the image; a component
@@ -329,11 +329,11 @@ def _blobs_core(
     """
     if len(pix) == 0:
         z = np.zeros(0, np.int64)
-        return z, z, np.zeros((0, 2)), z, z
+        return [], [], [], z, z
     mask = np.zeros(h * w, np.uint8)
     mask[pix] = 1
     n, comp = cv2.connectedComponents(mask.reshape(h, w), connectivity=8, ltype=cv2.CV_32S)
-    blob = comp.ravel()[pix].astype(np.intp) - 1
+    blob = comp.take(pix) - 1
     nb = n - 1
     first = _first_index(blob, nb)
     colour = labels[first]
@@ -366,12 +366,13 @@ def _blobs_core(
         rank[order] = np.arange(nb)
         blob = rank[blob]
         colour = colour[order]
-    area = np.bincount(blob, minlength=nb)
     row, col = np.divmod(pix, w)
-    cent = np.empty((nb, 2))
-    cent[:, 0] = np.bincount(blob, col, nb) / area
-    cent[:, 1] = np.bincount(blob, row, nb) / area
-    return colour.astype(np.int64) - L.PUCK_BASE, area, cent, pix, blob
+    area = np.bincount(blob, minlength=nb).tolist()
+    # Centroids: exact integer sums, divided per blob (as numpy divides).
+    sum_u = np.bincount(blob, col, nb).tolist()
+    sum_v = np.bincount(blob, row, nb).tolist()
+    cent = [(su / a, sv / a) for su, sv, a in zip(sum_u, sum_v, area, strict=True)]
+    return [c - L.PUCK_BASE for c in colour.tolist()], area, cent, pix, blob
 
 
 def _first_index(blob: np.ndarray, nb: int) -> np.ndarray:
@@ -643,7 +644,7 @@ def _perceive_samples(
     rows_per_robot = hr + 1
     which_b = []
     uv_b = []
-    for u, v in cent.tolist():
+    for u, v in cent:
         r = int(v // rows_per_robot)
         which_b.append(r)
         uv_b.append((u, v - r * rows_per_robot))
@@ -652,8 +653,8 @@ def _perceive_samples(
     # The rules per blob run in plain Python, robot by robot: a step has a few blobs
     # per robot, where whole-array numpy calls cost more than the work they do.
     # (Squared distances are (x_i - x_j)^2 + (y_i - y_j)^2 throughout, in this order.)
-    col_b = col.tolist()
-    area_b = area.tolist()
+    col_b = col
+    area_b = area
     near_b = near.tolist()
     hole_rows = _per_batch(t, ("hole_rows",), t.hole_mask.tolist)
     min_area_b = None if min_area is None else min_area.tolist()
