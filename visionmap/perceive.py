@@ -14,6 +14,7 @@ to ``perceive_labels``, which simulators call directly.  The steps:
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -511,6 +512,12 @@ def _hole_codes(t: _Tables, nr: int, n_col: int) -> np.ndarray:
     return _per_batch(t, ("hole_codes", nr, n_col), make)
 
 
+@functools.cache
+def _square(size: int) -> np.ndarray:
+    """A ``size`` x ``size`` structuring element of ones (cached; do not modify)."""
+    return np.ones((size, size), np.uint8)
+
+
 def _not_own_edge(t: _Tables, nr: int) -> np.ndarray:
     """``~t.own_edge`` repeated for ``nr`` stacked robots (cached per batch size)."""
     return _per_batch(t, ("not_own_edge", nr), lambda: np.tile(~t.own_edge, nr))
@@ -626,7 +633,7 @@ def _perceive_samples(
     puck_labels = sel_labels[is_puck]
     col, area, cent, pix, blob = _blobs_core(to_view[ip], puck_labels, nr * (hr + 1), w)
     nb = len(col)
-    near = np.zeros(nb, bool)
+    near_b = [False] * nb
     if nb and params.robot_clearance_px > 0:
         # Robot pixels, except the robot's own edge (see _own_edge).
         rs = sel[~is_puck]
@@ -635,10 +642,9 @@ def _perceive_samples(
             robot = np.zeros(nr * band, np.uint8)
             robot[to_view[rs]] = 1
             r = max(1, round(params.robot_clearance_px * lin_scale))
-            grown = cv2.dilate(
-                robot.reshape(nr * (hr + 1), w), np.ones((2 * r + 1, 2 * r + 1), np.uint8)
-            )
-            near[blob[grown.ravel()[pix] > 0]] = True
+            grown = cv2.dilate(robot.reshape(nr * (hr + 1), w), _square(2 * r + 1))
+            for i in blob[grown.take(pix) > 0].tolist():
+                near_b[i] = True
     # Each blob's robot, from its centroid's row in the stacked view, and the centroid
     # in that robot's cropped view.
     rows_per_robot = hr + 1
@@ -655,7 +661,6 @@ def _perceive_samples(
     # (Squared distances are (x_i - x_j)^2 + (y_i - y_j)^2 throughout, in this order.)
     col_b = col
     area_b = area
-    near_b = near.tolist()
     hole_rows = _per_batch(t, ("hole_rows",), t.hole_mask.tolist)
     min_area_b = None if min_area is None else min_area.tolist()
     hole_b = []
