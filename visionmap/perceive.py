@@ -631,8 +631,8 @@ def _perceive_samples(
     is_puck = sel_labels != L.ROBOT
     ip = sel[is_puck]
     puck_labels = sel_labels[is_puck]
-    col, area, cent, pix, blob = _blobs_core(to_view[ip], puck_labels, nr * (hr + 1), w)
-    nb = len(col)
+    col_b, area_b, cent, pix, blob = _blobs_core(to_view[ip], puck_labels, nr * (hr + 1), w)
+    nb = len(col_b)
     near_b = [False] * nb
     if nb and params.robot_clearance_px > 0:
         # Robot pixels, except the robot's own edge (see _own_edge).
@@ -659,8 +659,6 @@ def _perceive_samples(
     # The rules per blob run in plain Python, robot by robot: a step has a few blobs
     # per robot, where whole-array numpy calls cost more than the work they do.
     # (Squared distances are (x_i - x_j)^2 + (y_i - y_j)^2 throughout, in this order.)
-    col_b = col
-    area_b = area
     hole_rows = _per_batch(t, ("hole_rows",), t.hole_mask.tolist)
     min_area_b = None if min_area is None else min_area.tolist()
     hole_b = []
