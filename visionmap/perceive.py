@@ -102,7 +102,7 @@ class _Tables:
     y_max_m: float
     hole_sample: np.ndarray  # samples in the gripper hole
     own_edge: np.ndarray  # (n,) bool: samples next to the robot's own body
-    hole_mask: np.ndarray  # (h', w) bool, cropped
+    hole_rows: list[list[bool]]  # (h', w) the gripper hole, cropped, as Python lists
     lut: np.ndarray  # (h', w, 2) float32, cropped
 
 
@@ -141,7 +141,7 @@ def tables(cal: Calibration, cell_m: float) -> _Tables:
         y_max_m=float(y_max),
         hole_sample=np.flatnonzero(in_hole),
         own_edge=_own_edge(cal)[valid_pix],
-        hole_mask=cal.hole[rows],
+        hole_rows=cal.hole[rows].tolist(),
         lut=cal.lut[rows],
     )
     cache[cell_m] = t
@@ -453,7 +453,7 @@ def perceive_labels(
 
 def _palette_tables(
     palette: Palette | None, colours: tuple[str, ...] | None, width: int
-) -> tuple[tuple[str, ...], np.ndarray | None, float]:
+) -> tuple[tuple[str, ...], list[float] | None, float]:
     """The puck colour names, with a palette the minimum blob area per colour, and the
     linear scale of pixel sizes, at image ``width`` (cached on the palette)."""
     if palette is None:
@@ -464,7 +464,7 @@ def _palette_tables(
         lin = width / palette.reference_size[0]
         got = cache[width] = (
             palette.colours,
-            np.array([c.min_area_px for c in palette.pucks]) * lin**2,
+            (np.array([c.min_area_px for c in palette.pucks]) * lin**2).tolist(),
             lin,
         )
     return got
@@ -502,12 +502,9 @@ def _hole_codes(t: _Tables, nr: int, n_col: int) -> np.ndarray:
     colour`` elsewhere (cached per batch size and colour count)."""
 
     def make() -> np.ndarray:
-        one = np.full(len(t.valid_pix), nr * n_col - L.PUCK_BASE, np.intp)
-        rows = []
-        for r in range(nr):
-            one[t.hole_sample] = r * n_col - L.PUCK_BASE
-            rows.append(one.copy())
-        return np.concatenate(rows)
+        codes = np.full((nr, len(t.valid_pix)), nr * n_col - L.PUCK_BASE, np.intp)
+        codes[:, t.hole_sample] = (np.arange(nr) * n_col - L.PUCK_BASE)[:, None]
+        return codes.ravel()
 
     return _per_batch(t, ("hole_codes", nr, n_col), make)
 
@@ -650,17 +647,18 @@ def _perceive_samples(
     rows_per_robot = hr + 1
     which_b = []
     uv_b = []
-    for u, v in cent:
+    blobs_of: list[list[int]] = [[] for _ in range(nr)]
+    for i, (u, v) in enumerate(cent):
         r = int(v // rows_per_robot)
         which_b.append(r)
         uv_b.append((u, v - r * rows_per_robot))
+        blobs_of[r].append(i)
     xs, ys = _bilinear_all(t.lut, uv_b)
 
     # The rules per blob run in plain Python, robot by robot: a step has a few blobs
     # per robot, where whole-array numpy calls cost more than the work they do.
     # (Squared distances are (x_i - x_j)^2 + (y_i - y_j)^2 throughout, in this order.)
-    hole_rows = _per_batch(t, ("hole_rows",), t.hole_mask.tolist)
-    min_area_b = None if min_area is None else min_area.tolist()
+    hole_rows = t.hole_rows
     hole_b = []
     keep_b = []
     for i in range(nb):
@@ -668,11 +666,8 @@ def _perceive_samples(
         hole_b.append(hole_rows[min(int(v + 0.5), hr - 1)][min(int(u + 0.5), w - 1)])
         # Blobs below the minimum area, or centred where the floor is not seen, go.
         keep_b.append(
-            (min_area_b is None or area_b[i] >= min_area_b[col_b[i]]) and not math.isnan(xs[i])
+            (min_area is None or area_b[i] >= min_area[col_b[i]]) and not math.isnan(xs[i])
         )
-    blobs_of: list[list[int]] = [[] for _ in range(nr)]
-    for i, r in enumerate(which_b):
-        blobs_of[r].append(i)
     if nb > 1 and params.fragment_m > 0:
         # A blob next to a much larger blob of its colour is part of that puck.
         f2 = params.fragment_m**2

@@ -141,9 +141,7 @@ class ProjectedCamera:
         # The robot's own hull is never seen from its own camera (the original
         # skipped its own body); those pixels see what lies below: floor.
         hull = _hull_polygon_m()
-        inside_own = _points_in_convex_polygon(pts, hull)
-        self.own = inside_own
-        self._own_pix = np.flatnonzero(inside_own)
+        self._own_pix = np.flatnonzero(_points_in_convex_polygon(pts, hull))
         self._pts_h = np.vstack([pts.T, np.ones(len(pts))]).astype(np.float32)
         margin = 0.05
         n = math.ceil(2 * (half_width_m + margin) / cell_m)
@@ -199,7 +197,6 @@ class ProjectedCamera:
         for r0, r1, c0, c1 in old_boxes:
             r[r0:r1, c0:c1] = base[r0:r1, c0:c1]
         xy = np.asarray(puck_xy_m, dtype=np.float64).reshape(-1, 2)
-        poses = np.asarray(robot_poses, dtype=np.float64).reshape(-1, 3).tolist()
         n = self.raster_n
         inv = 1.0 / self.cell_m
         o = self.origin_m
@@ -229,7 +226,7 @@ class ProjectedCamera:
         # Vertices in 1/16 cells (fillPoly's 4 bits of sub-cell precision), cell
         # centres at integers.
         hull = self._hull_xy
-        for x, y, th in poses:
+        for x, y, th in np.asarray(robot_poses, dtype=np.float64).reshape(-1, 3).tolist():
             c, s = math.cos(th), math.sin(th)
             us = [round(((x + c * hx - s * hy + o) * inv - 0.5) * 16.0) for hx, hy in hull]
             vs = [round(((o - (y + s * hx + c * hy)) * inv - 0.5) * 16.0) for hx, hy in hull]

@@ -631,7 +631,7 @@ _BOX_TO_CENTRE_SIZE = np.block([[0.5 * np.eye(3), -np.eye(3)], [0.5 * np.eye(3),
 (every product is by a power of two and each sum has one nonzero term besides)."""
 
 
-def _tilted_capsules(sizes: np.ndarray) -> np.ndarray:
+def _tilted_capsules(sizes: np.ndarray) -> list[int]:
     """Indices of the puck capsules that are not upright, from their bounding boxes'
     sizes ``(N, 3)``.
 
@@ -648,7 +648,9 @@ def _tilted_capsules(sizes: np.ndarray) -> np.ndarray:
     step tilts a puck at all, since roll and pitch are locked.)
     """
     upright = (sizes >= _UPRIGHT_BOX_LOW) & (sizes <= _UPRIGHT_BOX_HIGH)
-    return np.flatnonzero(~upright.all(axis=1))
+    if upright.all():  # the usual case, in fewer numpy calls
+        return []
+    return np.flatnonzero(~upright.all(axis=1)).tolist()
 
 
 _MOVING_BODY_DYNAMICS = {
@@ -742,6 +744,8 @@ _FOOTPRINT_PERIMETER_M = _polygon_perimeter(_HULL) + 2.0 * math.pi * GRIPPER_OUT
 _GRIPPER_FROM_COM = _GRIPPER_CENTRE - _COM
 _CAMERA_FROM_COM = -_COM
 _CAMERA_FROM_COM_XY = (float(_CAMERA_FROM_COM[0]), float(_CAMERA_FROM_COM[1]))
+_GRIPPER_REACH_M = float(_GRIPPER_FROM_COM[0])
+"""How far ahead of the centre of mass the gripper centre lies (on the robot's x axis)."""
 
 
 def _robot_clearance(points_m: np.ndarray, poses: np.ndarray) -> np.ndarray:
@@ -1870,13 +1874,11 @@ class PhysicsWorld:
             state = self._upright_state.copy()
             state[:n, :3] = centre_size[:, :3]
             state[n:] = raw[6 * n :].reshape(self._n_robots, 7)
-            sizes = centre_size[:, 3:]
-            if ((sizes >= _UPRIGHT_BOX_LOW) & (sizes <= _UPRIGHT_BOX_HIGH)).all():
-                self._pucks_upright = True
-            else:
-                for k in _tilted_capsules(sizes).tolist():
-                    position, orientation = get(pucks[k], cid)
-                    state[k] = (*position, *orientation)
+            tilted = _tilted_capsules(centre_size[:, 3:])
+            self._pucks_upright = not tilted
+            for k in tilted:
+                position, orientation = get(pucks[k], cid)
+                state[k] = (*position, *orientation)
         self._state = state
         self._puck_state = state[:n]
         self._robot_state = state[n:]
@@ -2202,7 +2204,7 @@ class PhysicsWorld:
                 d2 += self._self_pairs
                 if d2.min() < self._overlap_limit2:
                     return True
-        reach = float(_GRIPPER_FROM_COM[0])
+        reach = _GRIPPER_REACH_M
         for x, y, z, qx, qy, qz, qw in self._robot_state.tolist():
             if qx * qx + qy * qy > _COS_MAX_TILT_HALF:
                 return True
