@@ -550,6 +550,32 @@ def test_robot_poses_equal_the_vectorised_formula(world):
         theta = ph._quat_yaw(state[:, 3:7])
         want = np.column_stack([state[:, :2] + ph._rotate(ph._CAMERA_FROM_COM, theta), theta])
         assert np.array_equal(world.robot_poses(), want)
+        assert world.robot_pose_rows() == [tuple(r) for r in want.tolist()]
+
+
+def test_set_commands_is_set_command_per_robot():
+    """set_commands (one call for every robot) drives the world exactly as one
+    set_command per robot, and sets nothing when any command is invalid."""
+    rng = np.random.default_rng(5)
+    cmds = [
+        [(float(rng.uniform(-1, 1)), float(rng.normal(0.0, 1.0))) for _ in range(4)]
+        for _ in range(40)
+    ]
+    with ph.PhysicsWorld(seed=4, visuals=False) as a, ph.PhysicsWorld(seed=4, visuals=False) as b:
+        for step in cmds:
+            a.set_commands(step)
+            for k, (f, t) in enumerate(step):
+                b.set_command(k, f, t)
+            a.step_control()
+            b.step_control()
+        assert np.array_equal(a.puck_positions_m(), b.puck_positions_m())
+        assert np.array_equal(a.robot_poses(), b.robot_poses())
+        before = list(a._speed_m_s), list(a._rate_rad_s)
+        with pytest.raises(ValueError, match="forward"):
+            a.set_commands([(1.0, 0.0), (0.5, 0.1), (2.0, 0.0), (0.0, 0.0)])
+        with pytest.raises(ValueError, match="4 entries"):
+            a.set_commands([(1.0, 0.0)])
+        assert (list(a._speed_m_s), list(a._rate_rad_s)) == before
 
 
 def test_a_small_height_drift_is_held_without_a_fault(world):

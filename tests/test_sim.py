@@ -243,6 +243,14 @@ def test_projected_raster_redraw_matches_a_fresh_draw():
             )
             fresh.draw(xy, sim.world.puck_colours, poses, disc_radius_m=0.021)
             assert np.array_equal(cam.raster, fresh.raster)
+            # Poses as the list of rows the simulator passes: the same raster and samples.
+            rows = sim.world.robot_pose_rows()
+            listed = ProjectedCamera(
+                cam.cal, half_width_m=cam.half_width_m, corner_radius_m=sim.arena_corner_radius_m
+            )
+            listed.draw(xy, sim.world.puck_colours, rows, disc_radius_m=0.021)
+            assert np.array_equal(listed.raster, fresh.raster)
+            assert np.array_equal(listed.samples(rows), fresh.samples(poses))
 
 
 def test_projected_raster_redraw_restores_walls_under_discs():

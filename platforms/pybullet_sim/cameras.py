@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import cv2
 import numpy as np
@@ -175,7 +176,7 @@ class ProjectedCamera:
         self,
         puck_xy_m: np.ndarray,
         puck_colour: np.ndarray,
-        robot_poses: np.ndarray,
+        robot_poses: np.ndarray | list,
         *,
         disc_radius_m: float,
     ) -> None:
@@ -207,11 +208,12 @@ class ProjectedCamera:
             # each puck's cell (3 mm cells, a third of a pixel's footprint at 20 cm).
             off, floor_around = self._stamp(disc_radius_m)
             # (40 pucks: plain Python beats a dozen small numpy calls.)
-            reach = 0.0
-            cell_l = []
-            for x, y in xy.tolist():
-                cell_l.append(int((o - y) * inv) * n + int((x + o) * inv))
-                reach = max(reach, abs(x), abs(y))
+            flat_xy = xy.ravel().tolist()
+            cell_l = [
+                int((o - y) * inv) * n + int((x + o) * inv)
+                for x, y in zip(flat_xy[0::2], flat_xy[1::2], strict=True)
+            ]
+            reach = max(map(abs, flat_xy))
             cell = np.array(cell_l, np.intp)
             cells = (cell[:, None] + off[None, :]).ravel()
             if reach > o - disc_radius_m - 2.0 * self.cell_m:
@@ -226,7 +228,7 @@ class ProjectedCamera:
         # Vertices in 1/16 cells (fillPoly's 4 bits of sub-cell precision), cell
         # centres at integers.
         hull = self._hull_xy
-        for x, y, th in np.asarray(robot_poses, dtype=np.float64).reshape(-1, 3).tolist():
+        for x, y, th in _pose_rows(robot_poses):
             c, s = math.cos(th), math.sin(th)
             us = [round(((x + c * hx - s * hy + o) * inv - 0.5) * 16.0) for hx, hy in hull]
             vs = [round(((o - (y + s * hx + c * hy)) * inv - 0.5) * 16.0) for hx, hy in hull]
@@ -241,7 +243,10 @@ class ProjectedCamera:
                 )
             )
         if polys:
-            cv2.fillPoly(r, list(np.array(polys, np.int32)), L.ROBOT, cv2.LINE_8, 4)
+            # One (R, V, 2) array: OpenCV takes each row as a polygon (the stubs ask
+            # for a sequence of arrays, which costs a conversion per robot).
+            pts = np.array(polys, np.int32)
+            cv2.fillPoly(r, pts, L.ROBOT, cv2.LINE_8, 4)  # type: ignore[call-overload]
         self._dirty = (cells, boxes, on_floor)
 
     def _stamp_labels(self, puck_colour: np.ndarray, size: int) -> np.ndarray:
@@ -275,22 +280,20 @@ class ProjectedCamera:
             self._stamps[radius_m] = got
         return got
 
-    def samples(self, robot_poses: np.ndarray) -> np.ndarray:
+    def samples(self, robot_poses: np.ndarray | list) -> np.ndarray:
         """What every sensing pixel of every robot sees: ``(R, n) uint8`` labels of the
         pixels ``np.flatnonzero(cal.valid)``, from the current raster (one remap)."""
-        poses = np.asarray(robot_poses, dtype=np.float64).reshape(-1, 3)
+        poses = _pose_rows(robot_poses)
         nr = len(poses)
         inv = 1.0 / self.cell_m
         o = self.origin_m
         # Raster coordinates are an affine map of the robot-frame points: one matmul.
         # Rows 0..R-1 give raster columns, rows R..2R-1 raster rows, so that both
         # halves of the product are contiguous maps.  (A few robots: the rows are
-        # built in plain Python, from numpy's cos and sin.)
+        # built in plain Python; math's cos and sin are numpy's.)
         cols, rows = [], []
-        th = poses[:, 2]
-        for (x, y), c, s in zip(
-            poses[:, :2].tolist(), np.cos(th).tolist(), np.sin(th).tolist(), strict=True
-        ):
+        for x, y, th in poses:
+            c, s = math.cos(th), math.sin(th)
             cols.append((c * inv, -s * inv, (x + o) * inv - 0.5))
             rows.append((-s * inv, -c * inv, (o - y) * inv - 0.5))
         m = np.array(cols + rows, np.float32).reshape(2 * nr, 3)
@@ -318,6 +321,13 @@ class ProjectedCamera:
         out = np.full(nr * h * w, L.UNSEEN, np.uint8)
         out[idx] = samples.reshape(-1)
         return out.reshape(nr, h, w)
+
+
+def _pose_rows(robot_poses: Any) -> list:
+    """Robot poses ``(R, 3)`` as a list of ``(x, y, theta)`` rows (a list is taken as is)."""
+    if isinstance(robot_poses, list):
+        return robot_poses
+    return np.asarray(robot_poses, dtype=np.float64).reshape(-1, 3).tolist()
 
 
 def _points_in_convex_polygon(pts: np.ndarray, poly: np.ndarray) -> np.ndarray:

@@ -1739,6 +1739,25 @@ class PhysicsWorld:
         )
         self._drives_stale = True
 
+    def set_commands(self, commands: Sequence[tuple[float, float]]) -> None:
+        """Set every robot's command at once, as :meth:`set_command` does for one.
+
+        Parameters
+        ----------
+        commands : sequence of (forward, turn_rad)
+            One pair per robot, in robot order.  Nothing is set if any is invalid.
+        """
+        self._require_open()
+        if len(commands) != self._n_robots:
+            raise ValueError(f"commands must have {self._n_robots} entries, got {len(commands)}")
+        speeds, rates = [], []
+        for forward, turn_rad in commands:
+            v, w = command_velocities(float(forward), float(turn_rad))
+            speeds.append(v)
+            rates.append(w)
+        self._speed_m_s, self._rate_rad_s = speeds, rates
+        self._drives_stale = True
+
     def _update_drives(self) -> None:
         """Prepare the pybullet calls that drive the robots in every physics step.
 
@@ -1919,6 +1938,11 @@ class PhysicsWorld:
             floor below the camera) and its heading in ``(-pi, pi]``; metres
             and radians.
         """
+        return np.array(self.robot_pose_rows(), dtype=np.float64).reshape(-1, 3)
+
+    def robot_pose_rows(self) -> list[tuple[float, float, float]]:
+        """:meth:`robot_poses` as a list of ``(x, y, theta)`` tuples (for a few robots,
+        cheaper to build and to read than an array)."""
         self._require_open()
         # A few robots: plain Python, with numpy's arctan2 (as _quat_yaw; its results
         # differ from math.atan2's in the last bit) and math's cos and sin (the same
@@ -1933,7 +1957,7 @@ class PhysicsWorld:
         for (px, py, *_), th in zip(rows, theta, strict=True):
             c, s = math.cos(th), math.sin(th)
             poses.append((px + (c * cx - s * cy), py + (s * cx + c * cy), th))
-        return np.array(poses, dtype=np.float64).reshape(-1, 3)
+        return poses
 
     def robot_tilts_rad(self) -> np.ndarray:
         """Angle of each robot's z axis from the vertical, radians: (n_robots,) float64."""

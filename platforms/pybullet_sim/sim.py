@@ -265,8 +265,7 @@ class PyBulletSim:
     def step(self) -> None:
         """Advance one control step (0.214 s)."""
         t = time.perf_counter()
-        for i, c in enumerate(self._commands):
-            self.world.set_command(i, c.forward, c.turn_rad)
+        self.world.set_commands([(c.forward, c.turn_rad) for c in self._commands])
         self.world.step_control()
         self.timings["physics"] += time.perf_counter() - t
         self._cache = None
@@ -345,7 +344,7 @@ class PyBulletSim:
             raise ValueError(f"robot_id must be in 0..{self.n_robots - 1}, got {robot_id!r}")
 
     def _sense(self) -> list[Observation]:
-        poses = self.world.robot_poses()
+        pose_l = self.world.robot_pose_rows()
         if self.n_robots == 0:
             return []
         t0 = time.perf_counter()
@@ -353,10 +352,10 @@ class PyBulletSim:
             self._projected.draw(
                 self.world.puck_positions_m(),
                 self.world.puck_colours,
-                poses,
+                pose_l,
                 disc_radius_m=PUCK_DOT_RADIUS_M,
             )
-            samples = self._projected.samples(poses)
+            samples = self._projected.samples(pose_l)
             source = _LabelImages(self._projected, samples)
             t1 = time.perf_counter()
             maps = perceive_samples_batch(
@@ -369,10 +368,11 @@ class PyBulletSim:
         else:
             assert self._rendered is not None
             images = []
+            poses = np.array(pose_l)
             self.world.sync_visuals()
             for r in range(self.n_robots):
                 self._cull_for(r, poses)
-                images.append(self._rendered.render(tuple(poses[r])))
+                images.append(self._rendered.render(pose_l[r]))
             t1 = time.perf_counter()
             maps = perceive_batch(
                 np.stack(images),
@@ -385,7 +385,6 @@ class PyBulletSim:
         self.timings["camera"] += t1 - t0
         self.timings["perception"] += t2 - t1
         self._carried = [m.carried for m in maps]
-        pose_l = [(x, y, th) for x, y, th in poses.tolist()]
         if self._projected is not None:
             return [
                 _LabelObservation.make(source, r, pose_l[r], self._step, lm)
