@@ -309,3 +309,24 @@ def test_batched_perception_equals_one_by_one(cal):
     )
     for img, lm in zip(imgs, P.perceive_batch(imgs, cal, pal), strict=True):
         assert np.allclose(perceive(img, cal, pal).pucks_xy_m(), lm.pucks_xy_m(), atol=1e-9)
+
+
+def test_bilinear_lookup_falls_back_to_the_nearest_pixel():
+    """Where a neighbour of a sub-pixel point does not see the floor (NaN), the ground
+    point is the nearest pixel's (NaN when that does not see the floor either)."""
+    import cv2
+
+    from visionmap.perceive import _bilinear_all
+
+    rng = np.random.default_rng(3)
+    lut = rng.uniform(-0.3, 0.3, (12, 16, 2)).astype(np.float32)
+    lut[4:6, 5:8] = np.nan
+    uv = [(float(u), float(v)) for u, v in rng.uniform(0, 15, (300, 2)) * [1.0, 11 / 15]]
+    xs, ys = _bilinear_all(lut, uv)
+    m = np.array(uv, np.float32).reshape(1, -1, 2)
+    lin = cv2.remap(lut, m, None, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)[0]
+    near = cv2.remap(lut, m, None, cv2.INTER_NEAREST, borderMode=cv2.BORDER_REPLICATE)[0]
+    want = np.where(np.isnan(lin[:, :1]), near, lin)
+    assert np.isnan(lin[:, 0]).any() and not np.isnan(want[:, 0]).all()
+    assert np.array_equal(np.c_[xs, ys], want.astype(float), equal_nan=True)
+    assert _bilinear_all(lut, []) == ([], [])

@@ -15,7 +15,6 @@ to ``perceive_labels``, which simulators call directly.  The steps:
 from __future__ import annotations
 
 import functools
-import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -395,12 +394,15 @@ def _bilinear_all(lut: np.ndarray, uv: list) -> tuple[list[float], list[float]]:
     # One two-channel map (the same lookups as separate x and y maps).
     m = np.array(uv, np.float32).reshape(1, -1, 2)
     out = cv2.remap(lut, m, None, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
-    out = out.reshape(-1, 2).astype(float)
-    bad = np.isnan(out[:, 0])
-    if bad.any():
+    flat = out.ravel().tolist()  # (float32 to float, exactly)
+    xs, ys = flat[0::2], flat[1::2]
+    if any(x != x for x in xs):  # a NaN
         near = cv2.remap(lut, m, None, cv2.INTER_NEAREST, borderMode=cv2.BORDER_REPLICATE)
-        out[bad] = near.reshape(-1, 2)[bad]
-    return out[:, 0].tolist(), out[:, 1].tolist()
+        near_l = near.ravel().tolist()
+        for i, x in enumerate(xs):
+            if x != x:
+                xs[i], ys[i] = near_l[2 * i], near_l[2 * i + 1]
+    return xs, ys
 
 
 def _new(cls: type, values: dict) -> Any:
@@ -515,12 +517,19 @@ def _square(size: int) -> np.ndarray:
     return np.ones((size, size), np.uint8)
 
 
-def _not_own_edge(t: _Tables, nr: int) -> np.ndarray:
-    """``~t.own_edge`` repeated for ``nr`` stacked robots (cached per batch size)."""
-    return _per_batch(t, ("not_own_edge", nr), lambda: np.tile(~t.own_edge, nr))
+def _own_edge_view(t: _Tables, nr: int, ns: int, band: int) -> np.ndarray:
+    """The stacked-view index of every own-edge sample of ``nr`` stacked robots (cached
+    per batch size)."""
+
+    def make() -> np.ndarray:
+        _, to_view = _flat(t, "seen", nr, ns, band)
+        return to_view[np.tile(t.own_edge, nr)]
+
+    return _per_batch(t, ("own_edge_view", nr, ns, band), make)
 
 
 _UNSEEN_1 = np.array([L.UNSEEN], np.uint8)
+_ROBOT_U8 = np.uint8(L.ROBOT)
 
 
 def _grid_gather(t: _Tables, nr: int, ns: int) -> np.ndarray:
@@ -623,7 +632,7 @@ def _perceive_samples(
     _, to_view = _flat(t, "seen", nr, ns, band)
     # Robot and puck samples in one pass (uint8 arithmetic wraps the other labels past
     # n_col), then blobs of the puck samples, scattered into the stacked view.
-    sel = (flat_s - np.uint8(L.ROBOT) <= n_col).nonzero()[0]  # (flat_s is 1-D)
+    sel = (flat_s - _ROBOT_U8 <= n_col).nonzero()[0]  # (flat_s is 1-D)
     sel_labels = flat_s[sel]
     is_puck = sel_labels != L.ROBOT
     ip = sel[is_puck]
@@ -632,42 +641,48 @@ def _perceive_samples(
     nb = len(col_b)
     near_b = [False] * nb
     if nb and params.robot_clearance_px > 0:
-        # Robot pixels, except the robot's own edge (see _own_edge).
+        # Robot pixels, except the robot's own edge (see _own_edge): the robot samples
+        # scattered into the stacked view, then the own-edge pixels cleared (every
+        # view pixel is one sample's).
         rs = sel[~is_puck]
-        rs = rs[_not_own_edge(t, nr)[rs]]
         if len(rs):
             robot = np.zeros(nr * band, np.uint8)
             robot[to_view[rs]] = 1
+            own = _own_edge_view(t, nr, ns, band)
+            if len(own):
+                robot[own] = 0
             r = max(1, round(params.robot_clearance_px * lin_scale))
             grown = cv2.dilate(robot.reshape(nr * (hr + 1), w), _square(2 * r + 1))
             for i in blob[grown.take(pix) > 0].tolist():
                 near_b[i] = True
     # Each blob's robot, from its centroid's row in the stacked view, and the centroid
     # in that robot's cropped view.
+    # And whether the centroid's pixel is in the gripper hole.
     rows_per_robot = hr + 1
     which_b = []
     uv_b = []
+    hole_b = []
     blobs_of: list[list[int]] = [[] for _ in range(nr)]
+    hole_rows = t.hole_rows
+    last_row, last_col = hr - 1, w - 1
     for i, (u, v) in enumerate(cent):
         r = int(v // rows_per_robot)
+        v -= r * rows_per_robot
         which_b.append(r)
-        uv_b.append((u, v - r * rows_per_robot))
+        uv_b.append((u, v))
         blobs_of[r].append(i)
+        hole_b.append(hole_rows[min(int(v + 0.5), last_row)][min(int(u + 0.5), last_col)])
     xs, ys = _bilinear_all(t.lut, uv_b)
 
     # The rules per blob run in plain Python, robot by robot: a step has a few blobs
     # per robot, where whole-array numpy calls cost more than the work they do.
     # (Squared distances are (x_i - x_j)^2 + (y_i - y_j)^2 throughout, in this order.)
-    hole_rows = t.hole_rows
-    hole_b = []
-    keep_b = []
-    for i in range(nb):
-        u, v = uv_b[i]
-        hole_b.append(hole_rows[min(int(v + 0.5), hr - 1)][min(int(u + 0.5), w - 1)])
-        # Blobs below the minimum area, or centred where the floor is not seen, go.
-        keep_b.append(
-            (min_area is None or area_b[i] >= min_area[col_b[i]]) and not math.isnan(xs[i])
-        )
+    # Blobs below the minimum area, or centred where the floor is not seen (x is
+    # NaN, the one value unequal to itself), go.
+    if min_area is None:
+        keep_b = [x == x for x in xs]
+    else:
+        keep_b = [a >= min_area[c] and x == x for a, c, x in zip(area_b, col_b, xs, strict=True)]
     if nb > 1 and params.fragment_m > 0:
         # A blob next to a much larger blob of its colour is part of that puck.
         f2 = params.fragment_m**2
@@ -715,12 +730,11 @@ def _perceive_samples(
         # Per robot and colour, the puck samples in the hole (the others count in a
         # spare row).
         code = _hole_codes(t, nr, n_col).take(ip) + puck_labels
-        counts = np.bincount(code, minlength=(nr + 1) * n_col)
-        frac = counts[: nr * n_col].reshape(nr, n_col) / nh
+        counts = np.bincount(code, minlength=(nr + 1) * n_col).tolist()
+        frac_l = [[c / nh for c in counts[r * n_col : (r + 1) * n_col]] for r in range(nr)]
     else:
-        frac = np.zeros((nr, n_col))
-    best = frac.argmax(axis=1).tolist()
-    frac_l = frac.tolist()
+        frac_l = [[0.0] * n_col for _ in range(nr)]
+    best = [f.index(max(f)) for f in frac_l]  # the first largest, as argmax
     carried: list[str | None] = []
     for r in range(nr):
         c: str | None = None
