@@ -89,6 +89,8 @@ ALL_PUCK_LABELS: frozenset[int] = frozenset(L.PUCK_BASE + k for k in range(L.MAX
 _INDEX_TOLERANCE = 1e-9
 _GEOMETRY_CACHE_SIZE = 8
 _LUT_CACHE_SIZE = 64
+_SHARED_GEOMETRIES: dict[tuple, _Geometry] = {}
+"""Geometries by grid geometry and parameters, shared by all instances (the newest 8)."""
 
 
 def obstacle_label_set(
@@ -469,13 +471,21 @@ class VFHPlus:
         key = (rows, cols, grid.cell_m, grid.x_min_m, grid.y_max_m)
         geo = self._geometries.get(key)
         if geo is None:
-            geo = _build_geometry(
-                (rows, cols),
-                float(grid.cell_m),
-                float(grid.x_min_m),
-                float(grid.y_max_m),
-                self.params,
-            )
+            # Shared by every instance with the same parameters (robots of one
+            # swarm read one table, which stays in the CPU caches).
+            shared = (key, self.params)
+            geo = _SHARED_GEOMETRIES.get(shared)
+            if geo is None:
+                geo = _build_geometry(
+                    (rows, cols),
+                    float(grid.cell_m),
+                    float(grid.x_min_m),
+                    float(grid.y_max_m),
+                    self.params,
+                )
+                if len(_SHARED_GEOMETRIES) >= _GEOMETRY_CACHE_SIZE:
+                    del _SHARED_GEOMETRIES[next(iter(_SHARED_GEOMETRIES))]
+                _SHARED_GEOMETRIES[shared] = geo
             if len(self._geometries) >= _GEOMETRY_CACHE_SIZE:
                 del self._geometries[next(iter(self._geometries))]
             self._geometries[key] = geo

@@ -346,6 +346,24 @@ def test_geometry_cache_handles_changing_geometry():
         )
 
 
+def test_instances_with_the_same_parameters_share_one_geometry():
+    """Robots of a swarm read one geometry table (built once); other parameters get
+    their own, and each instance still matches the reference."""
+    rng = np.random.default_rng(12)
+    grid = make_scene(rng)
+    a, b = VFHPlus(), VFHPlus()
+    other = VFHPlus(VFHParams(enlargement_m=0.03))
+    for v in (a, b, other):
+        v.evaluate(grid, 0.1, obstacle_labels=ALL_OBSTACLES)
+    (ga,), (gb,), (go,) = (list(v._geometries.values()) for v in (a, b, other))
+    assert ga is gb and go is not ga
+    fresh, ref = VFHPlus(VFHParams(enlargement_m=0.03)), BruteVFH(VFHParams(enlargement_m=0.03))
+    assert_same(
+        fresh.evaluate(grid, -0.2, obstacle_labels=ALL_OBSTACLES),
+        ref.step(grid, -0.2, ALL_OBSTACLES),
+    )
+
+
 # ---------------------------------------------------------------------------
 # Hand-made cases
 # ---------------------------------------------------------------------------
