@@ -69,7 +69,7 @@ from __future__ import annotations
 import math
 from collections.abc import Iterable
 from dataclasses import dataclass, field
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -91,6 +91,13 @@ _GEOMETRY_CACHE_SIZE = 8
 _LUT_CACHE_SIZE = 64
 _SHARED_GEOMETRIES: dict[tuple, _Geometry] = {}
 """Geometries by grid geometry and parameters, shared by all instances (the newest 8)."""
+
+
+def _put(cache: dict, key: Any, value: Any, size: int) -> None:
+    """Store ``value`` under ``key``, dropping the oldest entry of a full cache."""
+    if len(cache) >= size:
+        del cache[next(iter(cache))]
+    cache[key] = value
 
 
 def obstacle_label_set(
@@ -430,7 +437,8 @@ class VFHPlus:
     -----
     The binary histogram and the last chosen sector are kept between calls in
     :attr:`state`; :meth:`reset` restores the state after construction.  The
-    per-geometry precomputation is cached in the instance (up to 8 geometries).
+    per-geometry precomputation (up to 8 geometries) is shared by instances with equal
+    parameters.
 
     Examples
     --------
@@ -483,12 +491,9 @@ class VFHPlus:
                     float(grid.y_max_m),
                     self.params,
                 )
-                if len(_SHARED_GEOMETRIES) >= _GEOMETRY_CACHE_SIZE:
-                    del _SHARED_GEOMETRIES[next(iter(_SHARED_GEOMETRIES))]
-                _SHARED_GEOMETRIES[shared] = geo
-            if len(self._geometries) >= _GEOMETRY_CACHE_SIZE:
-                del self._geometries[next(iter(self._geometries))]
-            self._geometries[key] = geo
+                _put(_SHARED_GEOMETRIES, shared, geo, _GEOMETRY_CACHE_SIZE)
+            # (The instance's own cache saves hashing the parameters every step.)
+            _put(self._geometries, key, geo, _GEOMETRY_CACHE_SIZE)
         return geo
 
     def _lut(self, obstacle_labels: Iterable[int]) -> np.ndarray | tuple[int, int]:
@@ -510,9 +515,7 @@ class VFHPlus:
             else:
                 lut = np.zeros(256, dtype=bool)
                 lut[values] = True
-            if len(self._luts) >= _LUT_CACHE_SIZE:
-                del self._luts[next(iter(self._luts))]
-            self._luts[key] = lut
+            _put(self._luts, key, lut, _LUT_CACHE_SIZE)
         return lut
 
     # -- the algorithm -----------------------------------------------------

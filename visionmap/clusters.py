@@ -11,7 +11,7 @@ from collections.abc import Iterable, Sequence
 
 import numpy as np
 
-from visionmap.types import Cluster
+from visionmap.types import Cluster, _new
 
 PUCK_DIAMETER_M = 0.063
 LINK_DISTANCE_M = 1.5 * PUCK_DIAMETER_M
@@ -92,46 +92,75 @@ def find_clusters(
         return ()
     grip = [False] * n if gripper is None else np.asarray(gripper, bool).tolist()
     cl = ci.tolist()
+    xs, ys = xy[:, 0].tolist(), xy[:, 1].tolist()
+    r2 = link_distance_m * link_distance_m
     if n <= 24:
-        pts = xy.tolist()
-        r2 = link_distance_m * link_distance_m
-        edges = [
-            (i, j)
-            for i in range(n)
-            for j in range(i + 1, n)
-            if cl[i] == cl[j] and (pts[i][0] - pts[j][0]) ** 2 + (pts[i][1] - pts[j][1]) ** 2 < r2
-        ]
-    else:
-        d = xy[:, None, :] - xy[None, :, :]
-        adj = (np.einsum("ijk,ijk->ij", d, d) < link_distance_m * link_distance_m) & (
-            ci[:, None] == ci[None, :]
-        )
-        ii, jj = np.nonzero(np.triu(adj, 1))
-        edges = list(zip(ii.tolist(), jj.tolist(), strict=True))
-        pts = xy.tolist()
+        return clusters_of(xs, ys, cl, grip, colours, r2)
+    d = xy[:, None, :] - xy[None, :, :]
+    adj = (np.einsum("ijk,ijk->ij", d, d) < r2) & (ci[:, None] == ci[None, :])
+    ii, jj = np.nonzero(np.triu(adj, 1))
+    return _assemble(list(zip(ii.tolist(), jj.tolist(), strict=True)), xs, ys, cl, grip, colours)
+
+
+def clusters_of(
+    xs: list[float],
+    ys: list[float],
+    colour_index: list[int],
+    gripper: list[bool],
+    colours: Sequence[str],
+    link2: float,
+) -> tuple[Cluster, ...]:
+    """:func:`find_clusters` for pucks given as plain lists (a robot's few pucks, where
+    plain Python beats numpy): an edge wherever two pucks of one colour are closer
+    than ``sqrt(link2)``, with ``(x_i - x_j)^2 + (y_i - y_j)^2`` in that order."""
+    n = len(xs)
+    edges = []
+    for i in range(n):
+        x, y, c = xs[i], ys[i], colour_index[i]
+        for j in range(i + 1, n):
+            if colour_index[j] == c:
+                dx, dy = x - xs[j], y - ys[j]
+                if dx * dx + dy * dy < link2:
+                    edges.append((i, j))
+    return _assemble(edges, xs, ys, colour_index, gripper, colours)
+
+
+def _assemble(
+    edges: list[tuple[int, int]],
+    xs: list[float],
+    ys: list[float],
+    colour_index: list[int],
+    gripper: list[bool],
+    colours: Sequence[str],
+) -> tuple[Cluster, ...]:
+    """The clusters (connected components) of the puck graph with ``edges``."""
+    n = len(xs)
     comp, degree = _components(n, edges)
     groups: dict[int, list[int]] = {}
     for k in range(n):
         groups.setdefault(comp[k], []).append(k)
-    # Components are numbered by their lowest member; order by colour, then that.
-    order = sorted(groups, key=lambda c: (cl[groups[c][0]], c))
-    out: list[Cluster] = []
-    for c in order:
-        members = groups[c]
+    out = []
+    # Components are numbered by their lowest member: order by colour, then that.
+    for root in sorted(groups, key=lambda g: (colour_index[g], g)):
+        members = groups[root]
         m = len(members)
-        k = cl[members[0]]
+        sx = sy = 0.0
+        for k in members:
+            sx += xs[k]
+            sy += ys[k]
+        c = colour_index[root]
         out.append(
-            Cluster(
-                colour=colours[k],
-                colour_index=k,
-                size=m,
-                centroid_m=(
-                    sum(pts[i][0] for i in members) / m,
-                    sum(pts[i][1] for i in members) / m,
-                ),
-                members=tuple(members),
-                degrees=tuple(degree[i] for i in members),
-                contains_gripper=any(grip[i] for i in members),
+            _new(
+                Cluster,
+                {
+                    "colour": colours[c],
+                    "colour_index": c,
+                    "size": m,
+                    "centroid_m": (sx / m, sy / m),
+                    "members": tuple(members),
+                    "degrees": tuple([degree[k] for k in members]),
+                    "contains_gripper": any([gripper[k] for k in members]),
+                },
             )
         )
     return tuple(out)

@@ -24,9 +24,9 @@ import numpy as np
 
 from visionmap import labels as L
 from visionmap.calibration import Calibration
-from visionmap.clusters import LINK_DISTANCE_M, _components
+from visionmap.clusters import LINK_DISTANCE_M, clusters_of
 from visionmap.palette import Palette
-from visionmap.types import Cluster, LocalMap, OccupancyGrid, Puck
+from visionmap.types import LocalMap, OccupancyGrid, Puck, _new
 
 
 @dataclass(frozen=True)
@@ -405,14 +405,6 @@ def _bilinear_all(lut: np.ndarray, uv: list) -> tuple[list[float], list[float]]:
     return xs, ys
 
 
-def _new(cls: type, values: dict) -> Any:
-    """Build a frozen dataclass without running its ``__init__`` (hot path only: for
-    result types that have no validation of their own)."""
-    o: Any = object.__new__(cls)
-    o.__dict__.update(values)
-    return o
-
-
 def perceive_labels(
     label_image: np.ndarray,
     cal: Calibration,
@@ -756,64 +748,34 @@ def _perceive_samples(
     per_clusters: list[tuple] = []
     for blobs in blobs_of:
         kept = [i for i in blobs if keep_b[i]]
-        n = len(kept)
-        if not n:
-            per_pucks.append(())
-            per_clusters.append(())
-            continue
-        pucks = []
-        edges = []
-        for k, i in enumerate(kept):
-            u, v = uv_b[i]
-            pucks.append(
-                _new(
-                    Puck,
-                    {
-                        "xy_m": (xs[i], ys[i]),
-                        "colour": names[col_b[i]],
-                        "colour_index": col_b[i],
-                        "uv_px": (u, v + off),
-                        "area_px": area_b[i],
-                        "in_gripper": gripper_b[i],
-                    },
-                )
+        per_pucks.append(
+            tuple(
+                [
+                    _new(
+                        Puck,
+                        {
+                            "xy_m": (xs[i], ys[i]),
+                            "colour": names[col_b[i]],
+                            "colour_index": col_b[i],
+                            "uv_px": (uv_b[i][0], uv_b[i][1] + off),
+                            "area_px": area_b[i],
+                            "in_gripper": gripper_b[i],
+                        },
+                    )
+                    for i in kept
+                ]
             )
-            x, y, ci = xs[i], ys[i], col_b[i]
-            for k2 in range(k + 1, n):
-                j = kept[k2]
-                if col_b[j] == ci:
-                    dx, dy = x - xs[j], y - ys[j]
-                    if dx * dx + dy * dy < link2:
-                        edges.append((k, k2))
-        per_pucks.append(tuple(pucks))
-        comp, degree = _components(n, edges)
-        groups: dict[int, list[int]] = {}
-        for k in range(n):
-            groups.setdefault(comp[k], []).append(k)
-        clusters = []
-        # Components are numbered by their lowest member: order by colour, then that.
-        for root in sorted(groups, key=lambda g: (col_b[kept[g]], g)):
-            mem = groups[root]
-            sx = sy = 0.0
-            for k in mem:
-                sx += xs[kept[k]]
-                sy += ys[kept[k]]
-            kc = col_b[kept[root]]
-            clusters.append(
-                _new(
-                    Cluster,
-                    {
-                        "colour": names[kc],
-                        "colour_index": kc,
-                        "size": len(mem),
-                        "centroid_m": (sx / len(mem), sy / len(mem)),
-                        "members": tuple(mem),
-                        "degrees": tuple([degree[k] for k in mem]),
-                        "contains_gripper": any([gripper_b[kept[k]] for k in mem]),
-                    },
-                )
+        )
+        per_clusters.append(
+            clusters_of(
+                [xs[i] for i in kept],
+                [ys[i] for i in kept],
+                [col_b[i] for i in kept],
+                [gripper_b[i] for i in kept],
+                names,
+                link2,
             )
-        per_clusters.append(tuple(clusters))
+        )
     return [
         _new(
             LocalMap,

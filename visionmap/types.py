@@ -8,10 +8,19 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
 from visionmap import labels as L
+
+
+def _new(cls: type, values: dict) -> Any:
+    """Build a frozen dataclass without running its ``__init__`` (hot path only: for
+    result types that have no validation of their own)."""
+    o: Any = object.__new__(cls)
+    o.__dict__.update(values)
+    return o
 
 
 @dataclass(frozen=True)
