@@ -4,9 +4,11 @@
 wander (VFH+ towards a random direction each step, as PU_SCAN does) and, with
 the projected camera, the whole trial loop with CACHECONS.  It prints steps
 per second with a breakdown into physics, camera, perception and the rest
-(behaviours and the loop), and a reference workload timed in the same run, so
-that figures compare across machines: "ref units" is steps/s times the
-reference's milliseconds.
+(behaviours and the loop), with the part of physics spent inside pybullet's
+own physics steps ("bullet": driving the robots and ``stepSimulation``; the
+rest of physics is reading the state back and checking the invariants), and a
+reference workload timed in the same run, so that figures compare across
+machines: "ref units" is steps/s times the reference's milliseconds.
 
 The "trial loop" rows are the whole ``run_trial`` loop of ``configs/standard.yaml``
 (CACHECONS, recording every 100 steps), as its summary's steps/s counts it
@@ -88,6 +90,7 @@ def run(camera: str, behaviour: str, steps: int, seed: int = 0) -> dict:
         sim.step()
     for k in sim.timings:
         sim.timings[k] = 0.0
+    bullet0 = sim.world.bullet_seconds
     t0 = time.perf_counter()
     for _ in range(steps):
         obs = sim.observe_all()
@@ -96,10 +99,11 @@ def run(camera: str, behaviour: str, steps: int, seed: int = 0) -> dict:
         sim.step()
     wall = time.perf_counter() - t0
     faults = sim.faults.total
+    bullet = (sim.world.bullet_seconds - bullet0) / steps * 1e3
     sim.close()
     per = {k: v / steps * 1e3 for k, v in sim.timings.items()}
     per["rest"] = wall / steps * 1e3 - sum(per.values())
-    return {"steps_per_s": steps / wall, "ms": per, "faults": faults}
+    return {"steps_per_s": steps / wall, "ms": per, "bullet_ms": bullet, "faults": faults}
 
 
 def run_trial_loop(steps: int) -> dict:
@@ -120,7 +124,12 @@ def run_trial_loop(steps: int) -> dict:
     per = {k: v / steps * 1e3 for k, v in s["timings_s"].items()}
     # The loop's time, as steps_per_s counts it (without building the platform).
     per["rest"] = (s["wall_time_s"] - s["setup_s"]) / steps * 1e3 - sum(per.values())
-    return {"steps_per_s": s["steps_per_s"], "ms": per, "faults": sum(s["faults"].values())}
+    return {
+        "steps_per_s": s["steps_per_s"],
+        "ms": per,
+        "bullet_ms": None,  # (the trial's summary does not split its physics time)
+        "faults": sum(s["faults"].values()),
+    }
 
 
 def main() -> None:
@@ -138,8 +147,8 @@ def main() -> None:
     print(f"reference workload: {ref:.1f} ms (best of 5)")
     print(
         f"{'camera':>10} {'behaviour':>10} {'steps/s':>8} {'median':>7} {'x orig':>7} "
-        f"{'ref units':>9} | {'physics':>8} {'camera':>8} {'percept':>8} {'rest':>8} ms/step "
-        "| faults"
+        f"{'ref units':>9} | {'physics':>8} {'(bullet)':>8} {'camera':>8} {'percept':>8} "
+        f"{'rest':>8} ms/step | faults"
     )
     for camera, behaviour, steps in (
         ("projected", "wander", args.steps),
@@ -158,11 +167,13 @@ def main() -> None:
         r = max(runs, key=lambda x: x["steps_per_s"])
         median = float(np.median([x["steps_per_s"] for x in runs]))
         m = r["ms"]
+        bullet = "-" if r["bullet_ms"] is None else f"{r['bullet_ms']:.3f}"
         print(
             f"{camera:>10} {behaviour:>10} {r['steps_per_s']:8.0f} {median:7.0f} "
             f"{r['steps_per_s'] / ORIGINAL_STEPS_PER_S:7.1f} "
             f"{r['steps_per_s'] * ref / 1000:9.1f} | "
-            f"{m['physics']:8.3f} {m['camera']:8.3f} {m['perception']:8.3f} {m['rest']:8.3f}"
+            f"{m['physics']:8.3f} {bullet:>8} {m['camera']:8.3f} {m['perception']:8.3f} "
+            f"{m['rest']:8.3f}"
             f"         | {sum(x['faults'] for x in runs)}"
         )
     print("targets: projected >= 1000 (wander) and >= 700 (trial loop); rendered >= 70 steps/s")

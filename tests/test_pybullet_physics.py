@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import logging
 import math
+import time
 
 import numpy as np
 import pybullet as p
@@ -352,6 +353,22 @@ def test_reverse_and_stop():
         before = w.robot_poses()[0]
         w.step_control()
         np.testing.assert_allclose(w.robot_poses()[0], before, atol=1e-4)
+
+
+def test_bullet_seconds_counts_part_of_each_control_step():
+    with PhysicsWorld(n_robots=2, n_pucks=10, seed=0) as w:
+        assert w.bullet_seconds == 0.0
+        w.set_command(0, 1.0, 0.2)
+        t0 = time.perf_counter()
+        for _ in range(20):
+            w.step_control()
+        wall = time.perf_counter() - t0
+        first = w.bullet_seconds
+        assert 0.0 < first < wall  # pybullet's steps, without the state reads and checks
+        w.enforce_invariants()  # reads and checks only
+        assert w.bullet_seconds == first
+        w.step_control()
+        assert w.bullet_seconds > first
 
 
 def test_set_command_checks_its_arguments(world):

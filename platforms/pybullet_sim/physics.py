@@ -132,6 +132,7 @@ import math
 import os
 import shutil
 import tempfile
+import time
 import weakref
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -1129,6 +1130,10 @@ class PhysicsWorld:
         self._upright_state = np.zeros((self._n_pucks + self._n_robots, 7))
         self._upright_state[:, 6] = 1.0
         self._pucks_upright = False
+        self.bullet_seconds = 0.0
+        """Time spent in pybullet's physics steps (driving the robots and
+        ``stepSimulation``) by :meth:`step_control` since construction, s: the part
+        of a control step that no code of ours can make faster."""
 
         self._mesh_dir = tempfile.mkdtemp(prefix="cachecons_physics_")
         client = p.connect(p.DIRECT)
@@ -1808,6 +1813,7 @@ class PhysicsWorld:
         if self._drives_stale:
             self._update_drives()
         forces, torques = self._forces, self._torques
+        t0 = time.perf_counter()
         # Positional arguments: pybullet parses keywords several times slower.
         for _ in range(self._substeps):
             for body, force, position in forces:
@@ -1815,6 +1821,7 @@ class PhysicsWorld:
             for body, torque in torques:
                 apply_torque(body, -1, torque, world_frame, cid)
             step(cid)
+        self.bullet_seconds += time.perf_counter() - t0
         self._step_count += 1
         self._read_state()
         if self._any_fault():
