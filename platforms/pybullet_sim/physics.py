@@ -1133,7 +1133,7 @@ class PhysicsWorld:
         self.bullet_seconds = 0.0
         """Time spent in pybullet's physics steps (driving the robots and
         ``stepSimulation``) by :meth:`step_control` since construction, s: the part
-        of a control step that no code of ours can make faster."""
+        of a control step that only the physics settings change."""
 
         self._mesh_dir = tempfile.mkdtemp(prefix="cachecons_physics_")
         client = p.connect(p.DIRECT)
