@@ -647,9 +647,8 @@ def _perceive_samples(
             grown = cv2.dilate(robot.reshape(nr * (hr + 1), w), _square(2 * r + 1))
             for i in blob[grown.take(pix) > 0].tolist():
                 near_b[i] = True
-    # Each blob's robot, from its centroid's row in the stacked view, and the centroid
-    # in that robot's cropped view.
-    # And whether the centroid's pixel is in the gripper hole.
+    # Each blob's robot, from its centroid's row in the stacked view; the centroid in
+    # that robot's cropped view; and whether the centroid's pixel is in the gripper hole.
     rows_per_robot = hr + 1
     which_b = []
     uv_b = []
