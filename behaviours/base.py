@@ -26,6 +26,8 @@ import numpy as np
 
 from behaviours.contract import STOP, Command, Observation
 from behaviours.registry import Registry
+from visionmap.geometry import ARENA_WIDTH_M
+from visionmap.suggest import did_you_mean
 
 BEHAVIOURS: Registry[type[Behaviour]] = Registry("behaviour", "cachecons.behaviours")
 
@@ -55,13 +57,14 @@ class BehaviourContext:
     colours : tuple of str
         Puck colour names, by index.
     arena_width_m : float
-        Side of the arena (the informed variant places its caches from it).
+        Side of the arena (the informed variant places its caches from it);
+        the paper's 1.87 m (``visionmap.geometry.ARENA_WIDTH_M``) by default.
     robot_index : int
         This robot's index in the swarm (the informed variant's first robots).
     """
 
     colours: tuple[str, ...]
-    arena_width_m: float = 1.87
+    arena_width_m: float = ARENA_WIDTH_M
     robot_index: int = 0
 
     @property
@@ -94,15 +97,13 @@ def params_from_dict(cls: type, values: dict[str, Any], *, where: str = "params"
     Unknown keys get a "did you mean".  Values are converted to the field's
     type (int, float, bool, str); the dataclass's own ``__post_init__`` checks ranges.
     """
-    import difflib
-
     names = {f.name: f for f in dataclasses.fields(cls)}
     kw: dict[str, Any] = {}
     for k, v in values.items():
         if k not in names:
-            hint = difflib.get_close_matches(k, names, n=1)
-            extra = f"; did you mean {hint[0]!r}?" if hint else ""
-            raise ValueError(f"{where}.{k}: unknown parameter{extra} (known: {sorted(names)})")
+            raise ValueError(
+                f"{where}.{k}: unknown parameter{did_you_mean(k, names)} (known: {sorted(names)})"
+            )
         ftype = names[k].type
         ftype = ftype if isinstance(ftype, str) else getattr(ftype, "__name__", str(ftype))
         try:

@@ -10,11 +10,12 @@ that fails to import raises with the plugin's name.
 
 from __future__ import annotations
 
-import difflib
 import importlib
 from collections.abc import Callable, Iterator
 from importlib import metadata
 from typing import Generic, TypeVar
+
+from visionmap.suggest import did_you_mean
 
 T = TypeVar("T")
 
@@ -86,10 +87,9 @@ class Registry(Generic[T]):
         """The plugin registered as ``name``, imported if needed."""
         self._load_entry_points()
         if name not in self._items:
-            hint = difflib.get_close_matches(name, self._items, n=1)
-            extra = f"; did you mean {hint[0]!r}?" if hint else ""
             raise RegistryError(
-                f"unknown {self.kind} {name!r}{extra} (known: {', '.join(sorted(self._items))})"
+                f"unknown {self.kind} {name!r}{did_you_mean(name, self._items)} "
+                f"(known: {', '.join(sorted(self._items))})"
             )
         obj = self._items[name]
         if isinstance(obj, str):
