@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from behaviours import BehaviourContext, Command, make_behaviour
-from platforms import PLATFORMS, make_platform
+from platforms import PLATFORMS, WorldSpec, make_platform
 from platforms.conformance import check_platform
 from platforms.pybullet_sim import PyBulletSim
 from visionmap import labels as L
@@ -18,7 +18,9 @@ logging.getLogger("platforms.pybullet_sim.physics").setLevel(logging.ERROR)
 @pytest.mark.parametrize("camera", ["projected", "rendered"])
 def test_platform_conformance(name, camera):
     check_platform(
-        lambda: make_platform(name, n_robots=2, n_pucks=10, camera=camera), steps=6, name=name
+        lambda: make_platform(name, WorldSpec(n_robots=2, n_pucks=10, camera={"type": camera})),
+        steps=6,
+        name=name,
     )
 
 

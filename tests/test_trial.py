@@ -54,9 +54,16 @@ def small(**over) -> TrialConfig:
             r"camera.type: must be one of projected, rendered, got 'fisheye'",
         ),
         (
-            {"platform": "pybullet"},
-            r"platform: unknown platform 'pybullet'; did you mean 'pybullet_sim'",
+            {"platform": {"name": "pybullet"}},
+            r"platform.name: unknown platform 'pybullet'; did you mean 'pybullet_sim'",
         ),
+        ({"platform": "pybullet_sim"}, r"platform: must be a mapping, got 'pybullet_sim'"),
+        (
+            {"platform": {"params": {"calibraton": "x.npz"}}},
+            r"platform.params.calibraton: unknown parameter; did you mean 'calibration'",
+        ),
+        ({"camera": {"face_px": 4}}, r"camera.face_px: must be in 8..512, got 4"),
+        ({"camera": {"max_range_m": 9}}, r"camera.max_range_m: must be in \(0, 5\], got 9"),
         ({"outputs": {"every": 0}}, r"outputs.every: must be >= 1, got 0"),
     ],
 )

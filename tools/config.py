@@ -17,14 +17,15 @@ Errors name the YAML path and the allowed values; an unknown key gets a
 from __future__ import annotations
 
 import dataclasses
-import difflib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import yaml
 
+from platforms.base import WorldSpec
 from visionmap.labels import DEFAULT_PUCK_COLOURS, MAX_PUCK_COLOURS
+from visionmap.suggest import did_you_mean
 
 
 class ConfigError(ValueError):
@@ -63,17 +64,32 @@ class BehaviourConfig:
 
 
 @dataclass(frozen=True)
+class PlatformConfig:
+    """``platform``: a registered platform and its own parameters.
+
+    ``pybullet_sim`` (the default) takes ``calibration`` and ``palette``, the
+    paths of a camera calibration ``.npz`` and a palette ``.yaml`` to use
+    instead of the simulator's stored ones.  The platform checks its params.
+    """
+
+    name: str = "pybullet_sim"
+    params: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
 class CameraConfig:
     """``camera``: ``projected`` (the paper's) or ``rendered`` (pybullet fisheye images).
 
     ``view`` is ``paper`` (the original's calibrated region, 2.5-35.6 cm ahead
     and +-30.5 cm to the sides) or ``range`` (everything within ``max_range_m``).
+    ``face_px`` is the rendered camera's cube-face resolution.  The platform
+    checks these settings; unset (null) ones take the platform's defaults.
     """
 
     type: str = "projected"
     view: str = "paper"
-    max_range_m: float = 0.6
-    face_px: int = 64
+    max_range_m: float | None = None
+    face_px: int | None = None
 
 
 @dataclass(frozen=True)
@@ -103,7 +119,7 @@ class OutputConfig:
 class TrialConfig:
     """A whole trial."""
 
-    platform: str = "pybullet_sim"
+    platform: PlatformConfig = PlatformConfig()
     seed: int = 0
     steps: int = 100_000
     arena: ArenaConfig = ArenaConfig()
@@ -123,8 +139,21 @@ class TrialConfig:
     def colour_names(self) -> tuple[str, ...]:
         return tuple(DEFAULT_PUCK_COLOURS[: self.pucks.colours])
 
+    def world_spec(self) -> WorldSpec:
+        """What this trial asks of its platform."""
+        return WorldSpec(
+            n_robots=self.robots.count,
+            n_pucks=self.pucks.count,
+            n_colours=self.pucks.colours,
+            arena_scale=self.arena.scale,
+            seed=self.seed,
+            camera=dataclasses.asdict(self.camera),
+            modified_puck_placement=self.pucks.modified_placement,
+        )
+
 
 _SECTIONS = {
+    "platform": PlatformConfig,
     "arena": ArenaConfig,
     "pucks": PuckConfig,
     "robots": RobotConfig,
@@ -136,13 +165,15 @@ _SECTIONS = {
 
 
 def _unknown(path: str, key: str, allowed: list[str]) -> ConfigError:
-    hint = difflib.get_close_matches(key, allowed, n=1)
-    extra = f"; did you mean {hint[0]!r}?" if hint else ""
     where = f"{path}.{key}" if path else key
-    return ConfigError(f"{where}: unknown key{extra} (allowed: {', '.join(sorted(allowed))})")
+    return ConfigError(
+        f"{where}: unknown key{did_you_mean(key, allowed)} (allowed: {', '.join(sorted(allowed))})"
+    )
 
 
 def _typed(path: str, value: Any, want: str) -> Any:
+    if want.endswith(" | None"):
+        return None if value is None else _typed(path, value, want.removesuffix(" | None"))
     if want == "bool":
         if isinstance(value, bool):
             return value
@@ -195,14 +226,13 @@ def _check(ok: bool, path: str, msg: str, value: Any) -> None:
 def validate(cfg: TrialConfig) -> TrialConfig:
     """Range checks of a whole config; returns it unchanged."""
     from behaviours import BEHAVIOURS, get_behaviour, params_from_dict
-    from platforms import PLATFORMS
+    from platforms import PLATFORMS, check_platform_spec
 
-    if cfg.platform not in PLATFORMS:
+    if cfg.platform.name not in PLATFORMS:
         names = PLATFORMS.names()
-        hint = difflib.get_close_matches(cfg.platform, names, n=1)
-        extra = f"; did you mean {hint[0]!r}?" if hint else ""
         raise ConfigError(
-            f"platform: unknown platform {cfg.platform!r}{extra} (allowed: {', '.join(names)})"
+            f"platform.name: unknown platform {cfg.platform.name!r}"
+            f"{did_you_mean(cfg.platform.name, names)} (allowed: {', '.join(names)})"
         )
     _check(cfg.seed >= 0, "seed", "must be >= 0", cfg.seed)
     _check(cfg.steps >= 0, "steps", "must be >= 0", cfg.steps)
@@ -217,11 +247,9 @@ def validate(cfg: TrialConfig) -> TrialConfig:
     _check(1 <= cfg.robots.count <= 256, "robots.count", "must be in 1..256", cfg.robots.count)
     if cfg.behaviour.name not in BEHAVIOURS:
         names = BEHAVIOURS.names()
-        hint = difflib.get_close_matches(cfg.behaviour.name, names, n=1)
-        extra = f"; did you mean {hint[0]!r}?" if hint else ""
         raise ConfigError(
-            f"behaviour.name: unknown behaviour {cfg.behaviour.name!r}{extra} "
-            f"(allowed: {', '.join(names)})"
+            f"behaviour.name: unknown behaviour {cfg.behaviour.name!r}"
+            f"{did_you_mean(cfg.behaviour.name, names)} (allowed: {', '.join(names)})"
         )
     try:
         params_from_dict(
@@ -229,27 +257,10 @@ def validate(cfg: TrialConfig) -> TrialConfig:
         )
     except (ValueError, TypeError) as e:
         raise ConfigError(str(e)) from None
-    _check(
-        cfg.camera.type in ("projected", "rendered"),
-        "camera.type",
-        "must be one of projected, rendered",
-        cfg.camera.type,
-    )
-    _check(
-        cfg.camera.view in ("paper", "range"),
-        "camera.view",
-        "must be one of paper, range",
-        cfg.camera.view,
-    )
-    _check(
-        0 < cfg.camera.max_range_m <= 5,
-        "camera.max_range_m",
-        "must be in (0, 5]",
-        cfg.camera.max_range_m,
-    )
-    _check(
-        16 <= cfg.camera.face_px <= 256, "camera.face_px", "must be in 16..256", cfg.camera.face_px
-    )
+    try:
+        check_platform_spec(cfg.platform.name, cfg.world_spec(), cfg.platform.params)
+    except (ValueError, TypeError) as e:
+        raise ConfigError(str(e)) from None
     d = cfg.disturbances
     _check(d.shift_every >= 0, "disturbances.shift_every", "must be >= 0 (0: off)", d.shift_every)
     _check(

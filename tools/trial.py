@@ -46,13 +46,21 @@ import numpy as np
 import yaml
 
 from behaviours import BehaviourContext, make_behaviour
-from tools.config import ConfigError, TrialConfig, config_from_dict, load_config
+from platforms import Disturbances, FaultCounting, Platform, make_platform
+from tools.config import (
+    ConfigError,
+    DisturbanceConfig,
+    TrialConfig,
+    config_from_dict,
+    load_config,
+)
 from tools.metrics import (
     cache_point_variance,
     percentage_completion,
     steps_to_completion,
     time_weighted_completion,
 )
+from visionmap.geometry import ARENA_WIDTH_M
 
 log = logging.getLogger(__name__)
 
@@ -94,36 +102,47 @@ class TrialResult:
     pc: list[float] = field(default_factory=list)
 
 
-def make_platform_for(cfg: TrialConfig) -> Any:
-    """Build the platform a config asks for."""
-    from platforms import make_platform
+def make_platform_for(cfg: TrialConfig) -> Platform:
+    """Build the platform a config asks for, by its name in the platform registry."""
+    return make_platform(cfg.platform.name, cfg.world_spec(), **cfg.platform.params)
 
-    kw: dict[str, Any] = {
-        "n_robots": cfg.robots.count,
-        "n_pucks": cfg.pucks.count,
-        "n_colours": cfg.pucks.colours,
-        "arena_scale": cfg.arena.scale,
-        "camera": cfg.camera.type,
-        "seed": cfg.seed,
-        "view": cfg.camera.view,
-        "max_range_m": cfg.camera.max_range_m,
-        "face_px": cfg.camera.face_px,
-        "modified_puck_placement": cfg.pucks.modified_placement,
-    }
-    return make_platform(cfg.platform, **kw)
+
+def _check_capabilities(cfg: TrialConfig, platform: Platform) -> None:
+    """Refuse a config that asks for what the platform cannot do."""
+    d = cfg.disturbances
+    if (d.shift_every or d.shuffle_every) and not isinstance(platform, Disturbances):
+        raise ConfigError(
+            f"disturbances: platform {cfg.platform.name!r} cannot move pucks "
+            "(no shift_pucks/reinsert_pucks); set shift_every and shuffle_every to 0"
+        )
+
+
+def _disturb(
+    platform: Disturbances, d: DisturbanceConfig, step: int, rng: np.random.Generator
+) -> None:
+    """The disturbances due before step ``step`` (never at step 0, unlike the original)."""
+    if d.shift_every and step % d.shift_every == 0:
+        platform.shift_pucks(d.shift_distance_m, rng)
+    if d.shuffle_every and step % d.shuffle_every == 0:
+        platform.reinsert_pucks(rng)
+
+
+def _fault_counts(platform: Platform) -> dict[str, int]:
+    """The platform's invariant fault counts, or none where it does not count them."""
+    return platform.fault_counts() if isinstance(platform, FaultCounting) else {}
 
 
 class _Recorder:
     """Holds the recorded rows and writes the result files atomically."""
 
-    def __init__(self, out: Path, colours: tuple[str, ...]) -> None:
+    def __init__(self, out: Path, colours: tuple[str, ...], fault_names: list[str]) -> None:
         self.out = out
         self.colours = colours
         self.metrics_header = (
             ["step", "pc"]
             + [f"largest_{c}" for c in colours]
             + [f"cache_var_{c}" for c in colours]
-            + ["cache_var_mean", "escapes", "flips", "overlaps"]
+            + ["cache_var_mean", *fault_names]
         )
         self.robots_header = ["step", "robot", "x_m", "y_m", "theta_rad", "state", "carrying"]
         for c in colours:
@@ -214,7 +233,7 @@ def _run_trial(
     children = seq.spawn(cfg.robots.count + 1)
     rngs = [np.random.default_rng(s) for s in children[:-1]]
     dist_rng = np.random.default_rng(children[-1])
-    arena_w = 1.87 * cfg.arena.scale
+    arena_w = ARENA_WIDTH_M * cfg.arena.scale
     behaviours = [
         make_behaviour(
             cfg.behaviour.name,
@@ -223,7 +242,6 @@ def _run_trial(
         )
         for i in range(cfg.robots.count)
     ]
-    rec = _Recorder(out, colours)
     replay_until = int(done_before[-1][0]) if done_before else -1
     expected = {int(r[0]): r for r in done_before}
     steps_l: list[int] = []
@@ -234,6 +252,12 @@ def _run_trial(
     status = "running"
     step = 0
     sim = make_platform_for(cfg)
+    try:
+        _check_capabilities(cfg, sim)
+    except ConfigError:
+        sim.close()
+        raise
+    rec = _Recorder(out, colours, list(_fault_counts(sim)))
     t_loop = time.perf_counter()  # set again once the progress bar and video are made
     bar = None
     try:
@@ -271,11 +295,8 @@ def _run_trial(
                 break
             if stop_after is not None and step >= stop_after:
                 raise KeyboardInterrupt
-            d = cfg.disturbances
-            if step > 0 and d.shift_every and step % d.shift_every == 0:
-                sim.shift_pucks(d.shift_distance_m, dist_rng)
-            if step > 0 and d.shuffle_every and step % d.shuffle_every == 0:
-                sim.reinsert_pucks(dist_rng)
+            if step > 0 and isinstance(sim, Disturbances):
+                _disturb(sim, cfg.disturbances, step, dist_rng)
             obs = sim.observe_all()
             for i, b in enumerate(behaviours):
                 sim.act(i, b.step(obs[i], rngs[i]))
@@ -316,7 +337,7 @@ def _read_for_resume(out: Path, cfg: TrialConfig) -> list[list[str]]:
 
 
 def _record(
-    rec: _Recorder, sim: Any, reports: list, step: int, colours: tuple[str, ...]
+    rec: _Recorder, sim: Platform, reports: list, step: int, colours: tuple[str, ...]
 ) -> list[str]:
     """Record one step's rows; return the metrics row as written."""
     ws = sim.world_state()
@@ -325,9 +346,8 @@ def _record(
     cps = np.stack([r.cache_points_m for r in reports]) if reports else np.zeros((0, n_c, 2))
     var = cache_point_variance(cps) if len(reports) else np.full(n_c, np.nan)
     mean_var = float(np.nanmean(var)) if np.isfinite(var).any() else float("nan")
-    f = sim.faults
     row: list[Any] = [step, f"{pc:.4f}", *largest.tolist(), *[_fmt(v) for v in var], _fmt(mean_var)]
-    row += [f.escapes, f.flips, f.overlaps]
+    row += _fault_counts(sim).values()
     rec.metrics.append([str(x) for x in row])
     for i, (pose, carrying, r) in enumerate(zip(ws.robot_poses, ws.carrying, reports, strict=True)):
         rr: list[Any] = [
@@ -355,7 +375,7 @@ def _record(
 
 def _summary(
     rec: _Recorder,
-    sim: Any,
+    sim: Platform,
     steps: list[int],
     pc: list[float],
     step: int,
@@ -367,7 +387,6 @@ def _summary(
     """The summary so far: the trial started at ``t_start`` and its loop at ``t_loop``."""
     now = time.perf_counter()
     wall, loop = now - t_start, now - t_loop
-    f = sim.faults
     return {
         "status": status,
         "complete": status == "complete",
@@ -379,14 +398,14 @@ def _summary(
         "wall_time_s": round(wall, 3),
         "setup_s": round(wall - loop, 3),
         "steps_per_s": round(step / loop, 2) if loop > 0 else None,
-        "faults": f.as_dict(),
-        "timings_s": {k: round(v, 3) for k, v in getattr(sim, "timings", {}).items()},
+        "faults": _fault_counts(sim),
+        "timings_s": {k: round(v, 3) for k, v in sim.timings.items()},
         "seed": cfg.seed,
         "version": package_version(),
     }
 
 
-def _scene(sim: Any, reports: list) -> dict[str, Any]:
+def _scene(sim: Platform, reports: list) -> dict[str, Any]:
     """What an overhead picture shows: the world state, arena and cache points."""
     ws = sim.world_state()
     return {
@@ -401,7 +420,7 @@ def _scene(sim: Any, reports: list) -> dict[str, Any]:
     }
 
 
-def _snapshot(out: Path, sim: Any, reports: list, step: int, cfg: TrialConfig) -> Path:
+def _snapshot(out: Path, sim: Platform, reports: list, step: int, cfg: TrialConfig) -> Path:
     from tools.snapshot import draw_snapshot
 
     return draw_snapshot(
@@ -414,7 +433,7 @@ def _snapshot(out: Path, sim: Any, reports: list, step: int, cfg: TrialConfig) -
 class _Video:
     """An overhead MP4 of the trial, drawn with OpenCV."""
 
-    def __init__(self, path: Path, sim: Any, size_px: int = 480) -> None:
+    def __init__(self, path: Path, sim: Platform, size_px: int = 480) -> None:
         import cv2
 
         self.path = path
@@ -426,7 +445,7 @@ class _Video:
         if not self.writer.isOpened():
             raise OSError(f"{path}: OpenCV cannot write MP4 here")
 
-    def frame(self, sim: Any, reports: list, step: int) -> None:
+    def frame(self, sim: Platform, reports: list, step: int) -> None:
         from tools.snapshot import draw_frame
 
         img = draw_frame(self.size, text=f"step {step}", **_scene(sim, reports))

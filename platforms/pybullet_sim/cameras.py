@@ -32,6 +32,10 @@ from visionmap.camera import FisheyeCamera
 
 RASTER_CELL_M = 0.003
 """Cell size of the projected camera's world label raster."""
+FACE_PX_RANGE = (8, 512)
+"""Allowed cube-face resolutions of the rendered camera (``face_px``), inclusive."""
+FACE_PX_DEFAULT = 64
+"""The rendered camera's default cube-face resolution."""
 
 
 @dataclass(frozen=True)
@@ -434,15 +438,16 @@ class RenderedCamera:
         client: int,
         camera: FisheyeCamera,
         *,
-        face_px: int = 80,
+        face_px: int = FACE_PX_DEFAULT,
         floor_only: bool = True,
         side_fraction: float = 1.0,
         down_fraction: float = 0.5,
         near_m: float = 0.004,
         far_m: float = 3.0,
     ) -> None:
-        if not 8 <= face_px <= 512:
-            raise ValueError(f"face_px must be in 8..512, got {face_px}")
+        lo, hi = FACE_PX_RANGE
+        if not (isinstance(face_px, int) and lo <= face_px <= hi):
+            raise ValueError(f"face_px must be in {lo}..{hi}, got {face_px!r}")
         self.client = client
         self.camera = camera
         self.near_m = near_m

@@ -12,14 +12,23 @@ from __future__ import annotations
 import logging
 import math
 import time
-from dataclasses import dataclass
+from collections.abc import Mapping
 from pathlib import Path
 from types import TracebackType
+from typing import Any
 
 import numpy as np
 
 from behaviours.contract import Command, Observation
-from platforms.pybullet_sim.cameras import ProjectedCamera, RenderedCamera, ViewRegion, restrict
+from platforms.base import WorldSpec, WorldState
+from platforms.pybullet_sim.cameras import (
+    FACE_PX_DEFAULT,
+    FACE_PX_RANGE,
+    ProjectedCamera,
+    RenderedCamera,
+    ViewRegion,
+    restrict,
+)
 from platforms.pybullet_sim.physics import (
     PUCK_COLOURS_RGB,
     PUCK_DOT_RADIUS_M,
@@ -29,12 +38,31 @@ from platforms.pybullet_sim.physics import (
 from visionmap import calibration as C
 from visionmap.palette import Palette, builtin_palette_path, load_palette
 from visionmap.perceive import PerceptionParams, perceive_batch, perceive_samples_batch
+from visionmap.suggest import did_you_mean
 from visionmap.synthetic import reference_camera
 from visionmap.types import LocalMap
 
 log = logging.getLogger(__name__)
 
+_CAMERA_KEYS = ("type", "view", "max_range_m", "face_px")
+
+
+def _one_of(path: str, value: object, allowed: tuple[str, ...]) -> None:
+    if value not in allowed:
+        raise ValueError(
+            f"{path}: must be one of {', '.join(allowed)}, got {value!r}"
+            f"{did_you_mean(value, allowed)}"
+        )
+
+
 CAMERAS = ("projected", "rendered")
+VIEWS = ("paper", "range")
+MAX_RANGE_LIMIT_M = 5.0
+"""The farthest ``camera.max_range_m`` a trial may ask for."""
+PARAMS = ("calibration", "palette")
+"""The platform's own config parameters (``platform.params``): the paths of the
+camera calibration (``.npz``) and of the palette (``.yaml``) to use instead of
+the simulator's stored ones."""
 IMAGE_SIZE = (160, 120)
 SIM_CAMERA = reference_camera(IMAGE_SIZE, x_m=0.02, height_m=0.066, pitch_deg=4.0)
 """The simulated lens and mount: equidistant, 187 degrees across, 6.6 cm above the
@@ -109,28 +137,6 @@ def default_calibration_path() -> Path:
     return Path(calib_data.__file__).parent / "sim" / "calibration_160x120.npz"
 
 
-@dataclass(frozen=True, eq=False)
-class WorldState:
-    """The world as the trial loop sees it (never given to behaviours).
-
-    Attributes
-    ----------
-    puck_xy_m : (N, 2) float64
-    puck_colour : (N,) int
-    robot_poses : (R, 3) float64
-        ``(x, y, theta)`` of each robot-frame origin, arena frame.
-    carrying : (R,) bool
-        Whether each robot's perception reports a carried puck (at the last observation).
-    step : int
-    """
-
-    puck_xy_m: np.ndarray
-    puck_colour: np.ndarray
-    robot_poses: np.ndarray
-    carrying: np.ndarray
-    step: int
-
-
 class PyBulletSim:
     """The pybullet arena with SRV-1 robots, pucks and a camera per robot.
 
@@ -168,11 +174,11 @@ class PyBulletSim:
         seed: int = 0,
         *,
         view: ViewRegion | str = "paper",
-        max_range_m: float = 0.6,
+        max_range_m: float = ViewRegion.max_range_m,
         calibration: str | Path | C.Calibration | None = None,
         palette: Palette | None = None,
         perception: PerceptionParams | None = None,
-        face_px: int = 64,
+        face_px: int = FACE_PX_DEFAULT,
         modified_puck_placement: bool = False,
         physics: dict | None = None,
     ) -> None:
@@ -233,7 +239,61 @@ class PyBulletSim:
         self.timings = {"physics": 0.0, "camera": 0.0, "perception": 0.0}
         self._step = 0
 
-    # ------------------------------------------------------------------ interface
+    # ------------------------------------------------------------------ contract
+    @classmethod
+    def check_spec(cls, spec: WorldSpec, params: Mapping[str, Any]) -> None:
+        """Refuse, with a ``ValueError`` naming the config path, what cannot be simulated."""
+        cam = dict(spec.camera)
+        for key in cam:
+            if key not in _CAMERA_KEYS:
+                raise ValueError(
+                    f"camera.{key}: unknown setting{did_you_mean(key, _CAMERA_KEYS)} "
+                    f"(allowed: {', '.join(_CAMERA_KEYS)})"
+                )
+        _one_of("camera.type", cam.get("type", "projected"), CAMERAS)
+        _one_of("camera.view", cam.get("view", "paper"), VIEWS)
+        max_range = cam.get("max_range_m")
+        if max_range is not None and not (
+            isinstance(max_range, int | float) and 0 < max_range <= MAX_RANGE_LIMIT_M
+        ):
+            raise ValueError(
+                f"camera.max_range_m: must be in (0, {MAX_RANGE_LIMIT_M:g}], got {max_range!r}"
+            )
+        face_px = cam.get("face_px")
+        lo, hi = FACE_PX_RANGE
+        if face_px is not None and not (
+            isinstance(face_px, int) and not isinstance(face_px, bool) and lo <= face_px <= hi
+        ):
+            raise ValueError(f"camera.face_px: must be in {lo}..{hi}, got {face_px!r}")
+        for key in params:
+            if key not in PARAMS:
+                raise ValueError(
+                    f"platform.params.{key}: unknown parameter{did_you_mean(key, PARAMS)} "
+                    f"(allowed: {', '.join(PARAMS)})"
+                )
+        for key in PARAMS:
+            if key in params and not (isinstance(params[key], str) and params[key]):
+                raise ValueError(f"platform.params.{key}: must be a file path, got {params[key]!r}")
+
+    @classmethod
+    def from_spec(cls, spec: WorldSpec, **params: Any) -> PyBulletSim:
+        """The simulator for a trial: ``spec``, and ``params`` as :data:`PARAMS` lists."""
+        cls.check_spec(spec, params)
+        cam = {k: v for k, v in spec.camera.items() if v is not None}
+        palette = params.get("palette")
+        return cls(
+            n_robots=spec.n_robots,
+            n_pucks=spec.n_pucks,
+            n_colours=spec.n_colours,
+            arena_scale=spec.arena_scale,
+            camera=cam.pop("type", "projected"),
+            seed=spec.seed,
+            calibration=params.get("calibration"),
+            palette=load_palette(palette) if palette else None,
+            modified_puck_placement=spec.modified_puck_placement,
+            **cam,  # view, max_range_m, face_px: the constructor's defaults where unset
+        )
+
     def reset(self, seed: int) -> None:
         """Place pucks and robots anew from ``seed``."""
         self.world.reset(seed)
@@ -291,6 +351,10 @@ class PyBulletSim:
     def faults(self) -> FaultCounts:
         """Counts of escapes, flips and overlaps found (and corrected) so far."""
         return self.world.faults
+
+    def fault_counts(self) -> dict[str, int]:
+        """The :class:`platforms.base.FaultCounting` capability: escapes, flips, overlaps."""
+        return self.world.faults.as_dict()
 
     @property
     def step_count(self) -> int:
