@@ -13,6 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
+from visionmap.geometry import PUCK_RADIUS_M
+
 ROBOT_OUTLINE_RGB = ((0.1, 0.1, 0.1), (0.35, 0.35, 0.9), (0.9, 0.5, 0.1), (0.2, 0.6, 0.6))
 
 
@@ -29,7 +31,7 @@ def draw_snapshot(
     corner_radius_m: float,
     title: str = "",
     robot_outline_m: np.ndarray | None = None,
-    puck_radius_m: float = 0.0315,
+    puck_radius_m: float = PUCK_RADIUS_M,
     dpi: int = 100,
 ) -> Path:
     """Write an overhead PNG of the arena and return its path.
@@ -139,7 +141,7 @@ def draw_frame(
     half_width_m: float,
     corner_radius_m: float,
     text: str = "",
-    puck_radius_m: float = 0.0315,
+    puck_radius_m: float = PUCK_RADIUS_M,
 ) -> np.ndarray:
     """A fast overhead frame ``(size, size, 3) uint8`` BGR, drawn with OpenCV (for videos)."""
     import cv2

@@ -29,13 +29,9 @@ from platforms.pybullet_sim.cameras import (
     ViewRegion,
     restrict,
 )
-from platforms.pybullet_sim.physics import (
-    PUCK_COLOURS_RGB,
-    PUCK_DOT_RADIUS_M,
-    FaultCounts,
-    PhysicsWorld,
-)
+from platforms.pybullet_sim.physics import PUCK_COLOURS_RGB, FaultCounts, PhysicsWorld
 from visionmap import calibration as C
+from visionmap.geometry import PUCK_DIAMETER_M, PUCK_DOT_RADIUS_M, PUCK_RADIUS_M
 from visionmap.palette import Palette, builtin_palette_path, load_palette
 from visionmap.perceive import PerceptionParams, perceive_batch, perceive_samples_batch
 from visionmap.suggest import did_you_mean
@@ -144,7 +140,7 @@ class PyBulletSim:
     ----------
     n_robots, n_pucks, n_colours : int
     arena_scale : float
-        The arena is 1.87 m square times this.
+        The arena is ``ARENA_WIDTH_M`` (1.87 m) square times this.
     camera : {"projected", "rendered"}
     seed : int
     view : ViewRegion or {"paper", "range"}
@@ -383,7 +379,8 @@ class PyBulletSim:
         n = float(np.hypot(*s))
         d = -s / n if n > 1e-9 else np.array([1.0, 0.0])
         new = xy + distance_m * d
-        ok = self.world.inside_arena(new, clearance_m=0.0315) & ~self._near_robots(new, 0.063)
+        ok = self.world.inside_arena(new, clearance_m=PUCK_RADIUS_M)
+        ok &= ~self._near_robots(new, PUCK_DIAMETER_M)
         self.world.set_puck_positions_m(new[ok], indices=np.flatnonzero(ok))
         bad = np.flatnonzero(~ok)
         if len(bad):
