@@ -683,7 +683,7 @@ def _perceive_samples(
             x, y, ci, a = xs[i], ys[i], col_b[i], ratio * area_b[i]
             hit = False
             for j in blobs_of[which_b[i]]:
-                if keep_b[j] and col_b[j] == ci and area_b[j] >= a:
+                if j != i and keep_b[j] and col_b[j] == ci and area_b[j] >= a:
                     dx, dy = x - xs[j], y - ys[j]
                     if dx * dx + dy * dy < f2:
                         hit = True
