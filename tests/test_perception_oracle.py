@@ -554,3 +554,23 @@ def test_the_scenes_hold_what_the_rules_are_about():
         )
         counts["fragment"] += len(loose.pucks) > len(lm.pucks)
     assert min(counts.values()) >= 3, counts
+
+
+def test_robot_pixels_in_one_view_of_a_batch_never_reach_the_next():
+    """In a batch, robot pixels on one robot's last row that sees the floor remove no
+    puck on the next robot's first row (the views are stacked one above the other)."""
+    cal = CALIBRATIONS["ref160"]
+    rows = np.flatnonzero(cal.valid.any(axis=1))
+    first, last = int(rows[0]), int(rows[-1])
+    a = np.full(cal.valid.shape, L.FLOOR, np.uint8)
+    b = a.copy()
+    c = int(np.flatnonzero(cal.valid[first])[len(np.flatnonzero(cal.valid[first])) // 2])
+    assert cal.valid[last, c - 3 : c + 4].all()
+    a[last, c - 3 : c + 4] = L.ROBOT
+    b[first, c : c + 2] = L.puck_label(0)
+    for clearance in (1.0, 2.0, 3.0, 5.0):
+        params = PerceptionParams(robot_clearance_px=clearance)
+        got = perceive_labels_batch(np.stack([a, b, a]), cal, PALETTE, params=params)
+        for g, lab in zip(got, (a, b, a), strict=True):
+            assert_same_map(g, reference_perceive(lab, cal, PALETTE, params=params))
+        assert len(got[1].pucks) == 1 and got[1].removed_near_robot == 0

@@ -638,14 +638,19 @@ def _perceive_samples(
         # view pixel is one sample's).
         rs = sel[~is_puck]
         if len(rs):
-            robot = np.zeros(nr * band, np.uint8)
-            robot[to_view[rs]] = 1
-            own = _own_edge_view(t, nr, ns, band)
+            r = max(1, round(params.robot_clearance_px * lin_scale))
+            # The robot pixels in a view whose robots are r rows apart, so that the
+            # dilation by r never reaches from one robot into the next.
+            band_r = (hr + r) * w
+            to_robot = to_view if r == 1 else _flat(t, "seen", nr, ns, band_r)[1]
+            robot = np.zeros(nr * band_r, np.uint8)
+            robot[to_robot[rs]] = 1
+            own = _own_edge_view(t, nr, ns, band_r)
             if len(own):
                 robot[own] = 0
-            r = max(1, round(params.robot_clearance_px * lin_scale))
-            grown = cv2.dilate(robot.reshape(nr * (hr + 1), w), _square(2 * r + 1))
-            for i in blob[grown.take(pix) > 0].tolist():
+            grown = cv2.dilate(robot.reshape(nr * (hr + r), w), _square(2 * r + 1))
+            at = pix if r == 1 else to_robot[ip]
+            for i in blob[grown.take(at) > 0].tolist():
                 near_b[i] = True
     # Each blob's robot, from its centroid's row in the stacked view; the centroid in
     # that robot's cropped view; and whether the centroid's pixel is in the gripper hole.
