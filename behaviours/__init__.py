@@ -6,7 +6,8 @@ Behaviours are chosen by name from a registry::
     ctx = BehaviourContext(("red", "green"))
     b = make_behaviour("cachecons", {"separation": "ignore"}, context=ctx)
 
-Third-party behaviours register under the entry-point group ``cachecons.behaviours``.
+Third-party behaviours register under the entry-point group ``cachecons.behaviours``;
+``docs/behaviours.md`` describes the interface, with a complete example.
 """
 
 from behaviours.base import (
@@ -15,6 +16,9 @@ from behaviours.base import (
     BehaviourContext,
     BehaviourReport,
     FSMBehaviour,
+    FSMMemory,
+    Handler,
+    always,
     check_behaviour,
     get_behaviour,
     params_from_dict,
@@ -45,7 +49,10 @@ __all__ = [
     "BehaviourReport",
     "Command",
     "FSMBehaviour",
+    "FSMMemory",
+    "Handler",
     "Observation",
+    "always",
     "check_behaviour",
     "get_behaviour",
     "make_behaviour",

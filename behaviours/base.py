@@ -2,14 +2,16 @@
 
 A behaviour (as in ARGoS's foraging controller) has an ``enum.Enum`` of
 states, a frozen params dataclass and a mutable memory dataclass.  Its
-``step(observation, rng)`` dispatches to one method per state and returns a
-:class:`Command`; ``reset()`` brings back exactly the memory it had after
-construction.  It gets only what a robot could know: its local map, its own
-pose where the platform gives one, the step count and its own timers and
-memory.  It never sees the world.
+``step(observation, rng)`` returns a :class:`Command`; ``reset()`` brings back
+exactly the memory it had after construction.  It gets only what a robot could
+know: its local map, its own pose where the platform gives one, the step count
+and its own timers and memory.  It never sees the world.
 
-Timers count control steps.  A transition resets the timer, and the new state
-acts in the same step (as in the original).
+Finite-state machines derive from :class:`FSMBehaviour`, whose ``step`` is one
+dispatch: the per-step bookkeeping every state shares (:meth:`FSMBehaviour.prepare`),
+then a table from state to :class:`Handler`.  Timers count control steps.  A
+transition resets the timer, and the new state acts in the same step (as in the
+original).  ``docs/behaviours.md`` describes the interface for plugin authors.
 """
 
 from __future__ import annotations
@@ -18,9 +20,9 @@ import dataclasses
 import enum
 import math
 from abc import ABC, abstractmethod
-from collections.abc import Callable
-from dataclasses import dataclass, field
-from typing import Any, ClassVar
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from typing import Any, ClassVar, Generic, TypeVar
 
 import numpy as np
 
@@ -90,6 +92,22 @@ class BehaviourReport:
     cache_points_m: np.ndarray
     cache_sizes: np.ndarray
 
+    @classmethod
+    def without_caches(cls, state: str, n_colours: int) -> BehaviourReport:
+        """The report of a behaviour that keeps no caches: NaN points and sizes.
+
+        Examples
+        --------
+        >>> r = BehaviourReport.without_caches("FORWARD", 2)
+        >>> r.cache_points_m.shape, r.cache_sizes.shape
+        ((2, 2), (2,))
+        """
+        return cls(
+            state=state,
+            cache_points_m=np.full((n_colours, 2), np.nan),
+            cache_sizes=np.full(n_colours, np.nan),
+        )
+
 
 def params_from_dict(cls: type, values: dict[str, Any], *, where: str = "params") -> Any:
     """Build a frozen params dataclass from plain data, with errors naming the field.
@@ -132,10 +150,10 @@ class Behaviour(ABC):
     """Base class of all sorting behaviours.
 
     Subclasses define ``Params`` (a frozen dataclass with defaults), ``State``
-    (an Enum), ``reset()`` (which builds the memory, ``self.mem``), ``step()``,
-    ``report()`` and ``state_name``.  Finite-state machines whose memory is an
-    :class:`FSMMemory` derive from :class:`FSMBehaviour`, which supplies
-    ``state_name`` and ``_enter``.
+    (an Enum), ``reset()`` (which builds the memory, ``self.mem``), ``step()``
+    and ``state_name``; ``report()`` defaults to one without caches.
+    Finite-state machines derive from :class:`FSMBehaviour`, which supplies
+    ``step`` and ``state_name``.
     """
 
     name: ClassVar[str] = ""
@@ -160,18 +178,12 @@ class Behaviour(ABC):
     def step(self, observation: Observation, rng: np.random.Generator) -> Command:
         """Decide the command for this control step."""
 
-    @abstractmethod
     def report(self) -> BehaviourReport:
-        """The current state and cache points, for the trial loop's logs."""
+        """The current state and cache points, for the trial loop's logs.
 
-    # ---- helpers for subclasses
-    def _no_caches(self) -> BehaviourReport:
-        n = self.context.n_colours
-        return BehaviourReport(
-            state=self.state_name,
-            cache_points_m=np.full((n, 2), np.nan),
-            cache_sizes=np.full(n, np.nan),
-        )
+        This default is for behaviours that keep no caches.
+        """
+        return BehaviourReport.without_caches(self.state_name, self.context.n_colours)
 
     @property
     @abstractmethod
@@ -181,21 +193,115 @@ class Behaviour(ABC):
 
 @dataclass
 class FSMMemory:
-    """Memory shared by every FSM here: state, timer and a target."""
+    """The memory every finite-state machine has; behaviours add their own fields.
+
+    Attributes
+    ----------
+    state : Enum
+        The current state.
+    timer : int
+        Control steps since the current state was entered (0 in the step it is
+        entered, before it acts).
+    """
 
     state: enum.Enum
     timer: int = 0
-    target_xy_m: tuple[float, float] | None = None
-    turn_steps: int = 0
-    turn_side: int = 1
-    carried: str | None = None
-    extra: dict[str, Any] = field(default_factory=dict)
 
 
-class FSMBehaviour(Behaviour):
-    """A behaviour whose memory ``mem`` is an :class:`FSMMemory`."""
+View = TypeVar("View")
+"""What a behaviour's handlers read each step, made by its ``prepare``."""
+
+
+@dataclass(frozen=True, slots=True)
+class Handler(Generic[View]):
+    """What one state does in a control step.
+
+    Attributes
+    ----------
+    next_state : callable ``(view, rng) -> State``
+        The state's exit rules: the state to be in this step (its own state to
+        stay).  It may store what the next state needs (a target, a turn).
+    act : callable ``(view, rng) -> Command``
+        The state's action, run every step the robot is in the state, including
+        the step it is entered.
+    """
+
+    next_state: Callable[[View, np.random.Generator], enum.Enum]
+    act: Callable[[View, np.random.Generator], Command]
+
+
+def always(command: Command) -> Callable[[Any, np.random.Generator], Command]:
+    """An action that returns ``command`` whatever it sees, e.g. ``Handler(..., always(PUSH))``.
+
+    Examples
+    --------
+    >>> always(STOP)(None, None)
+    Command(forward=0.0, turn_rad=0.0)
+    """
+
+    def act(view: Any, rng: np.random.Generator) -> Command:
+        return command
+
+    return act
+
+
+class FSMBehaviour(Behaviour, Generic[View]):
+    """A finite-state machine: per-step bookkeeping, then one table dispatch.
+
+    Subclasses define ``reset()`` (building ``self.mem``, an :class:`FSMMemory`
+    or a subclass of it), :meth:`prepare` and :meth:`handlers`, and may define
+    :meth:`forced_state`.  Each control step, :meth:`step`
+
+    1. calls ``prepare(observation, rng)``: the bookkeeping every state shares,
+       returning the view the handlers read (or None: the robot stops);
+    2. asks ``forced_state(view)`` for a rule that holds in every state; if it
+       names a state, that state is entered afresh (its timer restarts, even if
+       the robot is already in it) and the current state's exits are not checked;
+    3. otherwise calls the current state's ``next_state(view, rng)``; a
+       different state is entered (its timer restarts);
+    4. adds one to the timer and returns the (new) state's ``act(view, rng)``.
+    """
 
     mem: FSMMemory
+
+    def __init__(self, params: Any = None, *, context: BehaviourContext) -> None:
+        super().__init__(params, context=context)
+        self._handlers: Mapping[enum.Enum, Handler[View]] = self.handlers()
+        missing = [s.name for s in self.State if s not in self._handlers]
+        if missing:
+            raise TypeError(f"{type(self).__name__}.handlers() has no handler for {missing}")
+
+    @abstractmethod
+    def prepare(self, observation: Observation, rng: np.random.Generator) -> View | None:
+        """The per-step bookkeeping every state shares, before the dispatch.
+
+        Returns what the handlers read this step (often the local map), or
+        None when the robot cannot act (no local map, no pose): it stops.
+        """
+
+    @abstractmethod
+    def handlers(self) -> Mapping[enum.Enum, Handler[View]]:
+        """The dispatch table: a :class:`Handler` for every state (built once)."""
+
+    def forced_state(self, view: View) -> enum.Enum | None:
+        """A rule that holds in every state: the state to enter afresh now, or None."""
+        return None
+
+    def step(self, observation: Observation, rng: np.random.Generator) -> Command:
+        """One control step: :meth:`prepare`, the transition, the state's action."""
+        view = self.prepare(observation, rng)
+        if view is None:
+            return STOP
+        m = self.mem
+        forced = self.forced_state(view)
+        if forced is not None:
+            self._enter(forced)
+        else:
+            following = self._handlers[m.state].next_state(view, rng)
+            if following is not m.state:
+                self._enter(following)
+        m.timer += 1
+        return self._handlers[m.state].act(view, rng)
 
     @property
     def state_name(self) -> str:

@@ -10,15 +10,17 @@ from __future__ import annotations
 
 import enum
 import math
-from dataclasses import dataclass
+from collections.abc import Mapping
+from dataclasses import dataclass, field
 
 import numpy as np
 
-from behaviours.base import BehaviourReport, FSMBehaviour, FSMMemory, register
-from behaviours.common import contacted_cluster
-from behaviours.contract import STOP, Command, Observation
-from behaviours.movement import BACKUP, PUSH, turn_command, turn_duration_steps
-from behaviours.vfh import WALL_ROBOT_LABELS, VFHParams, VFHPlus, freer_side
+from behaviours.base import FSMBehaviour, FSMMemory, Handler, always, register
+from behaviours.common import Turn, contacted_cluster, draw_turn
+from behaviours.contract import Command, Observation
+from behaviours.movement import BACKUP, PUSH, turn_command
+from behaviours.vfh import WALL_ROBOT_LABELS, VFHParams, VFHPlus
+from visionmap.types import LocalMap
 
 
 class BHDState(enum.Enum):
@@ -64,55 +66,63 @@ class BHDParams:
             )
 
 
+@dataclass
+class BHDMemory(FSMMemory):
+    """BHD's memory: the state, its timer and the current turn."""
+
+    turn: Turn = field(default_factory=Turn)
+
+
 @register("bhd")
-class BHD(FSMBehaviour):
-    """The BHD finite-state machine."""
+class BHD(FSMBehaviour[LocalMap]):
+    """The BHD finite-state machine.  Its handlers read the local map."""
 
     Params = BHDParams
     State = BHDState
+    params: BHDParams
+    mem: BHDMemory
 
     def reset(self) -> None:
-        self.mem = FSMMemory(state=BHDState.FORWARD)
+        self.mem = BHDMemory(state=BHDState.FORWARD)
         self.vfh = VFHPlus(VFHParams(turn_gain=self.params.vfh_turn_gain))
 
-    def report(self) -> BehaviourReport:
-        return self._no_caches()
+    def prepare(self, observation: Observation, rng: np.random.Generator) -> LocalMap | None:
+        return observation.local_map
 
-    def step(self, observation: Observation, rng: np.random.Generator) -> Command:
-        lm = observation.local_map
-        if lm is None:
-            return STOP
-        m, p = self.mem, self.params
-        m.carried = lm.carried
-        s = m.state
-        if s is BHDState.FORWARD:
-            if contacted_cluster(lm):
-                self._enter(BHDState.PUSH)
-            else:
-                angle = self.vfh.choose_angle(lm.grid, 0.0, obstacle_labels=WALL_ROBOT_LABELS)
-                if angle is None or abs(angle) > p.obstacle_angle_rad:
-                    self._start_turn(lm, rng)
-        elif s is BHDState.PUSH:
-            if m.timer >= p.push_steps:
-                self._enter(BHDState.BACKUP)
-        elif s is BHDState.BACKUP:
-            if m.timer >= p.backup_steps:
-                self._start_turn(lm, rng)
-        elif s is BHDState.TURN and m.timer >= m.turn_steps:
-            self._enter(BHDState.FORWARD)
-        m.timer += 1
-        s = m.state
-        if s is BHDState.FORWARD:
-            return PUSH  # full speed ahead
-        if s is BHDState.PUSH:
-            return PUSH
-        if s is BHDState.BACKUP:
-            return BACKUP
-        return turn_command(m.turn_side)
+    def handlers(self) -> Mapping[enum.Enum, Handler[LocalMap]]:
+        S = BHDState
+        return {
+            S.FORWARD: Handler(self._leave_forward, always(PUSH)),  # full speed ahead
+            S.PUSH: Handler(self._leave_push, always(PUSH)),
+            S.BACKUP: Handler(self._leave_backup, always(BACKUP)),
+            S.TURN: Handler(self._leave_turn, self._turn),
+        }
 
-    def _start_turn(self, lm, rng: np.random.Generator) -> None:
-        self._enter(BHDState.TURN)
-        self.mem.turn_side = freer_side(lm.grid)
-        self.mem.turn_steps = turn_duration_steps(
-            rng, min_steps=self.params.turn_min_steps, extra_steps=self.params.turn_extra_steps
+    def _leave_forward(self, lm: LocalMap, rng: np.random.Generator) -> BHDState:
+        if contacted_cluster(lm):
+            return BHDState.PUSH
+        angle = self.vfh.choose_angle(lm.grid, 0.0, obstacle_labels=WALL_ROBOT_LABELS)
+        if angle is None or abs(angle) > self.params.obstacle_angle_rad:
+            return self._start_turn(lm, rng)
+        return BHDState.FORWARD
+
+    def _leave_push(self, lm: LocalMap, rng: np.random.Generator) -> BHDState:
+        return BHDState.BACKUP if self.mem.timer >= self.params.push_steps else BHDState.PUSH
+
+    def _leave_backup(self, lm: LocalMap, rng: np.random.Generator) -> BHDState:
+        if self.mem.timer >= self.params.backup_steps:
+            return self._start_turn(lm, rng)
+        return BHDState.BACKUP
+
+    def _leave_turn(self, lm: LocalMap, rng: np.random.Generator) -> BHDState:
+        return BHDState.FORWARD if self.mem.timer >= self.mem.turn.steps else BHDState.TURN
+
+    def _start_turn(self, lm: LocalMap, rng: np.random.Generator) -> BHDState:
+        p = self.params
+        self.mem.turn = draw_turn(
+            lm.grid, rng, min_steps=p.turn_min_steps, extra_steps=p.turn_extra_steps
         )
+        return BHDState.TURN
+
+    def _turn(self, lm: LocalMap, rng: np.random.Generator) -> Command:
+        return turn_command(self.mem.turn.side)

@@ -33,28 +33,31 @@ from __future__ import annotations
 
 import enum
 import math
-from dataclasses import dataclass
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 
-from behaviours.base import BehaviourReport, FSMBehaviour, FSMMemory, register
+from behaviours.base import BehaviourReport, FSMBehaviour, FSMMemory, Handler, always, register
 from behaviours.common import (
     cluster_near_point,
     filter_clusters,
     pickup_puck,
+    steer_towards,
     to_robot,
     to_world,
     track_puck,
+    wander,
     wrap_angle,
 )
-from behaviours.contract import STOP, Command, Observation
+from behaviours.contract import Command, Observation
 from behaviours.deneubourg import (
     absolute_cache_probability,
     pick_up_probability,
     relative_cache_probability,
 )
 from behaviours.movement import BACKUP, PUSH, approach_command, spit_out_command
-from behaviours.probseek import ScanTargetMixin
 from behaviours.vfh import VFHParams, VFHPlus
 from visionmap.clusters import LINK_DISTANCE_M, smallest_cluster
 from visionmap.types import Cluster, LocalMap
@@ -156,13 +159,58 @@ class CacheConsParams:
             raise ValueError("k1, k_absolute and k_relative: must be non-zero")
 
 
-@dataclass
-class CacheMemory(FSMMemory):
-    """FSM memory plus the caches."""
+Pose = tuple[float, float, float]
 
-    caches_m: list[tuple[float, float] | None] | None = None
-    sizes: list[float] | None = None
+
+@dataclass
+class CacheConsMemory(FSMMemory):
+    """CACHECONS' memory: the state and its timer, the caches and the targets.
+
+    Attributes
+    ----------
+    caches_m : list of (x, y) or None
+        Cache point per colour, arena frame; None where the robot has none.
+    sizes : list of float
+        Remembered cache size per colour (0 where none).
+    informed : bool
+        The caches are preset and never change (nor are they forgotten).
+    target_xy_m : (x, y) or None
+        The tracked pick-up puck, robot frame.
+    target_colour : int or None
+        Its colour index.
+    home_colour : int or None
+        The colour last taken home: the deposit states and EXILE watch its cache.
+    """
+
+    caches_m: list[tuple[float, float] | None] = field(default_factory=list)
+    sizes: list[float] = field(default_factory=list)
     informed: bool = False
+    target_xy_m: tuple[float, float] | None = None
+    target_colour: int | None = None
+    home_colour: int | None = None
+
+
+class CacheConsView(NamedTuple):
+    """What CACHECONS' handlers read in one step (made by :meth:`CacheCons.prepare`).
+
+    Attributes
+    ----------
+    lm : LocalMap
+        This step's local map, with every cluster (the raw clusters).
+    pose : (x, y, theta)
+        The robot's pose, arena frame.
+    carried : int or None
+        Colour index of the carried puck; None when carrying nothing (or a
+        colour the robot does not know).
+    clusters_with_cache : list of Cluster
+        The clusters of colours that have a cache (REFERENCE section 4, step 5):
+        the only ones it may pick up from.
+    """
+
+    lm: LocalMap
+    pose: Pose
+    carried: int | None
+    clusters_with_cache: list[Cluster]
 
 
 def informed_caches(
@@ -181,12 +229,17 @@ def informed_caches(
 
 
 @register("cachecons")
-class CacheCons(ScanTargetMixin, FSMBehaviour):
-    """The CACHECONS finite-state machine."""
+class CacheCons(FSMBehaviour[CacheConsView]):
+    """The CACHECONS finite-state machine.
 
-    # CacheConsParams has every field the mixin reads, but is not a ProbSeekParams.
-    params: CacheConsParams  # type: ignore[assignment]
-    mem: CacheMemory
+    Each step (REFERENCE section 4): :meth:`prepare` does the bookkeeping every
+    state shares (forget, memory, candidate cache, the clusters with a cache);
+    then :meth:`forced_state` (carrying a colour with no cache spits it out) or
+    the state's exit rules; then the state's motion.
+    """
+
+    params: CacheConsParams
+    mem: CacheConsMemory
     Params = CacheConsParams
     State = CacheConsState
 
@@ -202,26 +255,38 @@ class CacheCons(ScanTargetMixin, FSMBehaviour):
         else:
             caches = [None] * n
             sizes = [0.0] * n
-        self.mem = CacheMemory(
+        self.mem = CacheConsMemory(
             state=CacheConsState.PU_SCAN, caches_m=caches, sizes=sizes, informed=informed
         )
         self.vfh = VFHPlus(VFHParams(turn_gain=p.vfh_turn_gain))
 
     def report(self) -> BehaviourReport:
-        assert self.mem.caches_m is not None and self.mem.sizes is not None
-        pts = np.array(
-            [c if c is not None else (np.nan, np.nan) for c in self.mem.caches_m], float
-        ).reshape(-1, 2)
+        caches = self.mem.caches_m
+        pts = np.array([c if c is not None else (np.nan, np.nan) for c in caches], float)
         sizes = np.array(
-            [
-                s if c is not None else np.nan
-                for c, s in zip(self.mem.caches_m, self.mem.sizes, strict=True)
-            ],
+            [s if c is not None else np.nan for c, s in zip(caches, self.mem.sizes, strict=True)],
             float,
         )
-        return BehaviourReport(state=self.mem.state.name, cache_points_m=pts, cache_sizes=sizes)
+        return BehaviourReport(
+            state=self.mem.state.name, cache_points_m=pts.reshape(-1, 2), cache_sizes=sizes
+        )
 
-    # ------------------------------------------------------------------ memory
+    # ------------------------------------------------------ bookkeeping (steps 1-5)
+    def prepare(self, observation: Observation, rng: np.random.Generator) -> CacheConsView | None:
+        """Steps 1-5 of REFERENCE section 4, which every state shares."""
+        lm = observation.local_map
+        pose = observation.pose_m_rad  # step 1
+        if lm is None or pose is None:
+            return None  # with no pose the robot stops, as in the original
+        self._forget(observation.step, rng)  # step 2
+        self._update_memory(lm, pose)  # step 3
+        self._consider(lm, pose, rng)  # step 4
+        colours = self.context.colours
+        carried = colours.index(lm.carried) if lm.carried in colours else None
+        caches = self.mem.caches_m
+        with_cache = [c for c in lm.clusters if caches[c.colour_index] is not None]  # step 5
+        return CacheConsView(lm, pose, carried, with_cache)
+
     def _forget(self, step: int, rng: np.random.Generator) -> None:
         p, m = self.params, self.mem
         if m.informed:
@@ -236,10 +301,9 @@ class CacheCons(ScanTargetMixin, FSMBehaviour):
             m.caches_m = [None] * n
             m.sizes = [0.0] * n
 
-    def _update_memory(self, lm: LocalMap, pose: tuple[float, float, float]) -> None:
+    def _update_memory(self, lm: LocalMap, pose: Pose) -> None:
         """Equation 5: m_j = max(m_j, size(C_j)) for every colour whose cache cluster is in view."""
         m, p = self.mem, self.params
-        assert m.caches_m is not None and m.sizes is not None
         for k, cp in enumerate(m.caches_m):
             if cp is None:
                 continue
@@ -260,14 +324,11 @@ class CacheCons(ScanTargetMixin, FSMBehaviour):
                 out[c.colour_index] = c
         return [out[k] for k in sorted(out)]
 
-    def _consider(
-        self, lm: LocalMap, pose: tuple[float, float, float], rng: np.random.Generator
-    ) -> None:
+    def _consider(self, lm: LocalMap, pose: Pose, rng: np.random.Generator) -> None:
         """Cache point assignment (section 2.6.1) and separation (2.6.2)."""
         m, p = self.mem, self.params
         if m.informed:
             return
-        assert m.caches_m is not None and m.sizes is not None
         for cand in self._candidates(lm):
             k = cand.colour_index
             s = float(cand.size)
@@ -300,115 +361,122 @@ class CacheCons(ScanTargetMixin, FSMBehaviour):
             m.caches_m[k] = centre
             m.sizes[k] = s
 
-    def _in_cache(self, c: Cluster, lm: LocalMap, pose: tuple[float, float, float]) -> bool:
+    # ------------------------------------------------------ transitions (step 6)
+    def forced_state(self, v: CacheConsView) -> CacheConsState | None:
+        """Carrying a colour that has no cache: SPIT_OUT, whatever the state.
+
+        Checked every step, so SPIT_OUT's timer restarts while it holds.
+        """
+        if v.carried is not None and self.mem.caches_m[v.carried] is None:
+            return CacheConsState.SPIT_OUT
+        return None
+
+    def handlers(self) -> Mapping[enum.Enum, Handler[CacheConsView]]:
+        S = CacheConsState
+        return {
+            S.PU_SCAN: Handler(self._leave_pu_scan, self._wander),
+            S.PU_TARGET: Handler(self._leave_pu_target, self._approach),
+            S.HOMING: Handler(self._leave_homing, self._go_home),
+            S.DE_PUSH: Handler(self._leave_de_push, always(PUSH)),
+            S.DE_BACKUP: Handler(self._leave_de_backup, always(BACKUP)),
+            S.EXILE: Handler(self._leave_exile, self._exile),
+            S.SPIT_OUT: Handler(self._leave_spit_out, self._spit_out),
+        }
+
+    def _leave_pu_scan(self, v: CacheConsView, rng: np.random.Generator) -> CacheConsState:
+        if v.lm.carried is not None:
+            return CacheConsState.HOMING
+        lm, m = v.lm, self.mem
+        c = smallest_cluster(filter_clusters(lm, clusters=v.clusters_with_cache))
+        if c is None or not rng.random() < pick_up_probability(c.size, k1=self.params.k1):
+            return CacheConsState.PU_SCAN
+        # Refused if the cluster is visibly connected to its cache (bug 8 fixed:
+        # the whole cluster is tested, not only the chosen puck).
+        if self._in_cache(c, v):
+            return CacheConsState.PU_SCAN
+        puck = pickup_puck(c, lm.pucks)
+        if puck is None:
+            return CacheConsState.PU_SCAN
+        m.target_xy_m = puck.xy_m
+        m.target_colour = c.colour_index
+        return CacheConsState.PU_TARGET
+
+    def _leave_pu_target(self, v: CacheConsView, rng: np.random.Generator) -> CacheConsState:
+        if v.lm.carried is not None:
+            return CacheConsState.HOMING
+        m = self.mem
+        now = track_puck(v.lm, m.target_xy_m) if m.target_xy_m is not None else None
+        k = m.target_colour
+        if now is None or k is None or m.caches_m[k] is None:
+            lost = True
+        else:
+            lost = self._target_in_cache(v, now)
+        if lost or m.timer > self.params.pu_target_steps:
+            return CacheConsState.PU_SCAN
+        m.target_xy_m = now
+        return CacheConsState.PU_TARGET
+
+    def _leave_homing(self, v: CacheConsView, rng: np.random.Generator) -> CacheConsState:
+        k = v.carried
+        if v.lm.carried is None or k is None or self.mem.caches_m[k] is None:
+            return CacheConsState.PU_SCAN
+        if self._home_reached(v, k):
+            return CacheConsState.DE_PUSH
+        return CacheConsState.HOMING
+
+    def _leave_de_push(self, v: CacheConsView, rng: np.random.Generator) -> CacheConsState:
+        if self._cache_cleared():
+            return CacheConsState.PU_SCAN
+        if self.mem.timer >= self.params.push_steps:
+            return CacheConsState.DE_BACKUP
+        return CacheConsState.DE_PUSH
+
+    def _leave_de_backup(self, v: CacheConsView, rng: np.random.Generator) -> CacheConsState:
+        if self._cache_cleared():
+            return CacheConsState.PU_SCAN
+        if self.mem.timer >= self.params.backup_steps:
+            return CacheConsState.EXILE
+        return CacheConsState.DE_BACKUP
+
+    def _leave_exile(self, v: CacheConsView, rng: np.random.Generator) -> CacheConsState:
+        if self._cache_cleared() or self.mem.timer >= self.params.exile_steps:
+            return CacheConsState.PU_SCAN
+        return CacheConsState.EXILE
+
+    def _leave_spit_out(self, v: CacheConsView, rng: np.random.Generator) -> CacheConsState:
+        if self.mem.timer >= self.params.spit_out_steps:
+            return CacheConsState.PU_SCAN
+        return CacheConsState.SPIT_OUT
+
+    def _in_cache(self, c: Cluster, v: CacheConsView) -> bool:
         """True when any puck of ``c`` lies within the threshold of its colour's cache point."""
-        assert self.mem.caches_m is not None
         cp = self.mem.caches_m[c.colour_index]
         if cp is None:
             return False
-        q = to_robot(pose, cp)
+        return self._any_near(v, c.members, cp)
+
+    def _any_near(
+        self, v: CacheConsView, members: tuple[int, ...] | list[int], point_m: tuple[float, float]
+    ) -> bool:
+        """True when any of the pucks ``members`` lies within the threshold of a world point."""
+        q = to_robot(v.pose, point_m)
         r2 = self.params.cache_threshold_m**2
+        pucks = v.lm.pucks
         return any(
-            (lm.pucks[i].xy_m[0] - q[0]) ** 2 + (lm.pucks[i].xy_m[1] - q[1]) ** 2 < r2
-            for i in c.members
+            (pucks[i].xy_m[0] - q[0]) ** 2 + (pucks[i].xy_m[1] - q[1]) ** 2 < r2 for i in members
         )
 
-    # ------------------------------------------------------------------ the FSM
-    def step(self, observation: Observation, rng: np.random.Generator) -> Command:
-        lm = observation.local_map
-        pose = observation.pose_m_rad
-        if lm is None or pose is None:
-            return STOP  # with no pose the robot stops, as in the original
-        m, p = self.mem, self.params
-        assert m.caches_m is not None
-        S = CacheConsState
-        self._forget(observation.step, rng)
-        self._update_memory(lm, pose)
-        self._consider(lm, pose, rng)
-        carried = lm.carried
-        k_carried = self.context.colours.index(carried) if carried in self.context.colours else None
-        no_cache_for_carried = k_carried is not None and m.caches_m[k_carried] is None
-
-        if no_cache_for_carried:
-            # Checked every step, so the timer restarts while the condition holds.
-            self._enter(S.SPIT_OUT)
-        else:
-            s = m.state
-            if s is S.PU_SCAN:
-                if carried is not None:
-                    self._enter(S.HOMING)
-                else:
-                    self._scan_for_pickup(lm, pose, rng)
-            elif s is S.PU_TARGET:
-                if carried is not None:
-                    self._enter(S.HOMING)
-                else:
-                    now = track_puck(lm, m.target_xy_m) if m.target_xy_m else None
-                    k = m.extra.get("target_colour")
-                    if now is None or k is None or m.caches_m[k] is None:
-                        lost = True
-                    else:
-                        lost = self._target_in_cache(lm, pose, now, k)
-                    if lost or m.timer > p.pu_target_steps:
-                        self._enter(S.PU_SCAN)
-                    else:
-                        m.target_xy_m = now
-            elif s is S.HOMING:
-                if carried is None or k_carried is None or m.caches_m[k_carried] is None:
-                    self._enter(S.PU_SCAN)
-                elif self._home_reached(lm, pose, k_carried):
-                    self._enter(S.DE_PUSH)
-            elif s is S.DE_PUSH:
-                if self._cache_cleared():
-                    self._enter(S.PU_SCAN)
-                elif m.timer >= p.push_steps:
-                    self._enter(S.DE_BACKUP)
-            elif s is S.DE_BACKUP:
-                if self._cache_cleared():
-                    self._enter(S.PU_SCAN)
-                elif m.timer >= p.backup_steps:
-                    self._enter(S.EXILE)
-            elif s is S.EXILE:
-                if self._cache_cleared() or m.timer >= p.exile_steps:
-                    self._enter(S.PU_SCAN)
-            elif s is S.SPIT_OUT and m.timer >= p.spit_out_steps:
-                self._enter(S.PU_SCAN)
-        if m.state is S.HOMING and carried is not None:
-            m.extra["home_colour"] = k_carried
-        m.timer += 1
-        return self._act(lm, pose, rng, k_carried)
-
-    def _scan_for_pickup(
-        self, lm: LocalMap, pose: tuple[float, float, float], rng: np.random.Generator
-    ) -> None:
-        m, p = self.mem, self.params
-        assert m.caches_m is not None
-        # Clusters of colours that have no cache are removed (REFERENCE step 5).
-        clusters = [c for c in filter_clusters(lm) if m.caches_m[c.colour_index] is not None]
-        c = smallest_cluster(clusters)
-        if c is None or not rng.random() < pick_up_probability(c.size, k1=p.k1):
-            return
-        # Refused if the cluster is visibly connected to its cache (bug 8 fixed:
-        # the whole cluster is tested, not only the chosen puck).
-        if self._in_cache(c, lm, pose):
-            return
-        puck = pickup_puck(c, lm.pucks)
-        if puck is None:
-            return
-        m.target_xy_m = puck.xy_m
-        m.extra["target_colour"] = c.colour_index
-        self._enter(CacheConsState.PU_TARGET)
-
-    def _target_in_cache(
-        self, lm: LocalMap, pose: tuple[float, float, float], xy: tuple[float, float], k: int
-    ) -> bool:
+    def _target_in_cache(self, v: CacheConsView, xy: tuple[float, float]) -> bool:
+        """True when the cluster of the puck at ``xy`` touches its colour's cache."""
+        lm = v.lm
         for c in lm.clusters:
             if any(lm.pucks[i].xy_m == xy for i in c.members):
-                return self._in_cache(c, lm, pose)
+                return self._in_cache(c, v)
         return False
 
-    def _home_reached(self, lm: LocalMap, pose: tuple[float, float, float], k: int) -> bool:
+    def _home_reached(self, v: CacheConsView, k: int) -> bool:
         """Any puck of the raw carried cluster within the threshold of the cache point."""
+        lm = v.lm
         c = lm.carried_cluster
         if c is None:
             gp = lm.gripper_puck
@@ -417,50 +485,47 @@ class CacheCons(ScanTargetMixin, FSMBehaviour):
             members = [lm.pucks.index(gp)]
         else:
             members = list(c.members)
-        assert self.mem.caches_m is not None
         cp = self.mem.caches_m[k]
-        assert cp is not None
-        q = to_robot(pose, cp)
-        r2 = self.params.cache_threshold_m**2
-        return any(
-            (lm.pucks[i].xy_m[0] - q[0]) ** 2 + (lm.pucks[i].xy_m[1] - q[1]) ** 2 < r2
-            for i in members
-        )
+        if cp is None:
+            return False
+        return self._any_near(v, members, cp)
 
     def _cache_cleared(self) -> bool:
-        k = self.mem.extra.get("home_colour")
-        assert self.mem.caches_m is not None
+        """True when the cache of the colour last taken home has been cleared."""
+        k = self.mem.home_colour
         return k is not None and self.mem.caches_m[k] is None
 
-    def _act(
-        self,
-        lm: LocalMap,
-        pose: tuple[float, float, float],
-        rng: np.random.Generator,
-        k_carried: int | None,
-    ) -> Command:
-        S = CacheConsState
-        m = self.mem
-        s = m.state
-        if s is S.PU_SCAN:
-            return self._wander(lm, rng)
-        if s is S.PU_TARGET:
-            assert m.target_xy_m is not None
-            return approach_command(m.target_xy_m)
-        if s in (S.HOMING, S.EXILE):
-            k = m.extra.get("home_colour") if s is S.EXILE else k_carried
-            assert m.caches_m is not None
-            cp = m.caches_m[k] if k is not None else None
-            if cp is None:
-                return self._wander(lm, rng)
-            q = to_robot(pose, cp)
-            b = math.atan2(q[1], q[0])
-            if s is S.HOMING:
-                # The carried colour is not an obstacle on the way home.
-                return self._steer_to(lm, b, k)
-            return self._steer_to(lm, wrap_angle(b + math.pi), None)
-        if s is S.DE_PUSH:
-            return PUSH
-        if s is S.DE_BACKUP:
-            return BACKUP
+    # ------------------------------------------------------ motion (step 7)
+    def _wander(self, v: CacheConsView, rng: np.random.Generator) -> Command:
+        return wander(self.vfh, v.lm, rng, sigma_rad=self.params.wander_sigma_rad)
+
+    def _approach(self, v: CacheConsView, rng: np.random.Generator) -> Command:
+        if self.mem.target_xy_m is None:
+            raise RuntimeError("internal: PU_TARGET without a target")
+        return approach_command(self.mem.target_xy_m)
+
+    def _go_home(self, v: CacheConsView, rng: np.random.Generator) -> Command:
+        """VFH+ towards the carried colour's cache, not avoiding that colour's pucks."""
+        self.mem.home_colour = v.carried
+        bearing = self._bearing_to_cache(v, v.carried)
+        if bearing is None:
+            return self._wander(v, rng)
+        return steer_towards(self.vfh, v.lm, bearing, ignore_colour_index=v.carried)
+
+    def _exile(self, v: CacheConsView, rng: np.random.Generator) -> Command:
+        """VFH+ away from the cache the robot just deposited at."""
+        bearing = self._bearing_to_cache(v, self.mem.home_colour)
+        if bearing is None:
+            return self._wander(v, rng)
+        return steer_towards(self.vfh, v.lm, wrap_angle(bearing + math.pi))
+
+    def _spit_out(self, v: CacheConsView, rng: np.random.Generator) -> Command:
         return spit_out_command(rng, sigma_rad=self.params.wander_sigma_rad)
+
+    def _bearing_to_cache(self, v: CacheConsView, k: int | None) -> float | None:
+        """Bearing of colour ``k``'s cache point in the robot frame, or None if it has none."""
+        cp = self.mem.caches_m[k] if k is not None else None
+        if cp is None:
+            return None
+        q = to_robot(v.pose, cp)
+        return math.atan2(q[1], q[0])

@@ -1,4 +1,4 @@
-"""Pieces shared by the sorting behaviours: cluster filtering, targets and frames.
+"""Pieces shared by the sorting behaviours: motion, cluster filtering, targets and frames.
 
 The rules are the original simulator's (REFERENCE sections 3 and 4), with its
 bugs fixed where noted.
@@ -8,13 +8,63 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
 
-from behaviours.movement import is_reachable
+import numpy as np
+
+from behaviours.contract import Command
+from behaviours.movement import is_reachable, turn_duration_steps, wander_angle
+from behaviours.vfh import VFHPlus, freer_side, obstacle_label_set
 from visionmap.clusters import LINK_DISTANCE_M
-from visionmap.types import Cluster, LocalMap, Puck
+from visionmap.types import Cluster, LocalMap, OccupancyGrid, Puck
 
 TARGET_MATCH_M = 0.10
 """A tracked target must reappear within this distance of where it was."""
+
+
+PUCK_OBSTACLES = obstacle_label_set(pucks=True)
+"""What PROBSEEK and CACHECONS avoid: walls, robots and pucks of every colour."""
+
+
+def wander(vfh: VFHPlus, lm: LocalMap, rng: np.random.Generator, *, sigma_rad: float) -> Command:
+    """Wander (PU_SCAN, DE_SCAN): VFH+ towards a fresh ``N(0, sigma_rad**2)`` direction,
+    avoiding walls, robots and every puck.  One normal variate is drawn."""
+    goal = wander_angle(rng, sigma_rad=sigma_rad)
+    return vfh.steer(lm.grid, goal, obstacle_labels=PUCK_OBSTACLES)
+
+
+def steer_towards(
+    vfh: VFHPlus, lm: LocalMap, bearing_rad: float, *, ignore_colour_index: int | None = None
+) -> Command:
+    """VFH+ towards ``bearing_rad``, avoiding walls, robots and pucks, except those of
+    ``ignore_colour_index`` (CACHECONS' HOMING does not avoid its own cache cluster)."""
+    labels = obstacle_label_set(pucks=True, exclude_colour_index=ignore_colour_index)
+    return vfh.steer(lm.grid, bearing_rad, obstacle_labels=labels)
+
+
+@dataclass(frozen=True)
+class Turn:
+    """A turn on the spot (BHD's TURN, PROBSEEK's DE_TURN).
+
+    Attributes
+    ----------
+    side : {+1, -1}
+        +1 turns left (CCW), -1 right.
+    steps : int
+        How many control steps it lasts.
+    """
+
+    side: int = 1
+    steps: int = 0
+
+
+def draw_turn(
+    grid: OccupancyGrid, rng: np.random.Generator, *, min_steps: int, extra_steps: int
+) -> Turn:
+    """A turn towards the freer side of ``grid`` lasting ``min_steps + U{0..extra_steps}``
+    steps (one integer is drawn)."""
+    side = freer_side(grid)
+    return Turn(side, turn_duration_steps(rng, min_steps=min_steps, extra_steps=extra_steps))
 
 
 def to_world(pose: tuple[float, float, float], xy_m: tuple[float, float]) -> tuple[float, float]:
@@ -36,19 +86,25 @@ def _reachable(xy: tuple[float, float]) -> bool:
     return bool(is_reachable(xy))
 
 
-def filter_clusters(lm: LocalMap, *, link_distance_m: float = LINK_DISTANCE_M) -> list[Cluster]:
+def filter_clusters(
+    lm: LocalMap,
+    *,
+    clusters: Sequence[Cluster] | None = None,
+    link_distance_m: float = LINK_DISTANCE_M,
+) -> list[Cluster]:
     """The clusters a robot may target (REFERENCE section 3, "Filtering").
 
     Removes the carried cluster, clusters whose centroid is unreachable, and,
     while carrying, clusters of other colours and clusters that neighbour a
     cluster of another colour.  Pucks next to other robots were already
-    removed by perception.
+    removed by perception.  ``clusters`` (some of ``lm.clusters``, in their
+    order) are filtered instead of all of ``lm.clusters`` when given.
     """
     out: list[Cluster] = []
     pucks = lm.pucks
     carrying = lm.carried
     r2 = link_distance_m * link_distance_m
-    for c in lm.clusters:
+    for c in lm.clusters if clusters is None else clusters:
         if c.contains_gripper or not _reachable(c.centroid_m):
             continue
         if carrying is not None:

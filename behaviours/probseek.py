@@ -5,29 +5,26 @@ deposit at (paper section 2.5, Fig. 5a; REFERENCE section 4).
 from __future__ import annotations
 
 import enum
-from dataclasses import dataclass
+from collections.abc import Mapping
+from dataclasses import dataclass, field
 
 import numpy as np
 
-from behaviours.base import BehaviourReport, FSMBehaviour, FSMMemory, register
+from behaviours.base import FSMBehaviour, FSMMemory, Handler, always, register
 from behaviours.common import (
+    Turn,
     contacted_cluster,
+    draw_turn,
     filter_clusters,
     pickup_puck,
     track_cluster,
     track_puck,
+    wander,
 )
-from behaviours.contract import STOP, Command, Observation
+from behaviours.contract import Command, Observation
 from behaviours.deneubourg import deposit_probability, pick_up_probability
-from behaviours.movement import (
-    BACKUP,
-    PUSH,
-    approach_command,
-    turn_command,
-    turn_duration_steps,
-    wander_angle,
-)
-from behaviours.vfh import VFHParams, VFHPlus, freer_side, obstacle_label_set
+from behaviours.movement import BACKUP, PUSH, approach_command, turn_command
+from behaviours.vfh import VFHParams, VFHPlus
 from visionmap.clusters import largest_cluster, smallest_cluster
 from visionmap.types import LocalMap
 
@@ -87,110 +84,120 @@ class ProbSeekParams:
             raise ValueError(f"wander_sigma_rad: must be >= 0, got {self.wander_sigma_rad}")
 
 
-class ScanTargetMixin:
-    """Wandering and target tracking shared by PROBSEEK and CACHECONS."""
+@dataclass
+class ProbSeekMemory(FSMMemory):
+    """PROBSEEK's memory: the state, its timer, the target and the current turn.
 
-    vfh: VFHPlus
-    mem: FSMMemory
-    params: ProbSeekParams
+    Attributes
+    ----------
+    target_xy_m : (x, y) or None
+        The tracked pick-up puck or deposit cluster centroid, robot frame.
+    turn : Turn
+        DE_TURN's side and length.
+    """
 
-    def _wander(self, lm: LocalMap, rng: np.random.Generator) -> Command:
-        goal = wander_angle(rng, sigma_rad=self.params.wander_sigma_rad)
-        return self.vfh.steer(lm.grid, goal, obstacle_labels=obstacle_label_set(pucks=True))
-
-    def _steer_to(self, lm: LocalMap, bearing: float, exclude_colour: int | None) -> Command:
-        labels = obstacle_label_set(pucks=True, exclude_colour_index=exclude_colour)
-        return self.vfh.steer(lm.grid, bearing, obstacle_labels=labels)
-
-    def _turn(self, lm: LocalMap, rng: np.random.Generator) -> None:
-        self.mem.turn_side = freer_side(lm.grid)
-        self.mem.turn_steps = turn_duration_steps(
-            rng, min_steps=self.params.turn_min_steps, extra_steps=self.params.turn_extra_steps
-        )
+    target_xy_m: tuple[float, float] | None = None
+    turn: Turn = field(default_factory=Turn)
 
 
 @register("probseek")
-class ProbSeek(ScanTargetMixin, FSMBehaviour):
-    """The PROBSEEK finite-state machine."""
+class ProbSeek(FSMBehaviour[LocalMap]):
+    """The PROBSEEK finite-state machine.  Its handlers read the local map."""
 
     Params = ProbSeekParams
     State = ProbSeekState
+    params: ProbSeekParams
+    mem: ProbSeekMemory
 
     def reset(self) -> None:
-        self.mem = FSMMemory(state=ProbSeekState.PU_SCAN)
+        self.mem = ProbSeekMemory(state=ProbSeekState.PU_SCAN)
         self.vfh = VFHPlus(VFHParams(turn_gain=self.params.vfh_turn_gain))
 
-    def report(self) -> BehaviourReport:
-        return self._no_caches()
+    def prepare(self, observation: Observation, rng: np.random.Generator) -> LocalMap | None:
+        return observation.local_map
 
-    def step(self, observation: Observation, rng: np.random.Generator) -> Command:
-        lm = observation.local_map
-        if lm is None:
-            return STOP
-        m, p = self.mem, self.params
+    def handlers(self) -> Mapping[enum.Enum, Handler[LocalMap]]:
         S = ProbSeekState
-        carrying = lm.carried is not None
-        s = m.state
-        if s is S.PU_SCAN:
-            if carrying:
-                self._enter(S.DE_SCAN)
-            else:
-                c = smallest_cluster(filter_clusters(lm))
-                if c is not None and rng.random() < pick_up_probability(c.size, k1=p.k1):
-                    puck = pickup_puck(c, lm.pucks)
-                    if puck is not None:
-                        m.target_xy_m = puck.xy_m
-                        self._enter(S.PU_TARGET)
-        elif s is S.PU_TARGET:
-            if carrying:
-                self._enter(S.DE_SCAN)
-            else:
-                now = track_puck(lm, m.target_xy_m) if m.target_xy_m else None
-                if now is None or m.timer > p.pu_target_steps:
-                    self._enter(S.PU_SCAN)
-                else:
-                    m.target_xy_m = now
-        elif s is S.DE_SCAN:
-            if not carrying:
-                self._enter(S.PU_SCAN)
-            else:
-                c = largest_cluster(filter_clusters(lm), lm.carried)
-                if c is not None and rng.random() < deposit_probability(c.size, k2=p.k2):
-                    m.target_xy_m = c.centroid_m
-                    self._enter(S.DE_TARGET)
-        elif s is S.DE_TARGET:
-            if not carrying:
-                self._enter(S.PU_SCAN)
-            elif contacted_cluster(lm):
-                self._enter(S.DE_PUSH)
-            else:
-                now = track_cluster(lm, m.target_xy_m) if m.target_xy_m else None
-                if now is None or m.timer > p.de_target_steps:
-                    self._enter(S.DE_SCAN)
-                else:
-                    m.target_xy_m = now
-        elif s is S.DE_PUSH:
-            if m.timer >= p.push_steps:
-                self._enter(S.DE_BACKUP)
-        elif s is S.DE_BACKUP:
-            if m.timer >= p.backup_steps:
-                self._enter(S.DE_TURN)
-                self._turn(lm, rng)
-        elif s is S.DE_TURN and m.timer >= m.turn_steps:
-            self._enter(S.PU_SCAN)
-        m.timer += 1
-        return self._act(lm, rng)
+        return {
+            S.PU_SCAN: Handler(self._leave_pu_scan, self._wander),
+            S.PU_TARGET: Handler(self._leave_pu_target, self._approach),
+            S.DE_SCAN: Handler(self._leave_de_scan, self._wander),
+            S.DE_TARGET: Handler(self._leave_de_target, self._approach),
+            S.DE_PUSH: Handler(self._leave_de_push, always(PUSH)),
+            S.DE_BACKUP: Handler(self._leave_de_backup, always(BACKUP)),
+            S.DE_TURN: Handler(self._leave_de_turn, self._turn),
+        }
 
-    def _act(self, lm: LocalMap, rng: np.random.Generator) -> Command:
-        S = ProbSeekState
-        s = self.mem.state
-        if s in (S.PU_SCAN, S.DE_SCAN):
-            return self._wander(lm, rng)
-        if s in (S.PU_TARGET, S.DE_TARGET):
-            assert self.mem.target_xy_m is not None
-            return approach_command(self.mem.target_xy_m)
-        if s is S.DE_PUSH:
-            return PUSH
-        if s is S.DE_BACKUP:
-            return BACKUP
-        return turn_command(self.mem.turn_side)
+    # ---- exit rules, one per state
+    def _leave_pu_scan(self, lm: LocalMap, rng: np.random.Generator) -> ProbSeekState:
+        if lm.carried is not None:
+            return ProbSeekState.DE_SCAN
+        c = smallest_cluster(filter_clusters(lm))
+        if c is not None and rng.random() < pick_up_probability(c.size, k1=self.params.k1):
+            puck = pickup_puck(c, lm.pucks)
+            if puck is not None:
+                self.mem.target_xy_m = puck.xy_m
+                return ProbSeekState.PU_TARGET
+        return ProbSeekState.PU_SCAN
+
+    def _leave_pu_target(self, lm: LocalMap, rng: np.random.Generator) -> ProbSeekState:
+        m = self.mem
+        if lm.carried is not None:
+            return ProbSeekState.DE_SCAN
+        now = track_puck(lm, m.target_xy_m) if m.target_xy_m is not None else None
+        if now is None or m.timer > self.params.pu_target_steps:
+            return ProbSeekState.PU_SCAN
+        m.target_xy_m = now
+        return ProbSeekState.PU_TARGET
+
+    def _leave_de_scan(self, lm: LocalMap, rng: np.random.Generator) -> ProbSeekState:
+        if lm.carried is None:
+            return ProbSeekState.PU_SCAN
+        c = largest_cluster(filter_clusters(lm), lm.carried)
+        if c is not None and rng.random() < deposit_probability(c.size, k2=self.params.k2):
+            self.mem.target_xy_m = c.centroid_m
+            return ProbSeekState.DE_TARGET
+        return ProbSeekState.DE_SCAN
+
+    def _leave_de_target(self, lm: LocalMap, rng: np.random.Generator) -> ProbSeekState:
+        m = self.mem
+        if lm.carried is None:
+            return ProbSeekState.PU_SCAN
+        if contacted_cluster(lm):
+            return ProbSeekState.DE_PUSH
+        now = track_cluster(lm, m.target_xy_m) if m.target_xy_m is not None else None
+        if now is None or m.timer > self.params.de_target_steps:
+            return ProbSeekState.DE_SCAN
+        m.target_xy_m = now
+        return ProbSeekState.DE_TARGET
+
+    def _leave_de_push(self, lm: LocalMap, rng: np.random.Generator) -> ProbSeekState:
+        if self.mem.timer >= self.params.push_steps:
+            return ProbSeekState.DE_BACKUP
+        return ProbSeekState.DE_PUSH
+
+    def _leave_de_backup(self, lm: LocalMap, rng: np.random.Generator) -> ProbSeekState:
+        p = self.params
+        if self.mem.timer >= p.backup_steps:
+            self.mem.turn = draw_turn(
+                lm.grid, rng, min_steps=p.turn_min_steps, extra_steps=p.turn_extra_steps
+            )
+            return ProbSeekState.DE_TURN
+        return ProbSeekState.DE_BACKUP
+
+    def _leave_de_turn(self, lm: LocalMap, rng: np.random.Generator) -> ProbSeekState:
+        if self.mem.timer >= self.mem.turn.steps:
+            return ProbSeekState.PU_SCAN
+        return ProbSeekState.DE_TURN
+
+    # ---- actions
+    def _wander(self, lm: LocalMap, rng: np.random.Generator) -> Command:
+        return wander(self.vfh, lm, rng, sigma_rad=self.params.wander_sigma_rad)
+
+    def _approach(self, lm: LocalMap, rng: np.random.Generator) -> Command:
+        if self.mem.target_xy_m is None:
+            raise RuntimeError("internal: a target state without a target")
+        return approach_command(self.mem.target_xy_m)
+
+    def _turn(self, lm: LocalMap, rng: np.random.Generator) -> Command:
+        return turn_command(self.mem.turn.side)

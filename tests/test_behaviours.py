@@ -1,6 +1,8 @@
 """Behaviours: the registry and plugins, conformance, and each FSM on hand-made local maps."""
 
+import enum
 import math
+from dataclasses import dataclass
 
 import numpy as np
 import pytest
@@ -9,16 +11,22 @@ from behaviours import (
     BEHAVIOURS,
     BehaviourContext,
     Command,
+    FSMBehaviour,
+    FSMMemory,
+    Handler,
     Observation,
+    always,
     check_behaviour,
     get_behaviour,
     make_behaviour,
 )
 from behaviours.bhd import BHD, BHDState
 from behaviours.cachecons import CacheCons, CacheConsParams, CacheConsState, informed_caches
+from behaviours.movement import PUSH
 from behaviours.probseek import ProbSeek, ProbSeekState
 from behaviours.registry import Registry, RegistryError
 from behaviours.testing import empty_grid, local_map
+from visionmap import LocalMap
 
 CTX = BehaviourContext(colours=("red", "green"), arena_width_m=1.87)
 POSE = (0.0, 0.0, 0.0)
@@ -87,6 +95,77 @@ def test_conformance(name):
     check_behaviour(get_behaviour(name))
 
 
+def test_the_demo_plugin_backs_off_at_a_wall_then_spins_again():
+    spin = get_behaviour("demo_spin")(context=CTX)
+    assert spin.step(obs(local_map()), REJECT) == Command(0.0, 0.5)
+    wall = obs(local_map(grid=empty_grid(wall_x_m=0.2)))
+    # The new state acts in the step it is entered, and lasts back_steps (3) steps.
+    got = [
+        (spin.step(wall if k == 0 else obs(local_map()), REJECT), spin.state_name) for k in range(5)
+    ]
+    assert got == [(Command(-1.0, 0.0), "BACK")] * 3 + [(Command(0.0, 0.5), "SPIN")] * 2
+    assert spin.report().state == "SPIN" and np.isnan(spin.report().cache_points_m).all()
+    assert spin.step(Observation(None, None, 0), REJECT) == Command(0.0, 0.0)  # no local map
+
+
+class _Two(enum.Enum):
+    A = enum.auto()
+    B = enum.auto()
+
+
+@dataclass(frozen=True)
+class _NoParams:
+    pass
+
+
+class _Toggle(FSMBehaviour[LocalMap]):
+    """A -> B after 2 steps in A, B -> A at once; forced to B while carrying."""
+
+    Params = _NoParams
+    State = _Two
+
+    def reset(self):
+        self.mem = FSMMemory(state=_Two.A)
+
+    def prepare(self, observation, rng):
+        return observation.local_map
+
+    def handlers(self):
+        return {
+            _Two.A: Handler(
+                lambda lm, rng: _Two.B if self.mem.timer >= 2 else _Two.A, always(PUSH)
+            ),
+            _Two.B: Handler(lambda lm, rng: _Two.A, lambda lm, rng: Command(0.0, self.mem.timer)),
+        }
+
+    def forced_state(self, lm):
+        return _Two.B if lm.carried is not None else None
+
+
+def test_fsm_dispatch_timer_and_forced_state():
+    t = _Toggle(context=CTX)
+    free, carrying = obs(local_map()), obs(local_map([], carried=0))
+    seq = [(t.step(free, REJECT), t.state_name, t.mem.timer) for _ in range(4)]
+    # B is entered on the third step and acts in it with its timer restarted (0, then + 1).
+    assert [s[1:] for s in seq] == [("A", 1), ("A", 2), ("B", 1), ("A", 1)]
+    assert seq[2][0] == Command(0.0, 1.0) and seq[0][0] == PUSH
+    # The forced state is entered afresh every step its rule holds: the timer never grows,
+    # and B's own exit (to A) is not taken.
+    assert [(t.step(carrying, REJECT), t.state_name, t.mem.timer) for _ in range(3)] == [
+        (Command(0.0, 1.0), "B", 1)
+    ] * 3
+    assert t.step(free, REJECT) == PUSH and t.state_name == "A"
+
+
+def test_fsm_table_must_cover_every_state():
+    class Partial(_Toggle):
+        def handlers(self):
+            return {_Two.A: Handler(lambda lm, rng: _Two.A, always(PUSH))}
+
+    with pytest.raises(TypeError, match=r"Partial.handlers\(\) has no handler for \['B'\]"):
+        Partial(context=CTX)
+
+
 def test_params_from_plain_data_with_clear_errors():
     b = make_behaviour("cachecons", {"separation": "ignore", "exile_steps": 10}, context=CTX)
     assert b.params.separation == "ignore" and b.params.exile_steps == 10
@@ -112,7 +191,7 @@ def test_bhd_turns_at_a_wall():
     c = b.step(obs(local_map(grid=empty_grid(wall_x_m=0.12))), REJECT)
     assert b.mem.state is BHDState.TURN
     assert c.forward == 0.0 and abs(c.turn_rad) == pytest.approx(math.pi / 2)
-    assert b.mem.turn_steps == 5
+    assert b.mem.turn.steps == 5
 
 
 def test_bhd_push_backup_turn_forward_on_contact():
@@ -332,6 +411,13 @@ def test_spit_out_a_colour_without_cache():
     c = b2.step(obs(local_map(green, carried=0)), REJECT)
     assert b2.mem.state is CacheConsState.SPIT_OUT
     assert c.forward == -1.0
+    # The rule holds in every state and restarts SPIT_OUT's timer while it holds, so the
+    # robot spits for as long as it carries the colour, and 10 steps from the last of them.
+    for _ in range(15):
+        b2.step(obs(local_map(green, carried=0)), REJECT)
+        assert b2.state_name == "SPIT_OUT" and b2.mem.timer == 1
+    seq = [b2.step(obs(local_map(green)), REJECT) and b2.state_name for _ in range(10)]
+    assert seq == ["SPIT_OUT"] * 9 + ["PU_SCAN"]
 
 
 def test_no_pose_means_stop():
