@@ -1,4 +1,11 @@
-"""The ``cachecons`` command: one subcommand per tool."""
+"""The ``cachecons`` command: one subcommand per tool.
+
+Every error a user can cause (a bad config or click file, a path that cannot
+be written, a platform that refuses the trial) is one line on stderr and exit
+status 2; Ctrl-C, even during the imports, is one line and status 130.  Only
+this module's standard-library imports run before ``main``'s guard, so that a
+Ctrl-C while numpy or pybullet load is caught too.
+"""
 
 from __future__ import annotations
 
@@ -7,12 +14,9 @@ import logging
 import sys
 from collections.abc import Sequence
 
-from visionmap.calibration import CalibrationInputError
-from visionmap.palette import PaletteError
-
 
 def build_parser() -> argparse.ArgumentParser:
-    from tools import calibrate, sim_calibrate, synth, trial
+    from tools import calibrate, sim_calibrate, sweep, synth, trial
 
     p = argparse.ArgumentParser(
         prog="cachecons",
@@ -24,24 +28,52 @@ def build_parser() -> argparse.ArgumentParser:
     synth.add_parser(sub)
     sim_calibrate.add_parser(sub)
     trial.add_parser(sub)
+    sweep.add_parser(sub)
+    for command in sub.choices.values():  # -v also works after the subcommand
+        command.add_argument(
+            "-v", "--verbose", action="count", default=argparse.SUPPRESS, help="more log output"
+        )
     return p
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    logging.basicConfig(
-        level=logging.WARNING - 10 * min(args.verbose, 2),
-        format="%(levelname)s %(name)s: %(message)s",
-    )
+    command = "cachecons"
     try:
+        parser = build_parser()
+        args = parser.parse_args(argv)
+        command = f"cachecons {args.command}"
+        logging.basicConfig(
+            level=logging.WARNING - 10 * min(args.verbose, 2),
+            format="%(levelname)s %(name)s: %(message)s",
+        )
         return int(args.func(args) or 0)
-    except (CalibrationInputError, PaletteError, ValueError) as e:
-        print(f"cachecons {args.command}: error: {e}", file=sys.stderr)
-        return 2
     except KeyboardInterrupt:
-        print(f"cachecons {args.command}: interrupted", file=sys.stderr)
+        print(f"{command}: interrupted", file=sys.stderr)
         return 130
+    except Exception as e:
+        message = user_error_message(e)
+        if message is None:
+            raise
+        print(f"{command}: error: {message}", file=sys.stderr)
+        return 2
+
+
+def user_error_message(e: BaseException) -> str | None:
+    """The one-line message of an error the user can cause, or None for a bug.
+
+    Input errors (the project's ``ValueError`` subclasses: configs, clicks,
+    palettes, calibrations) carry their own message naming the file and the
+    field; an ``OSError`` is said as its path and the system's reason."""
+    if isinstance(e, OSError):
+        where = e.filename if e.filename is not None else ""
+        reason = e.strerror or str(e)
+        return f"{where}: {reason}" if where else reason
+    from behaviours.registry import RegistryError
+    from tools.trial import ReplayMismatch
+
+    if isinstance(e, ValueError | RegistryError | ReplayMismatch):
+        return str(e)
+    return None
 
 
 if __name__ == "__main__":
