@@ -502,19 +502,23 @@ def _paint(lab: np.ndarray, palette, rng: np.random.Generator) -> np.ndarray:
 @given(kind=_KINDS, seed=st.integers(0, 2**32 - 1), n_robots=st.integers(1, 4), data=st.data())
 def test_colour_images_match_the_reference(kind, seed, n_robots, data):
     """``perceive`` and ``perceive_batch`` on colour images: the reference segments each
-    image and perceives the labels.  (The sim palette erodes nothing, so the batch's
-    stacked segmentation is exact.)"""
+    image and perceives the labels; for the batch, it segments only the rows that see
+    the floor, as ``perceive_batch`` documents."""
     cal = CALIBRATIONS[kind]
     n_col = data.draw(st.integers(1, 8))
     pal = PALETTE.with_colours(n_col)
     rng = np.random.default_rng(seed)
     imgs = np.stack([_paint(random_scene(rng, cal, n_col), pal, rng) for _ in range(n_robots)])
-    want = [reference_perceive(reference_segment(img, pal), cal, pal) for img in imgs]
-    for img, wm in zip(imgs, want, strict=True):
+    for img in imgs:
+        want = reference_perceive(reference_segment(img, pal), cal, pal)
         assert np.array_equal(segment(img, pal), reference_segment(img, pal))
-        assert_same_map(perceive(img, cal, pal), wm)
-    for g, wm in zip(perceive_batch(imgs, cal, pal), want, strict=True):
-        assert_same_map(g, wm)
+        assert_same_map(perceive(img, cal, pal), want)
+    rows = np.flatnonzero(cal.valid.any(axis=1))
+    floor_rows = slice(int(rows[0]), int(rows[-1]) + 1)
+    for img, got in zip(imgs, perceive_batch(imgs, cal, pal), strict=True):
+        lab = np.full(cal.valid.shape, L.UNSEEN, np.uint8)
+        lab[floor_rows] = reference_segment(img[floor_rows], pal)
+        assert_same_map(got, reference_perceive(lab, cal, pal))
 
 
 @settings(max_examples=25, deadline=None)
@@ -574,3 +578,20 @@ def test_robot_pixels_in_one_view_of_a_batch_never_reach_the_next():
         for g, lab in zip(got, (a, b, a), strict=True):
             assert_same_map(g, reference_perceive(lab, cal, PALETTE, params=params))
         assert len(got[1].pucks) == 1 and got[1].removed_near_robot == 0
+
+
+def test_a_blob_on_the_last_row_that_sees_the_floor():
+    """The row below the last one that sees the floor does not see it: a blob on that
+    last row has a neighbour off the floor, and takes its nearest pixel's ground point
+    (the simulator's paper view ends above the image's bottom row)."""
+    cal = CALIBRATIONS["sim"]
+    rows = np.flatnonzero(cal.valid.any(axis=1))
+    last = int(rows[-1])
+    assert last < cal.image_size[1] - 1
+    cols = np.flatnonzero(cal.valid[last])
+    lab = np.full(cal.valid.shape, L.FLOOR, np.uint8)
+    lab[last, cols[:2]] = L.puck_label(0)  # two pixels: the centroid is between them
+    want = reference_perceive(lab, cal, PALETTE)
+    assert_same_map(perceive_labels(lab, cal, PALETTE), want)
+    u = (cols[0] + cols[1]) / 2
+    assert want.pucks[0].xy_m == tuple(cal.lut[last, round(u)].tolist())

@@ -15,6 +15,7 @@ to ``perceive_labels``, which simulators call directly.  The steps:
 from __future__ import annotations
 
 import functools
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -102,7 +103,7 @@ class _Tables:
     hole_sample: np.ndarray  # samples in the gripper hole
     own_edge: np.ndarray  # (n,) bool: samples next to the robot's own body
     hole_rows: list[list[bool]]  # (h', w) the gripper hole, cropped, as Python lists
-    lut: np.ndarray  # (h', w, 2) float32, cropped
+    lut: np.ndarray  # (h' + 1, w, 2) float32: cropped, and the row below (which sees no floor)
 
 
 def tables(cal: Calibration, cell_m: float) -> _Tables:
@@ -141,7 +142,7 @@ def tables(cal: Calibration, cell_m: float) -> _Tables:
         hole_sample=np.flatnonzero(in_hole),
         own_edge=_own_edge(cal)[valid_pix],
         hole_rows=cal.hole[rows].tolist(),
-        lut=cal.lut[rows],
+        lut=cal.lut[rows.start : rows.stop + 1],
     )
     cache[cell_m] = t
     return t
@@ -385,10 +386,11 @@ def _first_index(blob: np.ndarray, nb: int) -> np.ndarray:
 assert L.ROBOT == L.PUCK_BASE - 1  # robot and puck samples are found in one pass
 
 
-def _bilinear_all(lut: np.ndarray, uv: list) -> tuple[list[float], list[float]]:
-    """Bilinear ground lookup ``(x, y)`` at sub-pixel points ``uv`` (a list of ``(u, v)``);
-    where a neighbour does not see the floor, the nearest pixel's value (NaN when that
-    does not see it either)."""
+def _bilinear_all(lut: np.ndarray, uv: list, row0: int = 0) -> tuple[list[float], list[float]]:
+    """Bilinear ground lookup ``(x, y)`` at sub-pixel points ``uv`` (a list of ``(u, v)``)
+    in ``lut``, the calibration's rows from ``row0`` on; where a neighbour does not see
+    the floor, the nearest pixel's value (NaN when that does not see it either), with
+    halves rounded to even in image rows, as OpenCV's nearest-neighbour lookup rounds."""
     if not uv:
         return [], []
     # One two-channel map (the same lookups as separate x and y maps).
@@ -396,12 +398,10 @@ def _bilinear_all(lut: np.ndarray, uv: list) -> tuple[list[float], list[float]]:
     out = cv2.remap(lut, m, None, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
     flat = out.ravel().tolist()  # (float32 to float, exactly)
     xs, ys = flat[0::2], flat[1::2]
-    if any(x != x for x in xs):  # a NaN
-        near = cv2.remap(lut, m, None, cv2.INTER_NEAREST, borderMode=cv2.BORDER_REPLICATE)
-        near_l = near.ravel().tolist()
-        for i, x in enumerate(xs):
-            if x != x:
-                xs[i], ys[i] = near_l[2 * i], near_l[2 * i + 1]
+    for i, x in enumerate(xs):
+        if math.isnan(x):
+            u, v = uv[i]
+            xs[i], ys[i] = lut[round(v + row0) - row0, round(u)].tolist()
     return xs, ys
 
 
@@ -668,7 +668,7 @@ def _perceive_samples(
         uv_b.append((u, v))
         blobs_of[r].append(i)
         hole_b.append(hole_rows[min(int(v + 0.5), last_row)][min(int(u + 0.5), last_col)])
-    xs, ys = _bilinear_all(t.lut, uv_b)
+    xs, ys = _bilinear_all(t.lut, uv_b, t.rows.start)
 
     # The rules per blob run in plain Python, robot by robot: a step has a few blobs
     # per robot, where whole-array numpy calls cost more than the work they do.
