@@ -1,8 +1,14 @@
 """Behaviours: the registry and plugins, conformance, and each FSM on hand-made local maps."""
 
+import ast
 import enum
+import inspect
 import math
+import re
+import sys
+import types
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -28,6 +34,7 @@ from behaviours.registry import Registry, RegistryError
 from behaviours.testing import empty_grid, local_map
 from visionmap import LocalMap
 
+ROOT = Path(__file__).resolve().parents[1]
 CTX = BehaviourContext(colours=("red", "green"), arena_width_m=1.87)
 POSE = (0.0, 0.0, 0.0)
 
@@ -106,6 +113,77 @@ def test_the_demo_plugin_backs_off_at_a_wall_then_spins_again():
     assert got == [(Command(-1.0, 0.0), "BACK")] * 3 + [(Command(0.0, 0.5), "SPIN")] * 2
     assert spin.report().state == "SPIN" and np.isnan(spin.report().cache_points_m).all()
     assert spin.step(Observation(None, None, 0), REJECT) == Command(0.0, 0.0)  # no local map
+
+
+def private_names_used(source: str) -> set[str]:
+    """Private names (``_x``, not dunders) that ``source`` imports from our packages or
+    reads as attributes without defining them itself."""
+    tree = ast.parse(source)
+    defined = {n.name for n in ast.walk(tree) if isinstance(n, ast.FunctionDef | ast.ClassDef)} | {
+        t.attr
+        for n in ast.walk(tree)
+        if isinstance(n, ast.Assign | ast.AnnAssign)
+        for t in (n.targets if isinstance(n, ast.Assign) else [n.target])
+        if isinstance(t, ast.Attribute)
+    }
+    used = set()
+    for n in ast.walk(tree):
+        if isinstance(n, ast.ImportFrom) and (n.module or "").split(".")[0] in (
+            "behaviours",
+            "visionmap",
+        ):
+            used |= {p for p in n.module.split(".") if p.startswith("_")}
+            used |= {a.name for a in n.names if a.name.startswith("_")}
+        elif (
+            isinstance(n, ast.Attribute)
+            and n.attr.startswith("_")
+            and not n.attr.startswith("__")
+            and n.attr not in defined
+        ):
+            used.add(n.attr)
+    return used
+
+
+def test_private_names_used_finds_them():
+    assert private_names_used("from behaviours.base import _x\nself._no_caches()") == {
+        "_x",
+        "_no_caches",
+    }
+    assert (
+        private_names_used("def _f(self):\n    self._g = 1\n    return self._f, self._g") == set()
+    )
+
+
+def test_the_demo_plugin_uses_public_names_only():
+    plugin = sys.modules[get_behaviour("demo_spin").__module__]
+    assert private_names_used(inspect.getsource(plugin)) == set()
+
+
+def docs_example(monkeypatch) -> tuple[str, types.ModuleType]:
+    """The Python example of docs/behaviours.md, and the module it defines."""
+    blocks = re.findall(r"```python\n(.*?)```", (ROOT / "docs" / "behaviours.md").read_text(), re.S)
+    assert len(blocks) == 1
+    mod = types.ModuleType("docs_behaviours_example")
+    monkeypatch.setitem(sys.modules, mod.__name__, mod)
+    exec(compile(blocks[0], "docs/behaviours.md", "exec"), mod.__dict__)
+    return blocks[0], mod
+
+
+def test_the_documented_example_works_and_uses_public_names_only(monkeypatch):
+    source, mod = docs_example(monkeypatch)
+    assert private_names_used(source) == set()
+    check_behaviour(mod.Nearest)
+    b = mod.Nearest(context=CTX)
+    wandering = b.step(obs(local_map()), np.random.default_rng(0))
+    assert b.state_name == "SEEK" and wandering.forward > 0
+    c = b.step(obs(local_map([(0.3, 0.0, 1), (0.2, 0.1, 0)])), REJECT)
+    assert b.state_name == "APPROACH"
+    assert c == Command(1.0, math.atan2(0.1, 0.2))  # the nearest puck, in the step it is seen
+    names = []
+    for k in range(8):
+        c = b.step(obs(local_map([], carried=0) if k < 2 else local_map()), REJECT)
+        names.append(b.state_name)
+    assert names == ["BACK"] * 6 + ["SEEK"] * 2 and b.mem.pick_ups == 1
 
 
 class _Two(enum.Enum):
