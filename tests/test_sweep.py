@@ -394,3 +394,63 @@ def test_resume_after_sigkill_in_the_middle(tmp_path):
     run_trial(sw.config_for(cond, int(r["seed"])), tmp_path / "clean", progress=False)
     for f in TRIAL_FILES:
         assert (out / r["dir"] / f).read_bytes() == (tmp_path / "clean" / f).read_bytes()
+
+
+# --------------------------------------------------------------------------- shipped sweeps
+
+EXPERIMENTS = sorted((REPO / "configs" / "experiments").glob("*.yaml"))
+
+
+@pytest.mark.parametrize("path", EXPERIMENTS, ids=lambda p: p.stem)
+def test_every_shipped_sweep_is_valid(path):
+    sw = load_sweep(path)  # builds and validates every condition's config
+    assert sw.trials == 20 and sw.steps == 100_000
+    assert len({c.slug for c in sw.conditions}) == len(sw.conditions) >= 3
+    assert sw.description
+
+
+def test_shipped_sweeps_are_the_papers_experiments():
+    def kinds(name):
+        sw = load_sweep(REPO / "configs" / "experiments" / f"{name}.yaml")
+        return {
+            (
+                c.config.behaviour.name,
+                tuple(sorted(c.config.behaviour.params.items())),
+                c.config.pucks.colours,
+            )
+            for c in sw.conditions
+        }
+
+    assert kinds("standard") == {("bhd", (), 1), ("probseek", (), 1), ("cachecons", (), 1)}
+    ignore = (("separation", "ignore"),)
+    assert kinds("colours") == {
+        (b, p, c)
+        for c in (1, 2, 4, 8)
+        for b, p in (("probseek", ()), ("cachecons", ()), ("cachecons", ignore))
+    }
+    informed = (("n_informed", 4),)
+    assert kinds("informed") == {("cachecons", p, c) for c in (2, 4, 8) for p in ((), informed)}
+    assert kinds("informed") | {("probseek", (), c) for c in (2, 4, 8)} | {
+        ("cachecons", ignore, c) for c in (2, 4, 8)
+    } == kinds("colours_informed")
+    k2 = load_sweep(REPO / "configs" / "experiments" / "probseek_k2.yaml")
+    assert [c.config.behaviour.params["k2"] for c in k2.conditions] == [1, 2, 4, 8, 16]
+    assert {c.config.behaviour.name for c in k2.conditions} == {"probseek"}
+    for name, path, values in (
+        ("pucks", ("pucks", "count"), [20, 40, 80, 160]),
+        ("arena_scale", ("arena", "scale"), [1, 2, 4, 8]),
+        ("robots", ("robots", "count"), [1, 2, 4, 8]),
+    ):
+        sw = load_sweep(REPO / "configs" / "experiments" / f"{name}.yaml")
+        assert [c.config.to_dict()[path[0]][path[1]] for c in sw.conditions] == values
+    dist = load_sweep(REPO / "configs" / "experiments" / "disturbances.yaml")
+    got = {
+        (
+            c.config.disturbances.shift_every,
+            c.config.disturbances.shuffle_every,
+            c.config.behaviour.params.get("forget_prob", 0.0),
+        )
+        for c in dist.conditions
+        if c.config.behaviour.name == "cachecons"
+    }
+    assert got == {(10000, 0, 0.0), (10000, 0, 0.001), (0, 10000, 0.0), (0, 10000, 0.001)}

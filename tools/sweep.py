@@ -206,11 +206,16 @@ def condition_label(overrides: dict[str, Any]) -> str:
     >>> condition_label({"behaviour.name": "cachecons", "behaviour.params.separation": "ignore",
     ...                  "pucks.colours": 4})
     'cachecons separation=ignore pucks.colours=4'
+    >>> condition_label({"behaviour": {"name": "probseek", "params": {"k2": 4}}})
+    'probseek k2=4'
     >>> condition_label({})
     'base'
     """
-    parts = []
+    flat: dict[str, Any] = {}
     for k, v in overrides.items():
+        flat.update(_flatten(v, k) if isinstance(v, dict) and v else {k: v})
+    parts = []
+    for k, v in flat.items():
         if k == "behaviour.name":
             parts.append(_fmt_value(v))
         elif k.startswith("behaviour.params."):
