@@ -31,14 +31,15 @@ Fast path
 Everything that depends only on the grid geometry (per-cell distance, bearing,
 magnitude, enlargement, sector interval, mask limits) is computed once per
 ``(shape, cell_m, x_min_m, y_max_m)`` and cached in the :class:`VFHPlus`
-instance.  A call then selects the obstacle cells with a 256-entry label
-look-up table and needs no per-sector ``max``: only the two thresholds matter
-after step 3, so each cell carries three precomputed sector bit sets (sectors
-it covers with ``m >= tau_low``, with ``m > tau_high``, and sectors its
-turning-circle mask blocks).  One ``take`` and one ``bitwise_or.reduce`` over
-the obstacle cells give "is any such cell covering sector k" for every sector;
-hysteresis, masking and the opening scan are then a few Python integer bit
-operations on 73-bit sets (bit k = sector k).
+instance.  A call then selects the obstacle cells (:func:`_obstacle_cell_finder`)
+and needs no per-sector ``max``: only the two thresholds matter after step 3,
+so each cell carries three precomputed sector bit sets (sectors it covers with
+``m >= tau_low``, with ``m > tau_high``, and sectors its turning-circle mask
+blocks).  One ``take`` and one ``bitwise_or.reduce`` over the obstacle cells
+give "is any such cell covering sector k" for every sector
+(:func:`_sector_sets`); hysteresis and masking are then a few Python integer
+bit operations on 73-bit sets (bit k = sector k), and the openings are the
+runs of set bits of the free set (:func:`_runs_of_set_bits`).
 
 Decisions on the original's bugs and edge cases (REFERENCE section 8)
 ---------------------------------------------------------------------
@@ -67,7 +68,7 @@ Decisions on the original's bugs and edge cases (REFERENCE section 8)
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from typing import Any, NamedTuple
 
@@ -88,7 +89,7 @@ ALL_PUCK_LABELS: frozenset[int] = frozenset(L.PUCK_BASE + k for k in range(L.MAX
 
 _INDEX_TOLERANCE = 1e-9
 _GEOMETRY_CACHE_SIZE = 8
-_LUT_CACHE_SIZE = 64
+_FINDER_CACHE_SIZE = 64
 _SHARED_GEOMETRIES: dict[tuple, _Geometry] = {}
 """Geometries by grid geometry and parameters, shared by all instances (the newest 8)."""
 
@@ -425,6 +426,91 @@ def _build_geometry(
     )
 
 
+class _Decision(NamedTuple):
+    """What one call decided (sector, or None), and what it saw, for :meth:`VFHPlus.evaluate`."""
+
+    sector: int | None
+    target_sector: int
+    binary_bits: int
+    mask_bits: int
+    candidates: list[int]
+    costs: list[float]
+    cells: np.ndarray
+
+
+def _obstacle_cell_finder(labels: frozenset[int]) -> Callable[[np.ndarray], np.ndarray]:
+    """A function from a uint8 label grid to the flat (C-order) indices of its obstacle cells.
+
+    The general test is a 256-entry lookup table.  A run of consecutive labels
+    ``lo .. lo + n - 1`` (every set :func:`obstacle_label_set` gives that leaves
+    no colour out) is tested instead with ``labels - lo < n`` in uint8 arithmetic,
+    where labels below ``lo`` wrap round to 256 or more minus ``lo``, so that one
+    comparison checks both bounds: about 10% faster than the table on the
+    simulator's grids, for the set that wandering uses every step.
+    """
+    values = sorted(int(v) for v in labels)
+    if any(not 0 <= v <= 255 for v in values):
+        raise ValueError(f"obstacle_labels must be labels in 0..255, got {values}")
+    if values and values[-1] - values[0] + 1 == len(values):
+        lo, count = np.uint8(values[0]), len(values)
+
+        def in_run(lab: np.ndarray) -> np.ndarray:
+            return (lab - lo < count).ravel().nonzero()[0]
+
+        return in_run
+    table = np.zeros(256, dtype=bool)
+    table[values] = True
+
+    def in_table(lab: np.ndarray) -> np.ndarray:
+        return table.take(lab).ravel().nonzero()[0]
+
+    return in_table
+
+
+def _sector_sets(geo: _Geometry, cells: np.ndarray) -> tuple[int, int, int]:
+    """The three sector sets of the obstacle cells ``cells``, as Python ints (bit k = sector k).
+
+    They are: the sectors some cell covers with magnitude ``>= tau_low``, those some
+    cell covers with magnitude ``> tau_high``, and the sectors some cell's turning
+    circle masks.  Each is the OR over the cells of the sets :func:`_build_geometry`
+    packed per cell (``words`` uint64 words per set, least significant first), so
+    one numpy reduction over the cells replaces the per-sector maximum of the
+    primary histogram; the 3 x ``words`` words are then read as one little-endian
+    integer and cut into the three sets.
+    """
+    ors = np.bitwise_or.reduce(geo.bits.take(cells, axis=1), axis=1)
+    every = int.from_bytes(ors.astype("<u8", copy=False).tobytes(), "little")
+    width = 64 * geo.words
+    one_set = (1 << width) - 1
+    return every & one_set, (every >> width) & one_set, every >> (2 * width)
+
+
+def _runs_of_set_bits(bits: int) -> list[tuple[int, int]]:
+    """The runs of consecutive set bits of ``bits``, as ``(first, last)`` bit indices, lowest first.
+
+    With bit k = sector k these are the openings from left to right.  Python's
+    integers have no "count trailing zeros" or "count trailing ones", so each
+    run is found with the two's-complement idiom ``x & -x`` (only the lowest set
+    bit of ``x``): a few operations per run instead of a loop over the sectors.
+
+    Examples
+    --------
+    >>> _runs_of_set_bits(0b1110_0110)
+    [(1, 2), (5, 7)]
+    """
+    runs = []
+    offset = 0
+    while bits:
+        skip = (bits & -bits).bit_length() - 1  # clear bits below the run
+        bits >>= skip
+        offset += skip
+        width = ((bits + 1) & -(bits + 1)).bit_length() - 1  # set bits in the run
+        runs.append((offset, offset + width - 1))
+        bits >>= width
+        offset += width
+    return runs
+
+
 class VFHPlus:
     """VFH+ with its hysteresis memory: one instance per robot.
 
@@ -460,12 +546,12 @@ class VFHPlus:
             raise ValueError(f"params must be a VFHParams, got {type(self.params).__name__}")
         p = self.params
         self._n = p.sector_count
-        self._full = (1 << p.sector_count) - 1
+        self._all_sectors = (1 << p.sector_count) - 1
         self._half = (p.sector_count - 1) // 2
         self._alpha = p.sector_width_rad
         self._angles = p.sector_angles_rad().tolist()
         self._geometries: dict[tuple[int, int, float, float, float], _Geometry] = {}
-        self._luts: dict[frozenset[int], np.ndarray | tuple[int, int]] = {}
+        self._finders: dict[frozenset[int], Callable[[np.ndarray], np.ndarray]] = {}
         self.state = VFHState(binary_bits=0, last_sector=self._half)
 
     def reset(self) -> None:
@@ -496,33 +582,25 @@ class VFHPlus:
             _put(self._geometries, key, geo, _GEOMETRY_CACHE_SIZE)
         return geo
 
-    def _lut(self, obstacle_labels: Iterable[int]) -> np.ndarray | tuple[int, int]:
-        """The obstacle test of a label set: a lookup table, or for a run of labels
-        ``lo..lo+n-1`` the pair ``(lo, n)`` (one wrapping uint8 comparison instead of
-        a table lookup per cell)."""
+    def _obstacle_cells(self, obstacle_labels: Iterable[int]) -> Callable[[np.ndarray], np.ndarray]:
+        """The obstacle-cell finder of a label set (:func:`_obstacle_cell_finder`), cached."""
         key = (
             obstacle_labels
             if isinstance(obstacle_labels, frozenset)
             else frozenset(obstacle_labels)
         )
-        lut = self._luts.get(key)
-        if lut is None:
-            values = [int(v) for v in key]
-            if any(not 0 <= v <= 255 for v in values):
-                raise ValueError(f"obstacle_labels must be labels in 0..255, got {sorted(values)}")
-            if values and max(values) - min(values) + 1 == len(values):
-                lut = (min(values), len(values))
-            else:
-                lut = np.zeros(256, dtype=bool)
-                lut[values] = True
-            _put(self._luts, key, lut, _LUT_CACHE_SIZE)
-        return lut
+        finder = self._finders.get(key)
+        if finder is None:
+            finder = _obstacle_cell_finder(key)
+            _put(self._finders, key, finder, _FINDER_CACHE_SIZE)
+        return finder
 
     # -- the algorithm -----------------------------------------------------
 
     def _run(
         self, grid: OccupancyGrid, target_rad: float, obstacle_labels: Iterable[int]
     ) -> _Decision:
+        """Steps 1-6 of the module docstring on sector bit sets (bit k = sector k)."""
         lab = grid.labels
         if lab.ndim != 2 or lab.dtype != np.uint8:
             raise ValueError(
@@ -531,43 +609,23 @@ class VFHPlus:
         if not math.isfinite(target_rad):
             raise ValueError(f"target_rad must be finite, got {target_rad}")
         geo = self._geometry(grid, lab)
-        test = self._lut(obstacle_labels)
-        if isinstance(test, tuple):
-            lo, count = test
-            cells = (lab - np.uint8(lo) < count).ravel().nonzero()[0]  # uint8 wraps below lo
-        else:
-            cells = test.take(lab).ravel().nonzero()[0]
+        cells = self._obstacle_cells(obstacle_labels)(lab)
 
-        # Steps 2-4 as bit sets over sectors: OR the per-cell sets of the obstacle cells.
-        w = geo.words
-        ors = np.bitwise_or.reduce(geo.bits.take(cells, axis=1), axis=1).tolist()
-        if w == 2:
-            lo = ors[0] | (ors[1] << 64)
-            hi = ors[2] | (ors[3] << 64)
-            mask = ors[4] | (ors[5] << 64)
-        else:
-            lo = hi = mask = 0
-            for i in range(w):
-                lo |= ors[i] << (64 * i)
-                hi |= ors[w + i] << (64 * i)
-                mask |= ors[2 * w + i] << (64 * i)
-        binary = hi | (lo & self.state.binary_bits)  # hysteresis
-        free = self._full & ~(binary | mask)
+        # Steps 2-4: the sectors the obstacle cells cover, over each threshold, and mask;
+        # blocked where covered over tau_high, or over tau_low and blocked last time.
+        low, high, masked = _sector_sets(geo, cells)
+        binary = high | (low & self.state.binary_bits)
+        free = self._all_sectors & ~(binary | masked)
 
-        # Step 5: openings (runs of free sectors, left to right) and their candidates.
+        # Step 5: the openings (runs of free sectors, left to right) and their candidates.
         target = math.remainder(target_rad, 2.0 * math.pi)
         target_sector = math.trunc(self._half - target / self._alpha + _INDEX_TOLERANCE)
         p = self.params
         wide = p.wide_opening_sectors
         off = wide // 2
         candidates: list[int] = []
-        while free:
-            left = (free & -free).bit_length() - 1
-            run = free >> left
-            width = (~run & (run + 1)).bit_length() - 1
-            free ^= ((1 << width) - 1) << left
-            right = left + width - 1
-            if width < wide:
+        for left, right in _runs_of_set_bits(free):
+            if right - left + 1 < wide:
                 candidates.append((left + right) // 2)
             else:
                 candidates.append(left + off)
@@ -596,7 +654,7 @@ class VFHPlus:
         self.state.binary_bits = binary
         if best is not None:
             self.state.last_sector = best
-        return _Decision(best, target_sector, binary, mask, candidates, costs, cells)
+        return _Decision(best, target_sector, binary, masked, candidates, costs, cells)
 
     def choose_angle(
         self, grid: OccupancyGrid, target_rad: float, *, obstacle_labels: Iterable[int]
@@ -669,16 +727,6 @@ class VFHPlus:
         return vfh_command(
             angle, free_side=side, turn_gain=p.turn_gain, blocked_forward=p.blocked_forward
         )
-
-
-class _Decision(NamedTuple):
-    sector: int | None
-    target_sector: int
-    binary_bits: int
-    mask_bits: int
-    candidates: list[int]
-    costs: list[float]
-    cells: np.ndarray
 
 
 def vfh_command(

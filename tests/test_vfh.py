@@ -567,6 +567,35 @@ def test_obstacle_labels_accept_any_iterable():
     assert a.angle_rad == b.angle_rad
 
 
+@given(st.integers(min_value=0, max_value=(1 << 200) - 1))
+def test_runs_of_set_bits_against_a_loop_over_the_bits(bits):
+    from behaviours.vfh import _runs_of_set_bits
+
+    flags = [(bits >> k) & 1 for k in range(bits.bit_length() + 1)]
+    runs = []
+    for k, f in enumerate(flags):
+        if f and (k == 0 or not flags[k - 1]):
+            runs.append([k, k])
+        elif f:
+            runs[-1][1] = k
+    assert _runs_of_set_bits(bits) == [tuple(r) for r in runs]
+
+
+@given(
+    st.sets(st.integers(0, 255), max_size=12),
+    arrays(np.uint8, (7, 5), elements=st.integers(0, 255)),
+)
+def test_obstacle_cell_finder_against_isin(labels, lab):
+    from behaviours.vfh import _obstacle_cell_finder
+
+    expected = np.flatnonzero(np.isin(lab, sorted(labels)))
+    np.testing.assert_array_equal(_obstacle_cell_finder(frozenset(labels))(lab), expected)
+    for start in (0, 3, 256 - len(labels)):  # consecutive labels: the one-comparison test
+        run = frozenset(range(start, start + len(labels)))
+        expected = np.flatnonzero(np.isin(lab, sorted(run)))
+        np.testing.assert_array_equal(_obstacle_cell_finder(run)(lab), expected)
+
+
 def test_result_arrays_are_read_only_and_state_is_independent():
     vfh = VFHPlus()
     res = vfh.evaluate(grid_with_points([(0.2, 0.0)]), 0.0, obstacle_labels=ALL_OBSTACLES)
