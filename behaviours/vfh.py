@@ -475,14 +475,19 @@ def _sector_sets(geo: _Geometry, cells: np.ndarray) -> tuple[int, int, int]:
     circle masks.  Each is the OR over the cells of the sets :func:`_build_geometry`
     packed per cell (``words`` uint64 words per set, least significant first), so
     one numpy reduction over the cells replaces the per-sector maximum of the
-    primary histogram; the 3 x ``words`` words are then read as one little-endian
-    integer and cut into the three sets.
+    primary histogram.
+
+    The default 73 sectors take two words per set, joined here with one shift
+    each: about half the time of the general loop, which serves other sector counts.
     """
-    ors = np.bitwise_or.reduce(geo.bits.take(cells, axis=1), axis=1)
-    every = int.from_bytes(ors.astype("<u8", copy=False).tobytes(), "little")
-    width = 64 * geo.words
-    one_set = (1 << width) - 1
-    return every & one_set, (every >> width) & one_set, every >> (2 * width)
+    ors = np.bitwise_or.reduce(geo.bits.take(cells, axis=1), axis=1).tolist()
+    w = geo.words
+    if w == 2:
+        return ors[0] | ors[1] << 64, ors[2] | ors[3] << 64, ors[4] | ors[5] << 64
+    sets = [0, 0, 0]
+    for i, word in enumerate(ors):
+        sets[i // w] |= word << (64 * (i % w))
+    return sets[0], sets[1], sets[2]
 
 
 def _runs_of_set_bits(bits: int) -> list[tuple[int, int]]:

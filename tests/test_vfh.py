@@ -306,9 +306,10 @@ def test_matches_reference_on_realistic_scene_sequences():
     assert n_masked > 10
 
 
-def test_matches_reference_on_large_grid_and_other_params():
+@pytest.mark.parametrize("sector_count", [37, 181])  # one and three 64-bit words per set
+def test_matches_reference_on_large_grid_and_other_params(sector_count):
     rng = np.random.default_rng(7)
-    params = VFHParams(sector_count=37, wide_opening_sectors=5, tau_low=0.5, tau_high=0.9)
+    params = VFHParams(sector_count=sector_count, wide_opening_sectors=5, tau_low=0.5, tau_high=0.9)
     fast, ref = VFHPlus(params), BruteVFH(params)
     for _ in range(6):
         grid = make_scene(rng, shape=(100, 60), cell_m=0.008, y_max_m=0.396, max_pucks=20)
