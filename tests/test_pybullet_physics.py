@@ -1,4 +1,5 @@
-"""Tests of the pybullet simulator's physical world (platforms/pybullet_sim/physics.py)."""
+"""Tests of the pybullet simulator's physical world (platforms/pybullet_sim/physics.py and
+the modules it is built from: arena, robot, motion, visuals)."""
 
 from __future__ import annotations
 
@@ -13,6 +14,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from platforms.pybullet_sim import physics as ph
+from platforms.pybullet_sim import robot
+from platforms.pybullet_sim.arena import Arena
 from platforms.pybullet_sim.physics import PhysicsWorld
 
 
@@ -126,7 +129,7 @@ def test_cheap_outside_test_agrees_with_the_signed_distance(x, y, half, share):
     radius = share * half
     point = np.array([[x, y]])
     sdf = ph.rounded_square_sdf(point, half_width_m=half, corner_radius_m=radius)[0]
-    outside = ph._outside_rounded_square(point, half - radius, radius)[0]
+    outside = Arena(half, radius).outside(point)[0]
     if abs(sdf) > 1e-9:
         assert outside == (sdf > 0.0)
 
@@ -136,7 +139,7 @@ def test_cheap_outside_test_agrees_with_the_signed_distance(x, y, half, share):
 def test_push_inside_lands_inside_and_keeps_inner_points(x, y, clearance):
     half, radius = 0.935, 0.155
     point = np.array([[x, y]])
-    pushed = ph._push_inside(point, clearance, half, radius)
+    pushed = Arena(half, radius).push_inside(point, clearance)
     sdf = ph.rounded_square_sdf(pushed, half_width_m=half, corner_radius_m=radius)[0]
     assert sdf <= -clearance + 1e-9
     if ph.rounded_square_sdf(point, half_width_m=half, corner_radius_m=radius)[0] <= -clearance:
@@ -273,10 +276,10 @@ def test_placement_follows_the_reference_rules(seed):
         assert puck_sdf.max() <= -ph.PUCK_RADIUS_M
         assert _min_puck_distance(xy) >= ph.PUCK_SPACING_M
         # Unlike the original (bug 7), pucks start clear of robots and their pockets.
-        assert ph._robot_clearance(xy, poses).min() >= ph.PUCK_RADIUS_M
+        assert robot.robot_clearance(xy, poses).min() >= ph.PUCK_RADIUS_M
         robot_sdf = ph.rounded_square_sdf(poses[:, :2], half_width_m=half, corner_radius_m=radius)
         assert robot_sdf.max() <= -ph.ROBOT_WALL_CLEARANCE_M
-        assert w._robot_outline_inside(poses).all()
+        assert ph.robot_outline_inside(w.arena, poses).all()
         gaps = np.hypot(*(poses[:, None, :2] - poses[None, :, :2]).transpose(2, 0, 1))
         assert (gaps + np.diag(np.full(4, np.inf))).min() >= ph.ROBOT_SPACING_M
         assert np.all(np.abs(poses[:, 2]) <= math.pi)
@@ -335,8 +338,8 @@ def test_full_turn_is_1_46_rad_per_second():
         rates = np.diff(np.unwrap(headings))[3:] / ph.CONTROL_STEP_S
         np.testing.assert_allclose(rates, 1.46, rtol=0.10)
         # It turns about its centre of mass, 2.44 cm behind the camera.
-        com = w.robot_poses()[0, :2] + ph._rotate(ph._COM, w.robot_poses()[0, 2])
-        np.testing.assert_allclose(com, ph._COM, atol=1e-3)
+        com = w.robot_poses()[0, :2] + robot.rotate(robot.COM, w.robot_poses()[0, 2])
+        np.testing.assert_allclose(com, robot.COM, atol=1e-3)
 
 
 def test_reverse_and_stop():
@@ -432,7 +435,7 @@ def test_robots_carrying_pucks_head_on_meet_bow_to_bow():
         )
         assert bow_gap < 0.01  # they did drive into each other
         assert w.faults.total == 0
-        assert np.abs(w._robot_state[:, 2] - ph._ROBOT_FRAME_Z_M).max() < 1e-3
+        assert np.abs(w._robot_state[:, 2] - ph.ROBOT_REST_Z_M).max() < 1e-3
 
 
 # --------------------------------------------------------------------------- #
@@ -465,14 +468,16 @@ def test_no_faults_in_a_crowded_small_arena():
 
 
 def test_an_escaped_puck_is_counted_logged_and_put_back(world, caplog):
-    world._teleport_puck(3, (world.arena_half_width_m + 0.05, 0.0))
+    ph.teleport_puck(
+        world.client_id, world.body_ids().pucks[3], (world.arena_half_width_m + 0.05, 0.0)
+    )
     with caplog.at_level(logging.WARNING, logger=ph.__name__):
         found = world.enforce_invariants()
     assert found == ph.FaultCounts(escapes=1)
     assert world.faults.escapes == 1
     assert "puck 3 escaped the arena" in caplog.text
     assert world.inside_arena(world.puck_positions_m(), clearance_m=ph.PUCK_RADIUS_M).all()
-    assert ph._robot_clearance(world.puck_positions_m()[[3]], world.robot_poses())[0] > 0.03
+    assert robot.robot_clearance(world.puck_positions_m()[[3]], world.robot_poses())[0] > 0.03
     world.step_control()
     assert world.faults.total == 1
 
@@ -543,7 +548,7 @@ def test_a_robot_beyond_the_wall_or_tilted_is_a_fault(world, what):
     pos, _ = p.getBasePositionAndOrientation(body, physicsClientId=cid)
     edge = world.arena_half_width_m
     if what == "gripper":  # centre of mass inside, gripper centre 1 cm beyond the wall
-        reach = float(ph._GRIPPER_FROM_COM[0])
+        reach = robot.GRIPPER_REACH_M
         new, orn = [edge + 0.01 - reach, 0.0, pos[2]], p.getQuaternionFromEuler([0, 0, 0])
     elif what == "centre":  # facing in, centre of mass 1 cm beyond the wall
         new, orn = [edge + 0.01, 0.0, pos[2]], p.getQuaternionFromEuler([0, 0, math.pi])
@@ -564,8 +569,9 @@ def test_robot_poses_equal_the_vectorised_formula(world):
             world.set_command(k, float(rng.uniform(-1, 1)), float(rng.normal(0.0, 1.0)))
         world.step_control()
         state = world._robot_state
-        theta = ph._quat_yaw(state[:, 3:7])
-        want = np.column_stack([state[:, :2] + ph._rotate(ph._CAMERA_FROM_COM, theta), theta])
+        theta = ph.quat_yaw(state[:, 3:7])
+        camera = np.array(robot.CAMERA_FROM_COM_XY)
+        want = np.column_stack([state[:, :2] + robot.rotate(camera, theta), theta])
         assert np.array_equal(world.robot_poses(), want)
         assert world.robot_pose_rows() == [tuple(r) for r in want.tolist()]
 
@@ -628,11 +634,13 @@ def test_a_small_height_drift_is_held_without_a_fault(world):
 
 
 def test_an_escaped_robot_is_put_back(world, caplog):
-    world._teleport_robot(1, (world.arena_half_width_m + 0.3, 0.0, 0.0))
+    ph.teleport_robot(
+        world.client_id, world.body_ids().robots[1], (world.arena_half_width_m + 0.3, 0.0, 0.0)
+    )
     with caplog.at_level(logging.WARNING, logger=ph.__name__):
         assert world.enforce_invariants() == ph.FaultCounts(escapes=1)
     assert "robot 1 escaped" in caplog.text
-    assert world._robot_outline_inside(world.robot_poses()).all()
+    assert ph.robot_outline_inside(world.arena, world.robot_poses()).all()
 
 
 # --------------------------------------------------------------------------- #
@@ -724,7 +732,7 @@ def test_relocate_pucks_randomly_finds_free_spots(world):
     world.relocate_pucks_randomly(range(40), np.random.default_rng(3))
     xy = world.puck_positions_m()
     assert _min_puck_distance(xy) >= ph.PUCK_SPACING_M
-    assert ph._robot_clearance(xy, world.robot_poses()).min() >= ph.PUCK_RADIUS_M
+    assert robot.robot_clearance(xy, world.robot_poses()).min() >= ph.PUCK_RADIUS_M
     with pytest.raises(ValueError, match=r"numpy\.random\.Generator"):
         world.relocate_pucks_randomly([0], rng=0)
 

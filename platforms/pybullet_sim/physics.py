@@ -141,7 +141,80 @@ from types import TracebackType
 import numpy as np
 import pybullet as p
 
-from visionmap.labels import DEFAULT_PUCK_COLOURS, MAX_PUCK_COLOURS
+from platforms.pybullet_sim.arena import (
+    CORNER_BOXES,
+    CORNER_SEGMENTS,
+    WALL_HEIGHT_M,
+    WALL_THICKNESS_M,
+    Arena,
+    rounded_square_sdf,
+    wall_boxes,
+)
+from platforms.pybullet_sim.motion import (
+    CONTROL_STEP_S,
+    DAMPING_RATE_PER_S,
+    MAX_FORWARD_SPEED_M_S,
+    MAX_TURN_RATE_RAD_S,
+    PUCK_MASS_KG,
+    ROBOT_INERTIA_KG_M2,
+    ROBOT_MASS_KG,
+    command_velocities,
+    drive_gains,
+)
+from platforms.pybullet_sim.robot import (
+    BOUND_CENTRE,
+    BOUND_RADIUS_M,
+    FOOTPRINT_AREA_M2,
+    FOOTPRINT_PERIMETER_M,
+    GRIPPER_CENTRE,
+    GRIPPER_CENTRE_XY_M,
+    GRIPPER_INNER_RADIUS_M,
+    GRIPPER_OPENING_HALF_ANGLE_RAD,
+    GRIPPER_OUTER_RADIUS_M,
+    GRIPPER_REACH_M,
+    GRIPPER_SEGMENTS,
+    GRIPPER_THICKNESS_M,
+    HULL,
+    OUTLINE_VERTICES,
+    ROBOT_COM_XY_M,
+    ROBOT_HULL_XY_M,
+    ROBOT_SHOULDERS_XY_M,
+    camera_pose_rows,
+    camera_poses,
+    camera_to_com,
+    offset_convex_polygon,
+    robot_clearance,
+    robot_collision_boxes,
+    rotate,
+)
+from platforms.pybullet_sim.visuals import (
+    FLOOR_RGB,
+    GRIPPER_HEIGHT_M,
+    GRIPPER_RGB,
+    PUCK_BODY_RGB,
+    PUCK_COLOUR_NAMES,
+    PUCK_COLOURS_RGB,
+    ROBOT_BODY_HEIGHT_M,
+    ROBOT_TOP_BOTTOM_M,
+    ROBOT_TOP_RGB,
+    ROBOT_TREAD_HEIGHT_M,
+    ROBOT_TREAD_WIDTH_M,
+    TREAD_RGB,
+    WALL_RGB,
+    disc_mesh,
+    gripper_faces,
+    prism_faces,
+    wall_mesh,
+    write_obj,
+)
+from visionmap.geometry import (
+    ARENA_CORNER_RADIUS_M,
+    ARENA_WIDTH_M,
+    PUCK_DOT_RADIUS_M,
+    PUCK_HEIGHT_M,
+    PUCK_RADIUS_M,
+)
+from visionmap.labels import MAX_PUCK_COLOURS
 
 __all__ = [
     "ARENA_CORNER_RADIUS_M",
@@ -197,236 +270,57 @@ __all__ = [
 
 logger = logging.getLogger(__name__)
 
-# --------------------------------------------------------------------------- #
-# Time and motion (REFERENCE section 1)
-# --------------------------------------------------------------------------- #
-CONTROL_STEP_S = 0.214
-"""Simulated time of one control step (one perceive-decide-act cycle), seconds."""
-MAX_FORWARD_SPEED_M_S = 0.201
-"""Steady speed at full forward drive (4.3 cm per control step)."""
-MAX_TURN_RATE_RAD_S = 1.46
-"""Steady turn rate at full turn (17.9 degrees per control step)."""
-DAMPING_RATE_PER_S = -14.0 * math.log(1.0 - 10.0 / 14.0)
-"""Velocity decay rate of robots and pucks (17.5/s): the original's damping 10
-under the Box2D 2.1 rule is a factor 0.2857 per 1/14 s physics step."""
 
-# --------------------------------------------------------------------------- #
-# Arena (REFERENCE section 1); lengths are for arena_scale = 1
-# --------------------------------------------------------------------------- #
-ARENA_WIDTH_M = 1.87
-"""Inner width of the square arena at scale 1."""
-ARENA_CORNER_RADIUS_M = 0.155
-"""Radius of the arena's rounded corners at scale 1."""
-CORNER_SEGMENTS = 20
-"""Straight segments per rounded corner of the visible walls, as in the original."""
-CORNER_BOXES = 10
-"""Collision boxes per rounded corner.  Their inner faces, chords of the corner
-arc, lie within 0.12 mm of it at scale 1; the original's 20 segments would cost
-10-20 % more physics time, paid whenever a robot is in a corner."""
-WALL_THICKNESS_M = 0.2
-"""Thickness of the wall collision boxes (thick, so nothing is squeezed through)."""
-WALL_HEIGHT_M = 0.15
-"""Default height of the visible walls (``PhysicsWorld(wall_height_m=...)``)."""
+CONTACT_BREAKING_THRESHOLD = 0.04
+"""pybullet ``contactBreakingThreshold``: the bounding-box margin (m) and, times a
+shape's size (about 0.5 m for the tall proxies), its speculative-contact distance."""
+PUCK_PROXY_LENGTH_M = 1.0
+"""Length of the cylindrical part of a puck's collision capsule."""
+PUCK_REST_Z_M = PUCK_RADIUS_M + PUCK_PROXY_LENGTH_M / 2.0
+"""Height of the centre of a puck's capsule (and of its body frame) when it rests on the floor."""
+ROBOT_REST_Z_M = 0.01
+"""Height of a robot's body frame (and centre of mass) above the floor."""
+ROBOT_BOX_BOTTOM_M = 0.06
+"""Bottom of the robot's collision layer: above the puck capsule's rounded end, and
+further above the floor than the robot's speculative margin reaches."""
+ROBOT_BOX_TOP_M = 0.16
+"""Top of the robot's collision layer (hull, shoulders and gripper arc)."""
+BOW_BOTTOM_M = 1.20
+"""Bottom of the robot's *bow layer*, 14 cm above the puck capsules' tops (1.063 m):
+far enough that no puck's bounding box reaches the bow's shapes, which would
+cost a closest-point test per nearby puck and child shape in every physics
+step."""
+BOW_TOP_M = 1.30
+"""Top of the robot's bow layer."""
+WALL_BOX_BOTTOM_M = 0.0
+"""Bottom of the wall collision boxes."""
+WALL_BOX_TOP_M = 1.4
+"""Top of the wall collision boxes (above the robots' bow layer)."""
+MESH_MARGIN_M = 0.001
+"""Collision margin pybullet puts around convex mesh shapes; hull meshes are shrunk by it."""
+MAX_COMPOUND_CHILDREN = 16
+"""pybullet keeps at most this many shapes of a createCollisionShapeArray (silently)."""
 
-# --------------------------------------------------------------------------- #
-# Pucks (REFERENCE sections 1-2)
-# --------------------------------------------------------------------------- #
-PUCK_RADIUS_M = 0.0315
-"""Puck radius (6.3 cm diameter)."""
-PUCK_HEIGHT_M = 0.01
-"""Puck height."""
-PUCK_DOT_RADIUS_M = 0.021
-"""Radius of the coloured disc on top of a puck (4.2 cm across)."""
-PUCK_MASS_KG = 0.225
-"""Puck mass: the original's (Box2D density 5 per cm^2) times 1e-3."""
-
-PUCK_COLOUR_NAMES: tuple[str, ...] = tuple(DEFAULT_PUCK_COLOURS)
-"""Names of puck colours 0-7 (``visionmap.labels.DEFAULT_PUCK_COLOURS``)."""
-PUCK_COLOURS_RGB: tuple[tuple[float, float, float], ...] = (
-    (0.9216, 0.0902, 0.0902),  # red
-    (0.0902, 0.9216, 0.0902),  # green
-    (0.9216, 0.8667, 0.0902),  # yellow
-    (0.9216, 0.0902, 0.6431),  # magenta
-    (0.0902, 0.9216, 0.9216),  # cyan
-    (0.9216, 0.4510, 0.0902),  # orange
-    (0.6980, 0.0902, 0.9216),  # purple
-    (0.5333, 0.9216, 0.0902),  # lime
-)
-"""RGB in [0, 1] of the coloured disc of puck colours 0-7, in the order of
-:data:`PUCK_COLOUR_NAMES`: the display colours of ``calib_data/palettes/sim.yaml``
-(full-saturation hues that the sim palette segments)."""
-PUCK_BODY_RGB = (1.0, 1.0, 1.0)
-"""RGB of the puck body (white)."""
-
-# --------------------------------------------------------------------------- #
-# SRV-1 robot (REFERENCE section 2), robot frame: origin at the camera
-# --------------------------------------------------------------------------- #
-ROBOT_HULL_XY_M: tuple[tuple[float, float], ...] = (
-    (-0.1258, 0.0),
-    (-0.1158, -0.057),
-    (0.0252, -0.057),
-    (0.0252, 0.057),
-    (-0.1158, 0.057),
-)
-"""Hull pentagon, counter-clockwise, robot frame."""
-ROBOT_SHOULDERS_XY_M: tuple[tuple[tuple[float, float], ...], ...] = (
-    ((0.0252, 0.045), (0.0252, 0.057), (0.0762, 0.0329)),
-    ((0.0252, -0.057), (0.0252, -0.045), (0.0762, -0.0329)),
-)
-"""Left and right shoulder triangles, counter-clockwise, robot frame."""
-GRIPPER_CENTRE_XY_M = (0.0612, 0.0)
-"""Centre of the gripper's pocket, robot frame (6.12 cm ahead of the camera)."""
-GRIPPER_INNER_RADIUS_M = 0.036
-"""Inner radius of the C-shaped gripper arc (a 7.2 cm pocket for a 6.3 cm puck)."""
-GRIPPER_THICKNESS_M = 0.006
-"""Thickness of the gripper arc (collision and visual)."""
-GRIPPER_OUTER_RADIUS_M = GRIPPER_INNER_RADIUS_M + GRIPPER_THICKNESS_M
-"""Outer radius of the gripper arc."""
-GRIPPER_OPENING_HALF_ANGLE_RAD = math.radians(65.0)
-"""The arc runs from +65 to +295 degrees about the pocket centre: open at the front."""
-GRIPPER_SEGMENTS = 10
-"""Straight segments of the gripper arc, as in the original."""
-ROBOT_COM_XY_M = (-0.0244, 0.0)
-"""Centre of mass in the robot frame; the robot turns about this point."""
-ROBOT_MASS_KG = 1.066
-"""Robot mass: the original's, times 1e-3 as for pucks."""
-ROBOT_INERTIA_KG_M2 = 4.6507e-3
-"""Robot yaw inertia about its centre of mass (the original's 46507, in kg m^2)."""
-ROBOT_BODY_HEIGHT_M = 0.05
-"""Height of the top of the robot's visual body.  Nothing of the robot is
-higher, so a camera 6.6 cm above the robot-frame origin looks over it."""
-ROBOT_TREAD_WIDTH_M = 0.017
-"""Width of each visual tread, at the sides of the hull."""
-ROBOT_TREAD_HEIGHT_M = 0.03
-"""Height of the visual treads."""
-ROBOT_TOP_BOTTOM_M = 0.02
-"""Height of the underside of the blue top; below it the treads show at the sides."""
-GRIPPER_HEIGHT_M = 0.02
-"""Height of the visual gripper (arc and shoulders)."""
-
-ROBOT_TOP_RGB = (0.0, 0.0, 1.0)
-"""RGB of the robot's top (blue: the robot colour)."""
-TREAD_RGB = (0.0, 0.0, 0.0)
-"""RGB of the treads (black)."""
-GRIPPER_RGB = (0.45, 0.45, 0.45)
-"""RGB of the gripper and shoulders: an unsaturated mid grey that no palette
-class claims, like the original's hidden gripper fixtures."""
-WALL_RGB = (0.0, 0.0, 0.0)
-"""RGB of the walls (black)."""
-FLOOR_RGB = (1.0, 1.0, 1.0)
-"""RGB of the floor (white)."""
-
-# --------------------------------------------------------------------------- #
-# Placement (REFERENCE section 1) and invariants
-# --------------------------------------------------------------------------- #
-PUCK_SPACING_M = 2.0 * PUCK_RADIUS_M
-"""Minimum distance between puck centres at placement (touching is allowed)."""
-PLACEMENT_MARGIN_M = 0.002
-"""Extra clearance on every placement distance, so that nothing starts in contact."""
-ROBOT_WALL_CLEARANCE_M = 0.11
-"""Minimum distance of a robot-frame origin from the wall at placement."""
-ROBOT_SPACING_M = 0.44
-"""Preferred minimum distance between robot-frame origins at placement."""
-ROBOT_SPACING_TRIES = 1000
-"""Tries to meet :data:`ROBOT_SPACING_M` before it is dropped, as in the original."""
-MAX_PLACEMENT_TRIES = 200_000
-"""Candidate positions drawn for one body before placement gives up."""
-PACKING_FRACTION = 0.35
-"""Largest share of the free area that random placement is asked to fill."""
-
-MAX_TILT_RAD = math.radians(5.0)
-"""A puck or robot tilted further than this has flipped."""
-MAX_LIFT_M = 0.005
-"""A puck or robot more than this above (or below) its resting height has also flipped."""
-MAX_PUCK_OVERLAP_M = 0.002
-"""Two pucks whose discs overlap by more than this are a fault."""
-
-# --------------------------------------------------------------------------- #
-# Physics model (private)
-# --------------------------------------------------------------------------- #
-_FRICTION_SQRT = math.sqrt(0.2)
+FRICTION_SQRT = math.sqrt(0.2)
 """Per-body friction; Bullet multiplies the two bodies' values, giving the original's 0.2."""
-_PLANAR_FRICTION = (1.0, 1.0, 0.001)
+PLANAR_FRICTION = (1.0, 1.0, 0.001)
 """Anisotropic friction of pucks and robots: almost none along their (vertical) z
 axis.  Without it, Bullet's second friction direction is vertical, and a robot
 wedged hard between pucks and another robot can be held up by friction and
 climb.  (Exactly zero makes Bullet produce NaNs.)"""
-_CONTACT_BREAKING_THRESHOLD = 0.04
-"""pybullet ``contactBreakingThreshold``: the bounding-box margin (m) and, times a
-shape's size (about 0.5 m for the tall proxies), its speculative-contact distance."""
-_PUCK_PROXY_LENGTH_M = 1.0
-"""Length of the cylindrical part of a puck's collision capsule."""
-_PUCK_PROXY_Z_M = PUCK_RADIUS_M + _PUCK_PROXY_LENGTH_M / 2.0
-"""Height of the centre of a puck's capsule (and of its body frame) when it rests on the floor."""
-_ROBOT_BOX_BOTTOM_M = 0.06
-"""Bottom of the robot's collision layer: above the puck capsule's rounded end, and
-further above the floor than the robot's speculative margin reaches."""
-_ROBOT_BOX_TOP_M = 0.16
-"""Top of the robot's collision layer (hull, shoulders and gripper arc)."""
-_BOW_BOTTOM_M = 1.20
-"""Bottom of the robot's *bow layer*, 14 cm above the puck capsules' tops (1.063 m):
-far enough that no puck's bounding box reaches the bow's shapes, which would
-cost a closest-point test per nearby puck and child shape in every physics
-step (8 % of the physics instructions at 1.10 m)."""
-_BOW_TOP_M = 1.30
-"""Top of the robot's bow layer."""
-_ROBOT_FRAME_Z_M = 0.01
-"""Height of a robot's body frame (and centre of mass) above the floor."""
-_HOLD_Z_M = 0.0005
-"""A puck or robot this far off its height is put back on it (PhysicsWorld.step_control)."""
-_MESH_MARGIN_M = 0.001
-"""Collision margin pybullet puts around convex mesh shapes; hull meshes are shrunk by it."""
-_WALL_BOX_BOTTOM_M = 0.0
-"""Bottom of the wall collision boxes."""
-_WALL_BOX_TOP_M = 1.4
-"""Top of the wall collision boxes (above the robots' bow layer)."""
-_WALL_BOX_THICKNESS_M = WALL_THICKNESS_M
-"""Thickness of the wall collision boxes."""
-SOLVER_RESIDUAL = 1e-7
-"""Default early-exit threshold of the constraint solver, (m/s)^2 (see PhysicsWorld)."""
-_SLEEP_THRESHOLD = 0.005
+SLEEP_THRESHOLD = 0.005
 """Speed (m/s and rad/s) below which a puck counts as resting and may fall asleep."""
-_MAX_COMPOUND_CHILDREN = 16
-"""pybullet keeps at most this many shapes of a createCollisionShapeArray (silently)."""
-_CORRECTION_SPACING_M = 2.0 * PUCK_RADIUS_M + 0.0005
-"""Distance to which overlapping pucks are pushed apart."""
-_COS_MAX_TILT_HALF = (1.0 - math.cos(MAX_TILT_RAD)) / 2.0
-"""Bound on qx^2 + qy^2 of a unit quaternion whose z axis is tilted by MAX_TILT_RAD."""
-
-
-# --------------------------------------------------------------------------- #
-# Small result types
-# --------------------------------------------------------------------------- #
-@dataclass(frozen=True)
-class FaultCounts:
-    """Counts of invariant violations since the last reset.
-
-    Each count is the number of bodies (or puck pairs) found violating an
-    invariant after a control step, before the violation was corrected.
-
-    Attributes
-    ----------
-    escapes : int
-        Pucks or robots found outside the arena.
-    flips : int
-        Pucks or robots tilted past :data:`MAX_TILT_RAD`, or more than
-        :data:`MAX_LIFT_M` off their resting height.
-    overlaps : int
-        Puck pairs overlapping by more than :data:`MAX_PUCK_OVERLAP_M`.
-    """
-
-    escapes: int = 0
-    flips: int = 0
-    overlaps: int = 0
-
-    @property
-    def total(self) -> int:
-        """Sum of all counts."""
-        return self.escapes + self.flips + self.overlaps
-
-    def as_dict(self) -> dict[str, int]:
-        """Return ``{"escapes": ..., "flips": ..., "overlaps": ...}``."""
-        return {"escapes": self.escapes, "flips": self.flips, "overlaps": self.overlaps}
+MOVING_BODY_DYNAMICS = {
+    "lateralFriction": FRICTION_SQRT,
+    "anisotropicFriction": PLANAR_FRICTION,
+    "spinningFriction": 0.0,
+    "rollingFriction": 0.0,
+    "restitution": 0.0,
+    # pybullet's damping is the fraction of velocity lost per second.
+    "linearDamping": 1.0 - math.exp(-DAMPING_RATE_PER_S),
+    "angularDamping": 1.0 - math.exp(-DAMPING_RATE_PER_S),
+}
+"""Contact and damping settings shared by pucks and robots."""
 
 
 @dataclass(frozen=True)
@@ -472,47 +366,415 @@ class BodyIds:
     robot_parts: tuple[tuple[int, ...], ...] = ()
 
 
-# --------------------------------------------------------------------------- #
-# Pure helpers
-# --------------------------------------------------------------------------- #
-def command_velocities(forward: float, turn_rad: float) -> tuple[float, float]:
-    """Return the steady speed and turn rate of a movement command.
+def yaw_quat(yaw: float) -> tuple[float, float, float, float]:
+    """Quaternion (x, y, z, w) of a pure yaw."""
+    return (0.0, 0.0, math.sin(yaw / 2.0), math.cos(yaw / 2.0))
 
-    This is the original's force and torque law (REFERENCE section 1) in terms
-    of the speeds it reaches: a speed along the heading of
-    ``0.201 m/s * forward * clip((pi/4 - |turn|) / (pi/4), 0.25, 1)`` and a
-    turn rate of ``1.46 rad/s * clip(4 turn / pi, -1, 1)``.
+
+def quat_yaw(quat: np.ndarray) -> np.ndarray:
+    """Yaw (rad) of quaternions ``(..., 4)`` in pybullet's (x, y, z, w) order."""
+    x, y, z, w = quat[..., 0], quat[..., 1], quat[..., 2], quat[..., 3]
+    return np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+
+
+def quat_tilt(quat: np.ndarray) -> np.ndarray:
+    """Angle (rad) between the body z axis and the world z axis of quaternions ``(..., 4)``."""
+    x, y = quat[..., 0], quat[..., 1]
+    return np.arccos(np.clip(1.0 - 2.0 * (x * x + y * y), -1.0, 1.0))
+
+
+def build_bodies(
+    client: int,
+    *,
+    arena: Arena,
+    wall_height_m: float,
+    puck_xy: np.ndarray,
+    puck_colours: Sequence[int],
+    n_colours: int,
+    robot_poses: np.ndarray,
+    mesh_dir: str,
+    visuals: bool,
+) -> BodyIds:
+    """Create every body of a world, always in the same order (so the same ids).
 
     Parameters
     ----------
-    forward : float
-        Forward drive in [-1, 1].
-    turn_rad : float
-        Desired turn, radians, counter-clockwise positive.
+    client : int
+        The pybullet client, freshly reset.
+    arena : Arena
+        The arena's shape.
+    wall_height_m : float
+        Height of the visible walls.
+    puck_xy : (N, 2) float
+        Puck centres.
+    puck_colours : sequence of int
+        Colour index of each puck.
+    n_colours : int
+        Number of puck colours (one dot shape each).
+    robot_poses : (R, 3) float
+        Camera poses ``(x, y, theta)`` of the robots.
+    mesh_dir : str
+        A directory of this world's own, where the robots' OBJ meshes are
+        written once and reused by later builds.
+    visuals : bool
+        Also build the visual-only bodies (puck dots, robot treads and grippers).
+    """
+    floor = _build_floor(client, arena)
+    walls, boxes = _build_walls(client, arena, wall_height_m)
+    pucks = _build_pucks(client, puck_xy)
+    robots, part_visuals = _build_robots(client, robot_poses, mesh_dir)
+    dots = _build_dots(client, puck_xy, puck_colours, n_colours) if visuals else []
+    parts = _build_robot_parts(client, robot_poses, part_visuals) if visuals else []
+    return BodyIds(
+        robots=tuple(robots),
+        pucks=tuple(pucks),
+        walls=walls,
+        wall_boxes=boxes,
+        floor=floor,
+        dots=tuple(dots),
+        robot_parts=tuple(parts),
+    )
+
+
+def teleport_puck(client: int, body: int, xy, yaw: float = 0.0) -> None:
+    """Put a puck at rest, upright on the floor, at ``xy`` with heading ``yaw``."""
+    p.resetBasePositionAndOrientation(
+        body, [float(xy[0]), float(xy[1]), PUCK_REST_Z_M], yaw_quat(yaw), physicsClientId=client
+    )
+    p.resetBaseVelocity(body, [0.0, 0.0, 0.0], [0.0, 0.0, 0.0], physicsClientId=client)
+
+
+def teleport_robot(client: int, body: int, pose) -> None:
+    """Put a robot at rest, upright on the floor, with its camera at ``pose (x, y, theta)``."""
+    pose = np.asarray(pose, dtype=np.float64)
+    com = camera_to_com(pose)
+    p.resetBasePositionAndOrientation(
+        body,
+        [float(com[0]), float(com[1]), ROBOT_REST_Z_M],
+        yaw_quat(float(pose[2])),
+        physicsClientId=client,
+    )
+    p.resetBaseVelocity(body, [0.0, 0.0, 0.0], [0.0, 0.0, 0.0], physicsClientId=client)
+
+
+def _sleep(body: int, client: int) -> None:
+    """Send a static body to sleep, as Bullet's own ``addRigidBody`` does and pybullet's not.
+
+    An awake static body has its bounding box renewed and its transform
+    reported in every physics step, and pairs with every sleeping puck near
+    it.  Asleep, it still stops everything that moves.
+    """
+    p.changeDynamics(body, -1, activationState=p.ACTIVATION_STATE_SLEEP, physicsClientId=client)
+
+
+def _build_floor(client: int, arena: Arena) -> int:
+    """The floor: only a visual box, since nothing rests on it (the world is planar)."""
+    half = arena.half_width_m + WALL_THICKNESS_M
+    body = p.createMultiBody(
+        baseMass=0.0,
+        baseCollisionShapeIndex=-1,
+        baseVisualShapeIndex=p.createVisualShape(
+            p.GEOM_BOX,
+            halfExtents=[half, half, 0.0005],
+            visualFramePosition=[0.0, 0.0, -0.0005],
+            rgbaColor=[*FLOOR_RGB, 1.0],
+            physicsClientId=client,
+        ),
+        useMaximalCoordinates=True,
+        physicsClientId=client,
+    )
+    _sleep(body, client)
+    return body
+
+
+def _build_walls(client: int, arena: Arena, height_m: float) -> tuple[int, tuple[int, ...]]:
+    """Create the visible walls and one static body per wall collision box."""
+    vertices, indices, normals = wall_mesh(arena, height_m)
+    visual = p.createMultiBody(
+        baseMass=0.0,
+        baseCollisionShapeIndex=-1,
+        baseVisualShapeIndex=p.createVisualShape(
+            p.GEOM_MESH,
+            vertices=vertices,
+            indices=indices,
+            normals=normals,
+            rgbaColor=[*WALL_RGB, 1.0],
+            physicsClientId=client,
+        ),
+        useMaximalCoordinates=True,
+        physicsClientId=client,
+    )
+    _sleep(visual, client)
+    shapes: dict[tuple[float, float], int] = {}
+    boxes = []
+    half_z = (WALL_BOX_TOP_M - WALL_BOX_BOTTOM_M) / 2.0
+    centre_z = (WALL_BOX_TOP_M + WALL_BOX_BOTTOM_M) / 2.0
+    for (hx, hy), centre, yaw in wall_boxes(arena):
+        key = (round(hx, 12), round(hy, 12))
+        if key not in shapes:
+            shapes[key] = p.createCollisionShape(
+                p.GEOM_BOX, halfExtents=[hx, hy, half_z], physicsClientId=client
+            )
+        body = p.createMultiBody(
+            baseMass=0.0,
+            baseCollisionShapeIndex=shapes[key],
+            baseVisualShapeIndex=-1,
+            basePosition=[float(centre[0]), float(centre[1]), centre_z],
+            baseOrientation=yaw_quat(yaw),
+            useMaximalCoordinates=True,
+            physicsClientId=client,
+        )
+        p.changeDynamics(
+            body, -1, lateralFriction=FRICTION_SQRT, restitution=0.0, physicsClientId=client
+        )
+        _sleep(body, client)
+        # pybullet renders a body without a visual shape by its collision shape;
+        # a fully transparent colour keeps these tall boxes out of camera images.
+        p.changeVisualShape(body, -1, rgbaColor=[0.0, 0.0, 0.0, 0.0], physicsClientId=client)
+        boxes.append(body)
+    return visual, tuple(boxes)
+
+
+def _build_pucks(client: int, puck_xy: np.ndarray) -> list[int]:
+    """One rigid capsule per puck, showing a white disc (its dot is a body of its own)."""
+    if len(puck_xy) == 0:
+        return []
+    # The body frame is the capsule's centre: an offset collision frame would
+    # turn the capsule into a compound shape, which gets no speculative contacts.
+    collision = p.createCollisionShape(
+        p.GEOM_CAPSULE, radius=PUCK_RADIUS_M, height=PUCK_PROXY_LENGTH_M, physicsClientId=client
+    )
+    vertices, indices, normals = disc_mesh(
+        PUCK_RADIUS_M, -PUCK_REST_Z_M, PUCK_HEIGHT_M - PUCK_REST_Z_M
+    )
+    white = p.createVisualShape(
+        p.GEOM_MESH,
+        vertices=vertices,
+        indices=indices,
+        normals=normals,
+        rgbaColor=[*PUCK_BODY_RGB, 1.0],
+        physicsClientId=client,
+    )
+    yaw_inertia = 0.5 * PUCK_MASS_KG * PUCK_RADIUS_M**2
+    ids = []
+    for x, y in puck_xy:
+        body = p.createMultiBody(
+            baseMass=PUCK_MASS_KG,
+            baseCollisionShapeIndex=collision,
+            baseVisualShapeIndex=white,
+            basePosition=[float(x), float(y), PUCK_REST_Z_M],
+            useMaximalCoordinates=True,
+            physicsClientId=client,
+        )
+        p.changeDynamics(
+            body,
+            -1,
+            # pybullet zeroes the mass unless it comes with the inertia; zero
+            # roll and pitch inertia lock those axes (Bullet inverts 0 to 0).
+            mass=PUCK_MASS_KG,
+            localInertiaDiagonal=[0.0, 0.0, yaw_inertia],
+            activationState=p.ACTIVATION_STATE_ENABLE_SLEEPING,
+            sleepThreshold=SLEEP_THRESHOLD,
+            **MOVING_BODY_DYNAMICS,
+            physicsClientId=client,
+        )
+        ids.append(body)
+    return ids
+
+
+def _build_dots(
+    client: int, puck_xy: np.ndarray, puck_colours: Sequence[int], n_colours: int
+) -> list[int]:
+    """One static, visual-only body per puck: its coloured dot, just above its top."""
+    if len(puck_xy) == 0:
+        return []
+    vertices, indices, normals = disc_mesh(PUCK_DOT_RADIUS_M, 0.0, 0.0005)
+    shapes = [
+        p.createVisualShape(
+            p.GEOM_MESH,
+            vertices=vertices,
+            indices=indices,
+            normals=normals,
+            rgbaColor=[*PUCK_COLOURS_RGB[colour], 1.0],
+            physicsClientId=client,
+        )
+        for colour in range(n_colours)
+    ]
+    return [
+        p.createMultiBody(
+            baseMass=0.0,
+            baseCollisionShapeIndex=-1,
+            baseVisualShapeIndex=shapes[int(colour)],
+            basePosition=[float(x), float(y), PUCK_HEIGHT_M],
+            useMaximalCoordinates=True,
+            physicsClientId=client,
+        )
+        for (x, y), colour in zip(puck_xy, puck_colours, strict=True)
+    ]
+
+
+def _robot_visuals(client: int, mesh_dir: str) -> tuple[int, int, int]:
+    """Create the visual shapes shared by all robots: ``(top, treads, gripper)``.
+
+    Each is one colour, so that a renderer can hide and show it with one
+    ``changeVisualShape`` call (pybullet recolours every shape of a link at once).
+    The top is the robot body's own visual; the treads and the gripper are
+    visual-only bodies that :meth:`PhysicsWorld.sync_visuals` keeps on the robot.
+    """
+    z_floor = -ROBOT_REST_Z_M  # the floor, in the robot body's frame
+    top_obj = os.path.join(mesh_dir, "robot_top.obj")
+    gripper_obj = os.path.join(mesh_dir, "robot_gripper.obj")
+    if not os.path.exists(gripper_obj):
+        write_obj(
+            top_obj,
+            prism_faces(HULL, z_floor + ROBOT_TOP_BOTTOM_M, z_floor + ROBOT_BODY_HEIGHT_M),
+        )
+        write_obj(gripper_obj, gripper_faces(z_floor))
+    (_, _), (back_x, back_y), (front_x, _) = ROBOT_HULL_XY_M[:3]
+    tread = [(front_x - back_x) / 2.0, ROBOT_TREAD_WIDTH_M / 2.0, ROBOT_TREAD_HEIGHT_M / 2.0]
+    tread_x = (front_x + back_x) / 2.0
+    tread_y = -back_y - ROBOT_TREAD_WIDTH_M / 2.0
+    tread_z = z_floor + ROBOT_TREAD_HEIGHT_M / 2.0
+    top = p.createVisualShape(
+        p.GEOM_MESH, fileName=top_obj, rgbaColor=[*ROBOT_TOP_RGB, 1.0], physicsClientId=client
+    )
+    treads = p.createVisualShapeArray(
+        shapeTypes=[p.GEOM_BOX, p.GEOM_BOX],
+        halfExtents=[tread, tread],
+        rgbaColors=[[*TREAD_RGB, 1.0], [*TREAD_RGB, 1.0]],
+        visualFramePositions=[[tread_x, tread_y, tread_z], [tread_x, -tread_y, tread_z]],
+        physicsClientId=client,
+    )
+    gripper = p.createVisualShape(
+        p.GEOM_MESH, fileName=gripper_obj, rgbaColor=[*GRIPPER_RGB, 1.0], physicsClientId=client
+    )
+    return top, treads, gripper
+
+
+def _build_robots(
+    client: int, poses: np.ndarray, mesh_dir: str
+) -> tuple[list[int], tuple[int, ...]]:
+    """Create the robots: one rigid body each, with a compound collision shape.
+
+    The compound has two layers.  The lower one (6 to 16 cm above the
+    floor) holds the hull, the shoulders and the 10 arc boxes that pucks
+    meet.  The upper *bow layer*, above the pucks' tall capsules, holds a
+    copy of the hull and a solid disc filling the gripper, so that robots
+    meet robots and walls with their bows, as in the original.
 
     Returns
     -------
-    speed_m_s : float
-        Speed along the robot's x axis (negative when reversing).
-    turn_rate_rad_s : float
-        Yaw rate, counter-clockwise positive.
-
-    Examples
-    --------
-    >>> command_velocities(1.0, 0.0)
-    (0.201, 0.0)
-    >>> speed, rate = command_velocities(1.0, math.pi / 2)
-    >>> round(speed, 4), round(rate, 2)
-    (0.0503, 1.46)
+    robots : list of int
+        The robot bodies.
+    part_visuals : tuple of int
+        The visual shapes of the treads and the gripper, for
+        :func:`_build_robot_parts` (empty without robots).
     """
-    if not (math.isfinite(forward) and -1.0 <= forward <= 1.0):
-        raise ValueError(f"forward must be in [-1, 1], got {forward}")
-    if not math.isfinite(turn_rad):
-        raise ValueError(f"turn_rad must be finite, got {turn_rad}")
-    quarter = math.pi / 4.0
-    slow = min(max((quarter - abs(turn_rad)) / quarter, 0.25), 1.0)
-    rate = min(max(turn_rad / quarter, -1.0), 1.0)
-    return MAX_FORWARD_SPEED_M_S * forward * slow, MAX_TURN_RATE_RAD_S * rate
+    if len(poses) == 0:
+        return [], ()
+    boxes = robot_collision_boxes()
+    hull = offset_convex_polygon(HULL, MESH_MARGIN_M)
+    low_obj = os.path.join(mesh_dir, "robot_hull_low.obj")
+    high_obj = os.path.join(mesh_dir, "robot_hull_high.obj")
+    frame_z = ROBOT_REST_Z_M
+    if not os.path.exists(low_obj):
+        write_obj(
+            low_obj,
+            prism_faces(hull, ROBOT_BOX_BOTTOM_M - frame_z, ROBOT_BOX_TOP_M - frame_z),
+        )
+        write_obj(high_obj, prism_faces(hull, BOW_BOTTOM_M - frame_z, BOW_TOP_M - frame_z))
+    half_z = (ROBOT_BOX_TOP_M - ROBOT_BOX_BOTTOM_M) / 2.0
+    box_z = (ROBOT_BOX_TOP_M + ROBOT_BOX_BOTTOM_M) / 2.0 - frame_z
+    bow_z = (BOW_TOP_M + BOW_BOTTOM_M) / 2.0 - frame_z
+    n = len(boxes)
+    shape_types = [p.GEOM_MESH, p.GEOM_MESH] + [p.GEOM_BOX] * n + [p.GEOM_CYLINDER]
+    if len(shape_types) > MAX_COMPOUND_CHILDREN:  # pragma: no cover - a bad geometry edit
+        raise RuntimeError(f"a robot needs {len(shape_types)} collision shapes; pybullet keeps 16")
+    zero = [0.0, 0.0, 0.0]
+    identity = [0.0, 0.0, 0.0, 1.0]
+    collision = p.createCollisionShapeArray(
+        shapeTypes=shape_types,
+        fileNames=[low_obj, high_obj] + [""] * (n + 1),
+        meshScales=[[1.0, 1.0, 1.0]] * (n + 3),
+        halfExtents=[zero, zero] + [[hx, hy, half_z] for (hx, hy), _, _ in boxes] + [zero],
+        radii=[0.0] * (n + 2) + [GRIPPER_OUTER_RADIUS_M],
+        lengths=[0.0] * (n + 2) + [BOW_TOP_M - BOW_BOTTOM_M],
+        collisionFramePositions=[zero, zero]
+        + [[float(c[0]), float(c[1]), box_z] for _, c, _ in boxes]
+        + [[GRIPPER_CENTRE_XY_M[0], GRIPPER_CENTRE_XY_M[1], bow_z]],
+        collisionFrameOrientations=[identity, identity]
+        + [list(yaw_quat(yaw)) for _, _, yaw in boxes]
+        + [identity],
+        physicsClientId=client,
+    )
+    visual, treads, gripper = _robot_visuals(client, mesh_dir)
+    ids = []
+    for pose in poses:
+        body = p.createMultiBody(
+            baseMass=ROBOT_MASS_KG,
+            baseCollisionShapeIndex=collision,
+            baseVisualShapeIndex=visual,
+            # createMultiBody places the link frame (the camera origin); reset
+            # and get calls use the centre of mass (see teleport_robot).
+            basePosition=[float(pose[0]), float(pose[1]), ROBOT_REST_Z_M],
+            baseOrientation=yaw_quat(float(pose[2])),
+            baseInertialFramePosition=[ROBOT_COM_XY_M[0], ROBOT_COM_XY_M[1], 0.0],
+            useMaximalCoordinates=True,
+            physicsClientId=client,
+        )
+        p.changeDynamics(
+            body,
+            -1,
+            mass=ROBOT_MASS_KG,  # see _build_pucks
+            localInertiaDiagonal=[0.0, 0.0, ROBOT_INERTIA_KG_M2],
+            activationState=p.ACTIVATION_STATE_DISABLE_SLEEPING,
+            **MOVING_BODY_DYNAMICS,
+            physicsClientId=client,
+        )
+        ids.append(body)
+    return ids, (treads, gripper)
+
+
+def _build_robot_parts(
+    client: int, poses: np.ndarray, part_visuals: tuple[int, ...]
+) -> list[tuple[int, ...]]:
+    """Visual-only bodies for each robot's treads and gripper (see _robot_visuals)."""
+    out = []
+    for pose in poses:
+        out.append(
+            tuple(
+                p.createMultiBody(
+                    baseMass=0.0,
+                    baseCollisionShapeIndex=-1,
+                    baseVisualShapeIndex=visual,
+                    basePosition=[float(pose[0]), float(pose[1]), ROBOT_REST_Z_M],
+                    baseOrientation=yaw_quat(float(pose[2])),
+                    # The same inertial frame as the robot, so that the same
+                    # base pose places the parts where the robot's are.
+                    baseInertialFramePosition=[ROBOT_COM_XY_M[0], ROBOT_COM_XY_M[1], 0.0],
+                    useMaximalCoordinates=True,
+                    physicsClientId=client,
+                )
+                for visual in part_visuals
+            )
+        )
+    return out
+
+
+PUCK_SPACING_M = 2.0 * PUCK_RADIUS_M
+"""Minimum distance between puck centres at placement (touching is allowed)."""
+PLACEMENT_MARGIN_M = 0.002
+"""Extra clearance on every placement distance, so that nothing starts in contact."""
+ROBOT_WALL_CLEARANCE_M = 0.11
+"""Minimum distance of a robot-frame origin from the wall at placement."""
+ROBOT_SPACING_M = 0.44
+"""Preferred minimum distance between robot-frame origins at placement."""
+ROBOT_SPACING_TRIES = 1000
+"""Tries to meet :data:`ROBOT_SPACING_M` before it is dropped, as in the original."""
+MAX_PLACEMENT_TRIES = 200_000
+"""Candidate positions drawn for one body before placement gives up."""
+PACKING_FRACTION = 0.35
+"""Largest share of the free area that random placement is asked to fill."""
 
 
 def pucks_per_colour(n_pucks: int, n_colours: int) -> tuple[int, ...]:
@@ -537,94 +799,659 @@ def pucks_per_colour(n_pucks: int, n_colours: int) -> tuple[int, ...]:
     return tuple(base + (1 if k < extra else 0) for k in range(n_colours))
 
 
-def rounded_square_sdf(
-    points_m: np.ndarray, *, half_width_m: float, corner_radius_m: float
-) -> np.ndarray:
-    """Signed distance from points to the boundary of a rounded square.
+def puck_sides(colours: Sequence[int], *, modified_puck_placement: bool) -> tuple[int, ...]:
+    """Half of the arena (-1: x < 0, 1: x > 0, 0: any) where each puck is placed.
+
+    With ``modified_puck_placement`` (the original's ``modifiedPuckPlacement``)
+    colour 0 goes in ``x < 0`` and all other colours in ``x > 0``.
+    """
+    if not modified_puck_placement:
+        return (0,) * len(colours)
+    return tuple(-1 if colour == 0 else 1 for colour in colours)
+
+
+# --------------------------------------------------------------------------- #
+# Capacity
+# --------------------------------------------------------------------------- #
+def _puck_capacity(arena: Arena, n_robots: int, area_share: float) -> int:
+    """Conservative number of pucks that random placement fits in a share of the arena."""
+    inset = PUCK_RADIUS_M + PLACEMENT_MARGIN_M
+    area = area_share * arena.shrunk_area_m2(inset)
+    grow = PUCK_RADIUS_M + PLACEMENT_MARGIN_M
+    robot_area = FOOTPRINT_AREA_M2 + FOOTPRINT_PERIMETER_M * grow + math.pi * grow**2
+    area -= n_robots * robot_area
+    per_puck = math.pi * (PUCK_RADIUS_M + PLACEMENT_MARGIN_M / 2.0) ** 2
+    return max(int(PACKING_FRACTION * area / per_puck), 0)
+
+
+def _robot_capacity(arena: Arena) -> int:
+    """Conservative number of robots that random placement fits in the arena."""
+    inset = BOUND_RADIUS_M + PLACEMENT_MARGIN_M
+    if arena.half_width_m <= inset:
+        return 0
+    area = arena.shrunk_area_m2(inset)
+    per_robot = math.pi * (BOUND_RADIUS_M + PLACEMENT_MARGIN_M / 2.0) ** 2
+    return int(PACKING_FRACTION * area / per_robot)
+
+
+def check_capacity(
+    arena: Arena,
+    *,
+    n_robots: int,
+    colour_counts: Sequence[int],
+    modified_puck_placement: bool,
+    arena_scale: float,
+) -> None:
+    """Raise ValueError if random placement cannot be relied on to fit these bodies.
 
     Parameters
     ----------
-    points_m : (N, 2) float
-        Points in the square's frame (centred at the origin, axis aligned).
-    half_width_m : float
-        Half the side of the square.
-    corner_radius_m : float
-        Radius of the rounded corners, in ``[0, half_width_m]``.
+    arena : Arena
+        The arena.
+    n_robots : int
+        Number of robots.
+    colour_counts : sequence of int
+        Number of pucks of each colour (:func:`pucks_per_colour`).
+    modified_puck_placement : bool
+        Whether colour 0 goes in ``x < 0`` and the other colours in ``x > 0``.
+    arena_scale : float
+        The arena's scale, for the messages.
+    """
+    if n_robots > 0:
+        fit = _robot_capacity(arena)
+        if n_robots > fit:
+            raise ValueError(
+                f"n_robots={n_robots} is too many to place in an arena of "
+                f"arena_scale={arena_scale:g}: at most {fit} robots fit"
+            )
+    n_pucks = sum(colour_counts)
+    if n_pucks == 0:
+        return
+    if modified_puck_placement:
+        left = colour_counts[0]
+        right = n_pucks - left
+        fit = _puck_capacity(arena, n_robots, 0.5)
+        if max(left, right) > fit:
+            side = "x < 0 (colour 0)" if left >= right else "x > 0 (colours 1 and up)"
+            raise ValueError(
+                f"n_pucks={n_pucks} is too many to place with "
+                f"modified_puck_placement: {max(left, right)} pucks go in {side}, where at "
+                f"most {fit} fit with arena_scale={arena_scale:g} and n_robots={n_robots}"
+            )
+    else:
+        fit = _puck_capacity(arena, n_robots, 1.0)
+        if n_pucks > fit:
+            raise ValueError(
+                f"n_pucks={n_pucks} is too many to place: at most {fit} pucks fit "
+                f"in an arena of arena_scale={arena_scale:g} with n_robots={n_robots}"
+            )
+
+
+# --------------------------------------------------------------------------- #
+# Candidate tests
+# --------------------------------------------------------------------------- #
+def _uniform_points(rng: np.random.Generator, arena: Arena, n: int, x_side: int = 0) -> np.ndarray:
+    """``n`` points uniform in the arena's bounding square, or in its half ``x_side``."""
+    h = arena.half_width_m
+    x_lo, x_hi = {0: (-h, h), -1: (-h, 0.0), 1: (0.0, h)}[x_side]
+    return np.column_stack([rng.uniform(x_lo, x_hi, n), rng.uniform(-h, h, n)])
+
+
+def robot_outline_inside(arena: Arena, poses: np.ndarray) -> np.ndarray:
+    """True for poses ``(M, 3)`` whose whole robot outline is inside the arena."""
+    verts = poses[:, None, :2] + rotate(OUTLINE_VERTICES[None], poses[:, None, 2])
+    sdf = arena.sdf(verts.reshape(-1, 2)).reshape(len(poses), -1)
+    return np.all(sdf <= -PLACEMENT_MARGIN_M, axis=1)
+
+
+def _robot_spots_ok(
+    arena: Arena, cand: np.ndarray, placed: np.ndarray, *, spaced: bool
+) -> np.ndarray:
+    """True for candidate poses clear of the wall and of the robots ``placed``."""
+    ok = (arena.sdf(cand[:, :2]) <= -ROBOT_WALL_CLEARANCE_M) & robot_outline_inside(arena, cand)
+    if placed.shape[0]:
+        cb = cand[:, :2] + rotate(BOUND_CENTRE, cand[:, 2])
+        pb = placed[:, :2] + rotate(BOUND_CENTRE, placed[:, 2])
+        d = np.hypot(*np.moveaxis(cb[:, None, :] - pb[None, :, :], -1, 0))
+        ok &= np.all(d >= 2.0 * BOUND_RADIUS_M + PLACEMENT_MARGIN_M, axis=1)
+        if spaced:
+            d0 = np.hypot(*np.moveaxis(cand[:, None, :2] - placed[None, :, :2], -1, 0))
+            ok &= np.all(d0 >= ROBOT_SPACING_M, axis=1)
+    return ok
+
+
+def _puck_spots_ok(
+    arena: Arena, cand: np.ndarray, pucks: np.ndarray, robot_poses: np.ndarray
+) -> np.ndarray:
+    """True for candidate puck centres clear of the wall, the ``pucks`` and the robots."""
+    ok = arena.sdf(cand) <= -(PUCK_RADIUS_M + PLACEMENT_MARGIN_M)
+    if pucks.shape[0]:
+        dx = cand[:, None, 0] - pucks[None, :, 0]
+        dy = cand[:, None, 1] - pucks[None, :, 1]
+        ok &= np.all(dx * dx + dy * dy >= (PUCK_SPACING_M + PLACEMENT_MARGIN_M) ** 2, axis=1)
+    return ok & (robot_clearance(cand, robot_poses) >= PUCK_RADIUS_M + PLACEMENT_MARGIN_M)
+
+
+# --------------------------------------------------------------------------- #
+# Placing
+# --------------------------------------------------------------------------- #
+def place_robots(
+    rng: np.random.Generator, arena: Arena, n_robots: int, *, arena_scale: float
+) -> np.ndarray:
+    """Camera poses ``(n_robots, 3)`` of robots placed one after another at random.
+
+    Raises ValueError naming ``n_robots`` (and ``arena_scale``) if some robot
+    finds no place.
+    """
+    placed = np.zeros((0, 3))
+    batch = 64
+    for k in range(n_robots):
+        tries = 0
+        chosen = None
+        spaced = True
+        while tries < MAX_PLACEMENT_TRIES:
+            cand = np.column_stack(
+                [_uniform_points(rng, arena, batch), rng.uniform(0.0, 2.0 * math.pi, batch)]
+            )
+            spaced = tries < ROBOT_SPACING_TRIES
+            if spaced:
+                cand = cand[: ROBOT_SPACING_TRIES - tries]
+            ok = _robot_spots_ok(arena, cand, placed, spaced=spaced)
+            tries += len(cand)
+            if np.any(ok):
+                chosen = cand[int(np.argmax(ok))]
+                break
+        if chosen is None:
+            raise ValueError(
+                f"could not place robot {k} of n_robots={n_robots} in an arena of "
+                f"arena_scale={arena_scale:g} after {MAX_PLACEMENT_TRIES} tries; "
+                f"use fewer robots or a larger arena"
+            )
+        if not spaced:
+            logger.info(
+                "robot %d placed closer than %.2f m to another robot after %d tries",
+                k,
+                ROBOT_SPACING_M,
+                ROBOT_SPACING_TRIES,
+            )
+        placed = np.vstack([placed, chosen])
+    return placed
+
+
+def free_puck_spot(
+    rng: np.random.Generator,
+    arena: Arena,
+    pucks: np.ndarray,
+    robot_poses: np.ndarray,
+    x_side: int = 0,
+) -> np.ndarray | None:
+    """A uniform random spot where a puck touches nothing, or None if none was found.
+
+    Parameters
+    ----------
+    rng : numpy.random.Generator
+        Source of the candidates.
+    arena : Arena
+        The arena.
+    pucks : (M, 2) float
+        Centres of the pucks to keep clear of.
+    robot_poses : (R, 3) float
+        Camera poses of the robots to keep clear of, pockets included.
+    x_side : int
+        -1 for ``x < 0``, 1 for ``x > 0``, 0 anywhere (see :func:`puck_sides`).
+    """
+    batch = 128
+    for _ in range(MAX_PLACEMENT_TRIES // batch):
+        cand = _uniform_points(rng, arena, batch, x_side)
+        ok = _puck_spots_ok(arena, cand, pucks, robot_poses)
+        if np.any(ok):
+            return cand[int(np.argmax(ok))]
+    return None
+
+
+def place_pucks(
+    rng: np.random.Generator,
+    arena: Arena,
+    robot_poses: np.ndarray,
+    sides: Sequence[int],
+    *,
+    arena_scale: float,
+) -> np.ndarray:
+    """Centres ``(len(sides), 2)`` of pucks placed one after another at random.
+
+    Puck ``k`` goes in the half ``sides[k]`` of the arena (:func:`puck_sides`),
+    clear of the walls, the robots at ``robot_poses`` and the pucks before it.
+    Raises ValueError naming ``n_pucks`` (and ``arena_scale``) if some puck
+    finds no place.
+    """
+    n_pucks = len(sides)
+    placed = np.zeros((n_pucks, 2))
+    for k in range(n_pucks):
+        spot = free_puck_spot(rng, arena, placed[:k], robot_poses, sides[k])
+        if spot is None:
+            raise ValueError(
+                f"could not place puck {k} of n_pucks={n_pucks} in an arena of "
+                f"arena_scale={arena_scale:g} with n_robots={len(robot_poses)}; "
+                f"use fewer pucks or a larger arena"
+            )
+        placed[k] = spot
+    return placed
+
+
+def free_robot_pose(
+    rng: np.random.Generator, arena: Arena, k: int, poses: np.ndarray, pucks: np.ndarray
+) -> np.ndarray:
+    """A random pose for robot ``k``, keeping its heading, clear of walls, robots and pucks.
+
+    Parameters
+    ----------
+    rng : numpy.random.Generator
+        Source of the candidates.
+    arena : Arena
+        The arena.
+    k : int
+        The robot to move.
+    poses : (R, 3) float
+        Camera poses of all robots (row ``k`` gives the heading to keep).
+    pucks : (N, 2) float
+        Centres of the pucks to keep clear of.
+
+    Raises RuntimeError if no spot was found.
+    """
+    others = np.delete(poses, k, axis=0)
+    batch = 64
+    for _ in range(MAX_PLACEMENT_TRIES // batch):
+        cand = np.column_stack([_uniform_points(rng, arena, batch), np.full(batch, poses[k, 2])])
+        ok = _robot_spots_ok(arena, cand, others, spaced=False)
+        for c in np.flatnonzero(ok).tolist():
+            clear = robot_clearance(pucks, cand[c][None]).min() if len(pucks) else np.inf
+            if clear >= PUCK_RADIUS_M + PLACEMENT_MARGIN_M:
+                return cand[c]
+    raise RuntimeError(f"no free spot found for robot {k}: the arena is too full")
+
+
+MAX_TILT_RAD = math.radians(5.0)
+"""A puck or robot tilted further than this has flipped."""
+MAX_LIFT_M = 0.005
+"""A puck or robot more than this above (or below) its resting height has also flipped."""
+MAX_PUCK_OVERLAP_M = 0.002
+"""Two pucks whose discs overlap by more than this are a fault."""
+HOLD_Z_M = 0.0005
+"""A puck or robot this far off its resting height is put back on it (a hold)."""
+MIN_PUCK_DISTANCE_M = PUCK_SPACING_M - MAX_PUCK_OVERLAP_M
+"""Two puck centres closer than this overlap by more than :data:`MAX_PUCK_OVERLAP_M`."""
+CORRECTION_SPACING_M = 2.0 * PUCK_RADIUS_M + 0.0005
+"""Distance to which overlapping pucks are pushed apart."""
+MAX_TILT_QUAT_XY2 = (1.0 - math.cos(MAX_TILT_RAD)) / 2.0
+"""Largest ``qx^2 + qy^2`` of a unit quaternion whose z axis is tilted by at most
+:data:`MAX_TILT_RAD` (the z axis's vertical component is ``1 - 2 (qx^2 + qy^2)``)."""
+
+
+@dataclass(frozen=True)
+class FaultCounts:
+    """Counts of invariant violations since the last reset.
+
+    Each count is the number of bodies (or puck pairs) found violating an
+    invariant after a control step, before the violation was corrected.
+
+    Attributes
+    ----------
+    escapes : int
+        Pucks or robots found outside the arena.
+    flips : int
+        Pucks or robots tilted past :data:`MAX_TILT_RAD`, or more than
+        :data:`MAX_LIFT_M` off their resting height.
+    overlaps : int
+        Puck pairs overlapping by more than :data:`MAX_PUCK_OVERLAP_M`.
+    """
+
+    escapes: int = 0
+    flips: int = 0
+    overlaps: int = 0
+
+    @property
+    def total(self) -> int:
+        """Sum of all counts."""
+        return self.escapes + self.flips + self.overlaps
+
+    def as_dict(self) -> dict[str, int]:
+        """Return ``{"escapes": ..., "flips": ..., "overlaps": ...}``."""
+        return {"escapes": self.escapes, "flips": self.flips, "overlaps": self.overlaps}
+
+    def __add__(self, other: FaultCounts) -> FaultCounts:
+        """Counts of both, added field by field."""
+        return FaultCounts(
+            escapes=self.escapes + other.escapes,
+            flips=self.flips + other.flips,
+            overlaps=self.overlaps + other.overlaps,
+        )
+
+
+# --------------------------------------------------------------------------- #
+# The cheap test, after every control step
+# --------------------------------------------------------------------------- #
+def any_fault(
+    puck_state: np.ndarray,
+    robot_state: np.ndarray,
+    *,
+    pucks_upright: bool,
+    arena: Arena,
+    diagonal_inf: np.ndarray,
+) -> bool:
+    """Whether the state may hold a fault or a height to hold, cheaply.
+
+    A few whole-array numpy operations on the pucks, and plain Python on the
+    few robots.  It tests what :func:`correct_faults` tests, in squared
+    distances and quaternion components instead of angles and square roots.
+
+    Parameters
+    ----------
+    puck_state : (N, 7) float64
+        The pucks' state rows.
+    robot_state : (R, 7) float64
+        The robots' state rows (centres of mass).
+    pucks_upright : bool
+        True if every puck is known to be exactly upright, so that its tilt
+        need not be tested (the world's read-back knows this for free).
+    arena : Arena
+        The arena.
+    diagonal_inf : (N, N) float64
+        Zero, with inf on the diagonal: added to the pucks' squared distances
+        so that no puck counts as overlapping itself.  (The caller makes it
+        once; building it costs more than the rest of the puck pair test.)
 
     Returns
     -------
-    (N,) float64
-        Negative inside, positive outside, metres.
-
-    Examples
-    --------
-    >>> rounded_square_sdf(np.array([[0.0, 0.0], [1.5, 0.0]]), half_width_m=1.0,
-    ...                    corner_radius_m=0.2).round(3)
-    array([-1. ,  0.5])
+    bool
+        False only if there is certainly nothing for :func:`correct_faults` to do.
     """
-    pts = np.asarray(points_m, dtype=np.float64).reshape(-1, 2)
-    q = np.abs(pts) - (half_width_m - corner_radius_m)
-    outside = np.hypot(np.maximum(q[:, 0], 0.0), np.maximum(q[:, 1], 0.0))
-    inside = np.minimum(np.maximum(q[:, 0], q[:, 1]), 0.0)
-    return outside + inside - corner_radius_m
+    core = arena.core_m
+    corner2 = arena.corner_radius_m**2
+    if len(puck_state):
+        # Flipped: tilted, or off its height (also a mere drift to hold).
+        if not pucks_upright:
+            quat_xy = puck_state[:, 3:5]
+            if (quat_xy * quat_xy).sum(axis=1).max() > MAX_TILT_QUAT_XY2:
+                return True
+        if np.abs(puck_state[:, 2] - PUCK_REST_Z_M).max() > HOLD_Z_M:
+            return True
+        # Escaped: the centre beyond the wall (Arena.outside, in place).
+        beyond = np.abs(puck_state[:, :2]) - core
+        np.maximum(beyond, 0.0, out=beyond)
+        if (beyond * beyond).sum(axis=1).max() > corner2:
+            return True
+        # Overlapping: the closest two centres, in squared distances, in place.
+        if len(puck_state) > 1:
+            x, y = puck_state[:, 0], puck_state[:, 1]
+            d2 = x[:, None] - x[None, :]
+            d2 *= d2
+            dy = y[:, None] - y[None, :]
+            dy *= dy
+            d2 += dy
+            d2 += diagonal_inf
+            if d2.min() < MIN_PUCK_DISTANCE_M**2:
+                return True
+    reach = GRIPPER_REACH_M
+    for x, y, z, qx, qy, qz, qw in robot_state.tolist():
+        if qx * qx + qy * qy > MAX_TILT_QUAT_XY2:
+            return True
+        if abs(z - ROBOT_REST_Z_M) > HOLD_Z_M:
+            return True
+        # Escaped: the centre of mass, or the gripper centre, beyond the wall
+        # (yaw quaternion: cos = 1 - 2 qz^2, sin = 2 qz qw).
+        grip = (x + (reach - 2.0 * reach * qz * qz), y + 2.0 * reach * qz * qw)
+        for px, py in ((x, y), grip):
+            bx = max(abs(px) - core, 0.0)
+            by = max(abs(py) - core, 0.0)
+            if bx * bx + by * by > corner2:
+                return True
+    return False
 
 
-def _outside_rounded_square(xy: np.ndarray, core_m: float, radius_m: float) -> np.ndarray:
-    """Cheap ``sdf > 0`` test for points ``(N, 2)``; ``core_m`` is half width minus radius."""
-    beyond = np.maximum(np.abs(xy) - core_m, 0.0)
-    return (beyond * beyond).sum(axis=1) > radius_m * radius_m
+# --------------------------------------------------------------------------- #
+# The exact checks and their fixes
+# --------------------------------------------------------------------------- #
+def correct_faults(
+    client: int,
+    bodies: BodyIds,
+    puck_state: np.ndarray,
+    robot_state: np.ndarray,
+    *,
+    arena: Arena,
+    rng: np.random.Generator,
+    puck_sides: Sequence[int],
+    step: int,
+) -> tuple[FaultCounts, int]:
+    """Find, count, log and correct every fault in an exactly read state.
+
+    In this order, each on the state the one before left:
+
+    - a puck or robot tilted past :data:`MAX_TILT_RAD`, or more than
+      :data:`MAX_LIFT_M` off its resting height, is set upright on the floor
+      at rest; one only :data:`HOLD_Z_M` or more off its height is put back
+      on it, keeping its speed in the plane (a hold);
+    - a puck whose centre, or a robot whose centre of mass or gripper centre,
+      is beyond the wall is moved to a random free spot (a robot keeps its
+      heading);
+    - two pucks overlapping by more than :data:`MAX_PUCK_OVERLAP_M` are
+      pushed apart to :data:`CORRECTION_SPACING_M`, and kept inside.
+
+    Parameters
+    ----------
+    client : int
+        The pybullet client.
+    bodies : BodyIds
+        The world's bodies.
+    puck_state, robot_state : (N, 7), (R, 7) float64
+        The state just read, pucks with their yaw; updated in place to what
+        the fixes leave.
+    arena : Arena
+        The arena.
+    rng : numpy.random.Generator
+        Source of the free spots (and of the push direction of two pucks at
+        the same centre).
+    puck_sides : sequence of int
+        Half of the arena where each puck belongs (``placement.puck_sides``).
+    step : int
+        The control step, for the log.
+
+    Returns
+    -------
+    found : FaultCounts
+        The faults found.
+    holds : int
+        The bodies put back on their height without a fault.
+    """
+    puck_flips, puck_holds = _fix_flips(client, "puck", bodies.pucks, puck_state, step)
+    robot_flips, robot_holds = _fix_flips(client, "robot", bodies.robots, robot_state, step)
+    escapes = _fix_puck_escapes(
+        client, bodies.pucks, puck_state, robot_state, arena, rng, puck_sides, step
+    )
+    escapes += _fix_robot_escapes(client, bodies.robots, puck_state, robot_state, arena, rng, step)
+    overlaps = _fix_overlaps(client, bodies.pucks, puck_state, arena, rng, step)
+    found = FaultCounts(escapes=escapes, flips=puck_flips + robot_flips, overlaps=overlaps)
+    return found, puck_holds + robot_holds
 
 
-def _push_inside(points_m: np.ndarray, clearance_m: float, half_m: float, corner_m: float):
-    """Clamp points into the rounded square shrunk by ``clearance_m``."""
-    pts = np.array(points_m, dtype=np.float64).reshape(-1, 2)
-    inner_half = half_m - clearance_m
-    inner_radius = max(corner_m - clearance_m, 0.0)
-    core = inner_half - inner_radius
-    clamped = np.clip(pts, -inner_half, inner_half)
-    q = np.abs(clamped) - core
-    in_corner = (q[:, 0] > 0.0) & (q[:, 1] > 0.0)
-    if np.any(in_corner):
-        qc = q[in_corner]
-        dist = np.hypot(qc[:, 0], qc[:, 1])
-        scale = np.minimum(1.0, inner_radius / np.maximum(dist, 1e-12))
-        clamped[in_corner] = np.sign(clamped[in_corner]) * (core + qc * scale[:, None])
-    return clamped
+def _fix_flips(
+    client: int, kind: str, bodies: Sequence[int], state: np.ndarray, step: int
+) -> tuple[int, int]:
+    """Set flipped bodies upright and put drifted ones back on their height.
+
+    Returns the numbers of flips and of holds.
+    """
+    if not bodies:
+        return 0, 0
+    rest_z = PUCK_REST_Z_M if kind == "puck" else ROBOT_REST_Z_M
+    tilt = quat_tilt(state[:, 3:7])
+    lift = state[:, 2] - rest_z
+    flipped = (tilt > MAX_TILT_RAD) | (np.abs(lift) > MAX_LIFT_M)
+    held = ~flipped & (np.abs(lift) > HOLD_Z_M)
+    flips = holds = 0
+    for k in np.flatnonzero(flipped | held).tolist():
+        if flipped[k]:
+            flips += 1
+            logger.warning(
+                "step %d: %s %d flipped (tilt %.2f deg, %.4f m off the floor); set upright",
+                step,
+                kind,
+                k,
+                math.degrees(float(tilt[k])),
+                lift[k],
+            )
+            orientation = yaw_quat(float(quat_yaw(state[k, 3:7])))
+            linear, angular = (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)
+        else:
+            holds += 1
+            logger.debug(
+                "step %d: %s %d drifted %.5f m off its height; put back", step, kind, k, lift[k]
+            )
+            orientation = tuple(state[k, 3:7].tolist())
+            # Read the speed first: resetting the position zeroes it.
+            (vx, vy, _), angular = p.getBaseVelocity(bodies[k], physicsClientId=client)
+            linear = (vx, vy, 0.0)
+        p.resetBasePositionAndOrientation(
+            bodies[k],
+            [float(state[k, 0]), float(state[k, 1]), rest_z],
+            orientation,
+            physicsClientId=client,
+        )
+        p.resetBaseVelocity(bodies[k], linear, angular, physicsClientId=client)
+        state[k, 2] = rest_z
+        state[k, 3:7] = orientation
+    return flips, holds
 
 
-def _convex_polygon_sdf(points: np.ndarray, vertices: np.ndarray) -> np.ndarray:
-    """Signed distance from points ``(..., 2)`` to a convex CCW polygon ``(V, 2)``."""
-    a = vertices
-    edge = np.roll(vertices, -1, axis=0) - a  # (V, 2)
-    rel = points[..., None, :] - a  # (..., V, 2)
-    length2 = (edge * edge).sum(axis=1)
-    t = np.clip((rel * edge).sum(axis=-1) / length2, 0.0, 1.0)
-    closest = rel - t[..., None] * edge
-    dist = np.sqrt((closest * closest).sum(axis=-1).min(axis=-1))
-    cross = edge[:, 0] * rel[..., 1] - edge[:, 1] * rel[..., 0]
-    inside = np.all(cross >= 0.0, axis=-1)
-    return np.where(inside, -dist, dist)
+def _fix_puck_escapes(
+    client: int,
+    bodies: Sequence[int],
+    puck_state: np.ndarray,
+    robot_state: np.ndarray,
+    arena: Arena,
+    rng: np.random.Generator,
+    puck_sides: Sequence[int],
+    step: int,
+) -> int:
+    """Move every puck whose centre is beyond the wall to a random free spot."""
+    if not bodies:
+        return 0
+    puck_xy = puck_state[:, :2]
+    escapes = 0
+    for k in np.flatnonzero(arena.outside(puck_xy)).tolist():
+        escapes += 1
+        old = puck_xy[k].copy()
+        others = np.delete(puck_xy, k, axis=0)
+        spot = free_puck_spot(rng, arena, others, camera_poses(robot_state), puck_sides[k])
+        if spot is None:  # pragma: no cover - only in an arena packed full
+            spot = arena.push_inside(old, PUCK_RADIUS_M)[0]
+        teleport_puck(client, bodies[k], spot)
+        puck_xy[k] = spot
+        logger.warning(
+            "step %d: puck %d escaped the arena at (%.4f, %.4f) m; moved to (%.4f, %.4f) m",
+            step,
+            k,
+            old[0],
+            old[1],
+            spot[0],
+            spot[1],
+        )
+    return escapes
 
 
-def _quat_yaw(quat: np.ndarray) -> np.ndarray:
-    """Yaw (rad) of quaternions ``(..., 4)`` in pybullet's (x, y, z, w) order."""
-    x, y, z, w = quat[..., 0], quat[..., 1], quat[..., 2], quat[..., 3]
-    return np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+def _fix_robot_escapes(
+    client: int,
+    bodies: Sequence[int],
+    puck_state: np.ndarray,
+    robot_state: np.ndarray,
+    arena: Arena,
+    rng: np.random.Generator,
+    step: int,
+) -> int:
+    """Move every robot whose centre of mass or gripper centre is beyond the wall."""
+    if not bodies:
+        return 0
+    poses = camera_poses(robot_state)
+    grip = poses[:, :2] + rotate(GRIPPER_CENTRE, poses[:, 2])
+    out = arena.outside(robot_state[:, :2]) | arena.outside(grip)
+    escapes = 0
+    for k in np.flatnonzero(out).tolist():
+        escapes += 1
+        new_pose = free_robot_pose(rng, arena, k, poses, puck_state[:, :2])
+        teleport_robot(client, bodies[k], new_pose)
+        logger.warning(
+            "step %d: robot %d escaped the arena at (%.4f, %.4f) m; moved to (%.4f, %.4f) m",
+            step,
+            k,
+            poses[k, 0],
+            poses[k, 1],
+            new_pose[0],
+            new_pose[1],
+        )
+        poses[k] = new_pose
+    return escapes
 
 
-def _quat_tilt(quat: np.ndarray) -> np.ndarray:
-    """Angle (rad) between the body z axis and the world z axis of quaternions ``(..., 4)``."""
-    x, y = quat[..., 0], quat[..., 1]
-    return np.arccos(np.clip(1.0 - 2.0 * (x * x + y * y), -1.0, 1.0))
+def _fix_overlaps(
+    client: int,
+    bodies: Sequence[int],
+    puck_state: np.ndarray,
+    arena: Arena,
+    rng: np.random.Generator,
+    step: int,
+) -> int:
+    """Push every pair of pucks that overlap too much apart, keeping them inside."""
+    if len(bodies) < 2:
+        return 0
+    xy = puck_state[:, :2]
+    i_all, j_all = np.triu_indices(len(bodies), k=1)
+    d = np.hypot(xy[i_all, 0] - xy[j_all, 0], xy[i_all, 1] - xy[j_all, 1])
+    bad = np.flatnonzero(d < MIN_PUCK_DISTANCE_M)
+    if bad.size == 0:
+        return 0
+    pos = xy.copy()
+    moved: set[int] = set()
+    for pair in bad.tolist():
+        i, j = int(i_all[pair]), int(j_all[pair])
+        logger.warning(
+            "step %d: pucks %d and %d overlap by %.4f m; pushed apart",
+            step,
+            i,
+            j,
+            PUCK_SPACING_M - d[pair],
+        )
+        delta = pos[j] - pos[i]
+        dist = math.hypot(delta[0], delta[1])
+        if dist < 1e-9:
+            angle = rng.uniform(0.0, 2.0 * math.pi)
+            direction = np.array([math.cos(angle), math.sin(angle)])
+        else:
+            direction = delta / dist
+        push = 0.5 * (CORRECTION_SPACING_M - dist)
+        if push > 0.0:
+            pos[i] -= direction * push
+            pos[j] += direction * push
+            moved.update((i, j))
+    pos = arena.push_inside(pos, PUCK_RADIUS_M)
+    for k in sorted(moved):
+        teleport_puck(client, bodies[k], pos[k], float(quat_yaw(puck_state[k, 3:7])))
+    return len(bad)
 
 
+SOLVER_RESIDUAL = 1e-7
+"""Default early-exit threshold of the constraint solver, (m/s)^2 (see PhysicsWorld)."""
+
+
+# --------------------------------------------------------------------------- #
+# Reading pucks from their bounding boxes
+# --------------------------------------------------------------------------- #
 _BOX_TOLERANCE_M = 1e-9
 """Rounding allowance on the size of a puck capsule's bounding box."""
-_UPRIGHT_BOX_LOW = np.array([0.0, 0.0, 2.0 * _PUCK_PROXY_Z_M - _BOX_TOLERANCE_M])
-"""Smallest size (x, y, z) of the bounding box of an upright puck capsule."""
+_UPRIGHT_BOX_LOW = np.array([0.0, 0.0, 2.0 * PUCK_REST_Z_M - _BOX_TOLERANCE_M])
+"""Smallest size (x, y, z) of the bounding box of an upright puck capsule (its foot
+is at the floor, so it is ``2 PUCK_REST_Z_M`` high)."""
 _UPRIGHT_BOX_HIGH = np.array(
     [2.0 * math.sqrt(2.0) * PUCK_RADIUS_M + _BOX_TOLERANCE_M] * 2
-    + [2.0 * _PUCK_PROXY_Z_M + _BOX_TOLERANCE_M]
+    + [2.0 * PUCK_REST_Z_M + _BOX_TOLERANCE_M]
 )
 """Largest size (x, y, z) of the bounding box of an upright puck capsule."""
 _BOX_TO_CENTRE_SIZE = np.block([[0.5 * np.eye(3), -np.eye(3)], [0.5 * np.eye(3), np.eye(3)]])
@@ -652,322 +1479,6 @@ def _tilted_capsules(sizes: np.ndarray) -> list[int]:
     if upright.all():  # the usual case, in fewer numpy calls
         return []
     return np.flatnonzero(~upright.all(axis=1)).tolist()
-
-
-_MOVING_BODY_DYNAMICS = {
-    "lateralFriction": _FRICTION_SQRT,
-    "anisotropicFriction": _PLANAR_FRICTION,
-    "spinningFriction": 0.0,
-    "rollingFriction": 0.0,
-    "restitution": 0.0,
-    # pybullet's damping is the fraction of velocity lost per second.
-    "linearDamping": 1.0 - math.exp(-DAMPING_RATE_PER_S),
-    "angularDamping": 1.0 - math.exp(-DAMPING_RATE_PER_S),
-}
-"""Contact and damping settings shared by pucks and robots."""
-
-
-def _yaw_quat(yaw: float) -> tuple[float, float, float, float]:
-    """Quaternion (x, y, z, w) of a pure yaw."""
-    return (0.0, 0.0, math.sin(yaw / 2.0), math.cos(yaw / 2.0))
-
-
-def _rotate(xy: np.ndarray, theta) -> np.ndarray:
-    """Rotate points ``(..., 2)`` by angles ``theta`` broadcastable to ``(...)``."""
-    c, s = np.cos(theta), np.sin(theta)
-    return np.stack([c * xy[..., 0] - s * xy[..., 1], s * xy[..., 0] + c * xy[..., 1]], axis=-1)
-
-
-def _polygon_area(vertices: np.ndarray) -> float:
-    x, y = vertices[:, 0], vertices[:, 1]
-    return 0.5 * float(np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y))
-
-
-def _polygon_perimeter(vertices: np.ndarray) -> float:
-    return float(np.sum(np.hypot(*(np.roll(vertices, -1, axis=0) - vertices).T)))
-
-
-def _offset_convex_polygon(vertices: np.ndarray, inset: float) -> np.ndarray:
-    """Shrink a convex CCW polygon ``(V, 2)`` by moving every edge ``inset`` inwards."""
-    a = vertices
-    b = np.roll(vertices, -1, axis=0)
-    edge = b - a
-    normal = np.column_stack([-edge[:, 1], edge[:, 0]]) / np.hypot(edge[:, 0], edge[:, 1])[:, None]
-    a = a + inset * normal  # points on the moved edge lines (normals point inwards for CCW)
-    out = []
-    for k in range(len(vertices)):
-        j = k - 1  # the edge before vertex k
-        # Intersect line j (a[j] + s edge[j]) with line k (a[k] + t edge[k]).
-        m = np.column_stack([edge[j], -edge[k]])
-        s_t = np.linalg.solve(m, a[k] - a[j])
-        out.append(a[j] + s_t[0] * edge[j])
-    return np.array(out)
-
-
-def _rounded_square_area(half_width_m: float, corner_radius_m: float) -> float:
-    side = 2.0 * half_width_m
-    return side * side - (4.0 - math.pi) * corner_radius_m**2
-
-
-# Robot outline, for placement and clearance tests.
-_HULL = np.array(ROBOT_HULL_XY_M)
-_SHOULDERS = tuple(np.array(s) for s in ROBOT_SHOULDERS_XY_M)
-_GRIPPER_CENTRE = np.array(GRIPPER_CENTRE_XY_M)
-_COM = np.array(ROBOT_COM_XY_M)
-_ARC_ANGLES = np.linspace(
-    GRIPPER_OPENING_HALF_ANGLE_RAD,
-    2.0 * math.pi - GRIPPER_OPENING_HALF_ANGLE_RAD,
-    GRIPPER_SEGMENTS + 1,
-)
-_ARC_STEP = float(_ARC_ANGLES[1] - _ARC_ANGLES[0])
-_ARC_OUTER = _GRIPPER_CENTRE + (
-    GRIPPER_OUTER_RADIUS_M / math.cos(_ARC_STEP / 2.0)
-) * np.column_stack([np.cos(_ARC_ANGLES), np.sin(_ARC_ANGLES)])
-_OUTLINE_VERTICES = np.vstack([_HULL, *_SHOULDERS, _ARC_OUTER])
-"""Points whose convex pieces make up the robot's outline (the arc's outer points
-are pushed out so that their chords enclose the arc's outer circle)."""
-_X_MIN = float(_OUTLINE_VERTICES[:, 0].min())
-_X_MAX = GRIPPER_CENTRE_XY_M[0] + GRIPPER_OUTER_RADIUS_M
-_BOUND_CENTRE = np.array([0.5 * (_X_MIN + _X_MAX), 0.0])
-_BOUND_RADIUS_M = float(
-    max(
-        np.hypot(*(_OUTLINE_VERTICES - _BOUND_CENTRE).T).max(),
-        np.hypot(*(_GRIPPER_CENTRE - _BOUND_CENTRE)) + GRIPPER_OUTER_RADIUS_M,
-    )
-)
-"""Radius of a circle about ``_BOUND_CENTRE`` (robot frame) that holds the whole robot."""
-_FOOTPRINT_AREA_M2 = (
-    _polygon_area(_HULL)
-    + sum(_polygon_area(s) for s in _SHOULDERS)
-    + math.pi * GRIPPER_OUTER_RADIUS_M**2
-)
-_FOOTPRINT_PERIMETER_M = _polygon_perimeter(_HULL) + 2.0 * math.pi * GRIPPER_OUTER_RADIUS_M
-_GRIPPER_FROM_COM = _GRIPPER_CENTRE - _COM
-_CAMERA_FROM_COM = -_COM
-_CAMERA_FROM_COM_XY = (float(_CAMERA_FROM_COM[0]), float(_CAMERA_FROM_COM[1]))
-_GRIPPER_REACH_M = float(_GRIPPER_FROM_COM[0])
-"""How far ahead of the centre of mass the gripper centre lies (on the robot's x axis)."""
-
-
-def _robot_clearance(points_m: np.ndarray, poses: np.ndarray) -> np.ndarray:
-    """Smallest signed distance from world points ``(M, 2)`` to robots at ``poses (R, 3)``.
-
-    The gripper counts as a full disc, so a point in a pocket is inside the robot.
-    """
-    if poses.shape[0] == 0:
-        return np.full(points_m.shape[0], np.inf)
-    rel = points_m[:, None, :] - poses[None, :, :2]
-    local = _rotate(rel, -poses[None, :, 2])  # (M, R, 2) in each robot's frame
-    d = _convex_polygon_sdf(local, _HULL)
-    for shoulder in _SHOULDERS:
-        d = np.minimum(d, _convex_polygon_sdf(local, shoulder))
-    grip = local - _GRIPPER_CENTRE
-    d = np.minimum(d, np.hypot(grip[..., 0], grip[..., 1]) - GRIPPER_OUTER_RADIUS_M)
-    return d.min(axis=1)
-
-
-def _edge_box(a, b, depth: float, towards, extend_a: float = 0.0, extend_b: float = 0.0):
-    """2-D box with one face on segment a-b and ``depth`` deep towards point ``towards``.
-
-    Returns ``(half_extents_xy, centre_xy, yaw)``.
-    """
-    a, b = np.asarray(a, float), np.asarray(b, float)
-    u = (b - a) / np.hypot(*(b - a))
-    n = np.array([-u[1], u[0]])
-    if np.dot(n, np.asarray(towards, float) - a) < 0.0:
-        n = -n
-    a2, b2 = a - u * extend_a, b + u * extend_b
-    centre = 0.5 * (a2 + b2) + n * depth / 2.0
-    return (float(np.hypot(*(b2 - a2))) / 2.0, depth / 2.0), centre, math.atan2(u[1], u[0])
-
-
-def _robot_collision_boxes() -> list[tuple[tuple[float, float], np.ndarray, float]]:
-    """The shoulder and gripper boxes in the plane: ``(half_extents_xy, centre_xy, yaw)``.
-
-    Robot frame.  Each shoulder is a box along its outer edge, short enough to
-    stay out of the pocket; the gripper arc is 10 boxes whose inner faces are
-    the chords of the 3.6 cm circle, overlapping behind the joints.  (The
-    hull is a convex mesh, see ``PhysicsWorld._build_robots``.)
-    """
-    boxes = []
-    for shoulder in _SHOULDERS:
-        corner = shoulder[0] if abs(shoulder[0][1]) > abs(shoulder[1][1]) else shoulder[1]
-        tip = shoulder[2]
-        u = (tip - corner) / np.hypot(*(tip - corner))
-        boxes.append(_edge_box(corner, corner + 0.030 * u, 0.0105, (0.0, 0.0)))
-    overlap = GRIPPER_THICKNESS_M * math.tan(_ARC_STEP / 2.0) + 1e-4
-    inner = _GRIPPER_CENTRE + GRIPPER_INNER_RADIUS_M * np.column_stack(
-        [np.cos(_ARC_ANGLES), np.sin(_ARC_ANGLES)]
-    )
-    for k in range(GRIPPER_SEGMENTS):
-        mid = 0.5 * (inner[k] + inner[k + 1])
-        boxes.append(
-            _edge_box(
-                inner[k],
-                inner[k + 1],
-                GRIPPER_THICKNESS_M,
-                2.0 * mid - _GRIPPER_CENTRE,  # a point beyond the chord
-                extend_a=overlap if k > 0 else 0.0,
-                extend_b=overlap if k < GRIPPER_SEGMENTS - 1 else 0.0,
-            )
-        )
-    return boxes
-
-
-def _wall_boxes(
-    half_m: float, corner_m: float
-) -> list[tuple[tuple[float, float], np.ndarray, float]]:
-    """The walls' collision boxes in the plane: ``(half_extents_xy, centre_xy, yaw)``.
-
-    Four straight walls run the full outer length (their faces are supporting
-    lines of the convex arena, so the extra length never enters it) and each
-    rounded corner is :data:`CORNER_BOXES` boxes whose inner faces are the
-    chords of the corner arc, lengthened to overlap behind the joints.
-    """
-    t = _WALL_BOX_THICKNESS_M
-    core = half_m - corner_m
-    boxes = []
-    for angle in (0.0, math.pi / 2.0, math.pi, 3.0 * math.pi / 2.0):
-        d = np.array([math.cos(angle), math.sin(angle)])
-        boxes.append(((t / 2.0, half_m + t), d * (half_m + t / 2.0), angle))
-    if corner_m > 0.0:
-        step = (math.pi / 2.0) / CORNER_BOXES
-        extra = t * math.tan(step / 2.0) + 1e-4
-        chord = 2.0 * corner_m * math.sin(step / 2.0)
-        for corner in range(4):
-            centre = np.array(
-                [core if corner in (0, 3) else -core, core if corner in (0, 1) else -core]
-            )
-            for k in range(CORNER_BOXES):
-                mid_angle = corner * math.pi / 2.0 + (k + 0.5) * step
-                normal = np.array([math.cos(mid_angle), math.sin(mid_angle)])
-                face = centre + normal * corner_m * math.cos(step / 2.0)
-                boxes.append(((t / 2.0, chord / 2.0 + extra), face + normal * (t / 2.0), mid_angle))
-    return boxes
-
-
-# --------------------------------------------------------------------------- #
-# Visual meshes
-# --------------------------------------------------------------------------- #
-def _prism_faces(ring: np.ndarray, z0: float, z1: float) -> list:
-    """Faces ``(vertex loop, outward normal)`` of a prism over a convex CCW polygon."""
-    faces = []
-    n = len(ring)
-    faces.append(([(float(x), float(y), z1) for x, y in ring], (0.0, 0.0, 1.0)))
-    faces.append(([(float(x), float(y), z0) for x, y in ring[::-1]], (0.0, 0.0, -1.0)))
-    for i in range(n):
-        (ax, ay), (bx, by) = ring[i], ring[(i + 1) % n]
-        length = math.hypot(bx - ax, by - ay)
-        normal = ((by - ay) / length, -(bx - ax) / length, 0.0)
-        faces.append(([(ax, ay, z0), (bx, by, z0), (bx, by, z1), (ax, ay, z1)], normal))
-    return faces
-
-
-def _disc_mesh(radius_m: float, z0: float, z1: float, sides: int = 16) -> tuple[list, list, list]:
-    """Vertices, indices and normals of a low-poly upright prism (top and sides only)."""
-    a = np.linspace(0.0, 2.0 * math.pi, sides, endpoint=False)
-    ring = np.c_[radius_m * np.cos(a), radius_m * np.sin(a)]
-    verts: list = []
-    norms: list = []
-    idx: list = []
-    verts.append((0.0, 0.0, z1))  # top fan
-    norms.append((0.0, 0.0, 1.0))
-    for x, y in ring.tolist():
-        verts.append((x, y, z1))
-        norms.append((0.0, 0.0, 1.0))
-    for i in range(sides):
-        idx += [0, 1 + i, 1 + (i + 1) % sides]
-    for i in range(sides):  # sides, with their own vertices for flat shading
-        (ax, ay), (bx, by) = ring[i].tolist(), ring[(i + 1) % sides].tolist()
-        nx, ny = math.cos(a[i] + math.pi / sides), math.sin(a[i] + math.pi / sides)
-        base = len(verts)
-        for v in ((ax, ay, z0), (bx, by, z0), (bx, by, z1), (ax, ay, z1)):
-            verts.append(v)
-            norms.append((nx, ny, 0.0))
-        idx += [base, base + 1, base + 2, base, base + 2, base + 3]
-    return verts, idx, norms
-
-
-def _write_obj(path: str, faces: list) -> None:
-    """Write faces (vertex loops with a normal each) as a Wavefront OBJ with flat normals."""
-    lines = []
-    count = 0
-    for k, (loop, normal) in enumerate(faces, start=1):
-        lines.append(f"vn {normal[0]:.6f} {normal[1]:.6f} {normal[2]:.6f}")
-        lines.extend(f"v {x:.6f} {y:.6f} {z:.6f}" for x, y, z in loop)
-        idx = [count + i + 1 for i in range(len(loop))]
-        count += len(loop)
-        lines.extend(
-            f"f {idx[0]}//{k} {idx[i]}//{k} {idx[i + 1]}//{k}" for i in range(1, len(idx) - 1)
-        )
-    with open(path, "w", encoding="ascii") as fh:
-        fh.write("\n".join(lines) + "\n")
-
-
-def _gripper_faces(z_floor: float) -> list:
-    """Faces of the visual gripper arc and shoulders, robot frame, floor at ``z_floor``."""
-    z1 = z_floor + GRIPPER_HEIGHT_M
-    directions = np.column_stack([np.cos(_ARC_ANGLES), np.sin(_ARC_ANGLES)])
-    inner = _GRIPPER_CENTRE + GRIPPER_INNER_RADIUS_M * directions
-    outer = _GRIPPER_CENTRE + GRIPPER_OUTER_RADIUS_M * directions
-    faces: list = []
-    for k in range(GRIPPER_SEGMENTS):
-        quad = np.array([inner[k], outer[k], outer[k + 1], inner[k + 1]])
-        faces.extend(_prism_faces(quad, z_floor, z1))
-    for shoulder in _SHOULDERS:
-        faces.extend(_prism_faces(shoulder, z_floor, z1))
-    return faces
-
-
-def _wall_mesh(half_m: float, corner_m: float, height_m: float):
-    """Vertices, triangle indices and normals of the visible walls (arena frame).
-
-    The inner face follows the collision boxes' polygon; the top reaches out to
-    the boxes' outer edge.  Faces point into the arena and up.
-    """
-    core = half_m - corner_m
-    inner, outer, inward = [], [], []
-    for corner in range(4):
-        centre = np.array(
-            [core if corner in (0, 3) else -core, core if corner in (0, 1) else -core]
-        )
-        for k in range(CORNER_SEGMENTS + 1):
-            ang = corner * math.pi / 2.0 + k * (math.pi / 2.0) / CORNER_SEGMENTS
-            d = np.array([math.cos(ang), math.sin(ang)])
-            inner.append(centre + corner_m * d)
-            outer.append(centre + (corner_m + WALL_THICKNESS_M) * d)
-            inward.append(-d)
-    vertices: list[list[float]] = []
-    normals: list[list[float]] = []
-    indices: list[int] = []
-
-    def quad(corners, normal) -> None:
-        base = len(vertices)
-        for v in corners:
-            vertices.append([float(c) for c in v])
-            normals.append([float(c) for c in normal])
-        indices.extend([base, base + 1, base + 2, base, base + 2, base + 3])
-
-    n = len(inner)
-    for i in range(n):
-        j = (i + 1) % n
-        a, b, oa, ob = inner[i], inner[j], outer[i], outer[j]
-        summed = inward[i] + inward[j]
-        normal = summed / math.hypot(*summed)
-        quad(
-            [(b[0], b[1], 0.0), (a[0], a[1], 0.0), (a[0], a[1], height_m), (b[0], b[1], height_m)],
-            (normal[0], normal[1], 0.0),
-        )
-        quad(
-            [
-                (a[0], a[1], height_m),
-                (oa[0], oa[1], height_m),
-                (ob[0], ob[1], height_m),
-                (b[0], b[1], height_m),
-            ],
-            (0.0, 0.0, 1.0),
-        )
-    return vertices, indices, normals
 
 
 # --------------------------------------------------------------------------- #
@@ -1022,8 +1533,8 @@ class PhysicsWorld:
     solver_residual : float
         The solver stops iterating early once the squared velocity change of an
         iteration, summed over all contact rows, is at most this ((m/s)^2, in
-        [0, 1]; default 1e-7, pybullet's own).  See the module docstring for
-        what larger values save and cost.
+        [0, 1]; default 1e-7, pybullet's own).  See ``docs/design/physics.md``
+        for what larger values save and cost.
     contact_erp : float
         Error reduction parameter of contacts, in (0, 1] (default 1).  It must
         be high, or robots pushing pucks into walls sink them in.
@@ -1032,32 +1543,25 @@ class PhysicsWorld:
     visuals : bool
         Build the visual-only bodies that only renders need: each puck's
         coloured dot and each robot's treads and gripper (default True).
-        Without them a physics step costs about 8 % less (measured with the
-        earlier floor; pybullet still updates and pairs bodies that have no
-        collision shape); the puck and
-        robot bodies themselves look the same.
+        Without them a physics step costs less (pybullet still updates and
+        pairs bodies that have no collision shape); the puck and robot bodies
+        themselves look the same, plain white pucks and blue robots.
 
     The physics defaults keep every fault count at zero, and the worst puck
     overlap under 1 mm, over 100,000 control steps each of robots wandering
-    and of robots pushing pucks into walls, corners and each other; see the
-    module docstring.  Fewer steps or iterations are faster and let pucks
-    overlap by more, up to 2 mm or more now and then.
+    and of robots pushing pucks into walls, corners and each other (see
+    ``docs/design/physics.md``).  Fewer steps or iterations are faster and
+    let pucks overlap by more, up to 2 mm or more now and then.
+
+    Other solver settings are fixed: contact ERP and warm starting 1 (a
+    sustained push converges over steps), cone friction off, resting pucks
+    may sleep, robots never do, and pairs are ordered deterministically, so
+    that the same seed and commands give a bit-identical run.
 
     Notes
     -----
-    Placement follows REFERENCE section 1 with these changes, all for
-    physical validity:
-
-    - robots are placed first and pucks are kept clear of them (the
-      original's bug 7), including out of the grippers' pockets;
-    - besides its origin being at least 11 cm from the wall, a robot's whole
-      outline must lie inside the arena (the original could start a robot's
-      tail inside the wall);
-    - robots keep the original's 44 cm spacing if 1000 tries allow it; after
-      that the spacing is relaxed to non-overlapping outlines, instead of
-      keeping an overlapping last try;
-    - all placement distances get a 2 mm margin, so that nothing starts in
-      contact.
+    Placement follows REFERENCE section 1, with the changes for physical
+    validity listed in :mod:`platforms.pybullet_sim.placement`.
 
     Examples
     --------
@@ -1110,23 +1614,25 @@ class PhysicsWorld:
         self._wall_height_m = _check_float("wall_height_m", wall_height_m, 0.0, 10.0)
         self._seed = _check_int("seed", seed, 0)
 
-        self._half_m = 0.5 * ARENA_WIDTH_M * self._scale
-        self._corner_m = ARENA_CORNER_RADIUS_M * self._scale
-        self._check_capacity()
+        self._arena = Arena.scaled(self._scale)
+        colour_counts = pucks_per_colour(self._n_pucks, self._n_colours)
+        check_capacity(
+            self._arena,
+            n_robots=self._n_robots,
+            colour_counts=colour_counts,
+            modified_puck_placement=self._modified,
+            arena_scale=self._scale,
+        )
 
         self._dt_s = CONTROL_STEP_S / self._substeps
-        decay = math.exp(-DAMPING_RATE_PER_S * self._dt_s)
-        # Force and torque per unit of commanded speed: with the damping applied
-        # first each step, v' = decay * v + F dt / m settles at F dt / (m (1 - decay)).
-        self._force_per_speed = ROBOT_MASS_KG * (1.0 - decay) / self._dt_s
-        self._torque_per_rate = ROBOT_INERTIA_KG_M2 * (1.0 - decay) / self._dt_s
-        self._colours = np.repeat(
-            np.arange(self._n_colours), pucks_per_colour(self._n_pucks, self._n_colours)
-        ).astype(np.int64)
+        self._force_per_speed, self._torque_per_rate = drive_gains(self._dt_s)
+        self._colours = np.repeat(np.arange(self._n_colours), colour_counts).astype(np.int64)
         self._colours.setflags(write=False)
-        self._pairs = np.triu_indices(self._n_pucks, k=1)
-        self._self_pairs = np.diag(np.full(self._n_pucks, np.inf))  # masks i == j
-        self._overlap_limit2 = (PUCK_SPACING_M - MAX_PUCK_OVERLAP_M) ** 2
+        self._sides = puck_sides(self._colours.tolist(), modified_puck_placement=self._modified)
+        # Zero with inf on the diagonal, for the fault test's puck pairs (see any_fault).
+        self._diagonal_inf = np.diag(np.full(self._n_pucks, np.inf))
+        # The state of all pucks and robots upright at the origin, which the
+        # read-back fills in.
         self._upright_state = np.zeros((self._n_pucks + self._n_robots, 7))
         self._upright_state[:, 6] = 1.0
         self._pucks_upright = False
@@ -1191,27 +1697,23 @@ class PhysicsWorld:
         self._fault_rng = np.random.default_rng(fault_seq)
         rng = np.random.default_rng(place_seq)
 
-        robot_poses = self._place_robots(rng)
-        puck_xy = self._place_pucks(rng, robot_poses)
+        robot_poses = place_robots(rng, self._arena, self._n_robots, arena_scale=self._scale)
+        puck_xy = place_pucks(rng, self._arena, robot_poses, self._sides, arena_scale=self._scale)
         self._build(robot_poses, puck_xy)
 
         self._speed_m_s = [0.0] * self._n_robots
         self._rate_rad_s = [0.0] * self._n_robots
         self._update_drives()
         self._step_count = 0
-        self._escapes = 0
-        self._flips = 0
-        self._overlaps = 0
+        self._faults = FaultCounts()
         self._height_holds = 0
         self._read_state()
 
-    # ------------------------------------------------------------------ #
-    # Construction
-    # ------------------------------------------------------------------ #
     def _build(self, robot_poses: np.ndarray, puck_xy: np.ndarray) -> None:
+        """Reset the pybullet client, set the engine up and create every body."""
         cid = self._client
         p.resetSimulation(physicsClientId=cid)
-        p.setGravity(0.0, 0.0, 0.0, physicsClientId=cid)  # planar: see the module docstring
+        p.setGravity(0.0, 0.0, 0.0, physicsClientId=cid)  # planar: see bodies.py
         p.setPhysicsEngineParameter(
             fixedTimeStep=self._dt_s,
             numSubSteps=0,
@@ -1223,77 +1725,20 @@ class PhysicsWorld:
             enableConeFriction=0,
             deterministicOverlappingPairs=1,
             warmStartingFactor=1.0,
-            contactBreakingThreshold=_CONTACT_BREAKING_THRESHOLD,
+            contactBreakingThreshold=CONTACT_BREAKING_THRESHOLD,
             physicsClientId=cid,
         )
-        floor = self._build_floor()
-        walls, wall_boxes = self._build_walls()
-        pucks = self._build_pucks(puck_xy)
-        robots = self._build_robots(robot_poses)
-        dots = self._build_dots(puck_xy) if self._visuals else []
-        parts = self._build_robot_parts(robot_poses) if self._visuals else []
-        self._body_ids = BodyIds(
-            robots=tuple(robots),
-            pucks=tuple(pucks),
-            walls=walls,
-            wall_boxes=wall_boxes,
-            floor=floor,
-            dots=tuple(dots),
-            robot_parts=tuple(parts),
+        self._body_ids = build_bodies(
+            cid,
+            arena=self._arena,
+            wall_height_m=self._wall_height_m,
+            puck_xy=puck_xy,
+            puck_colours=self._colours.tolist(),
+            n_colours=self._n_colours,
+            robot_poses=robot_poses,
+            mesh_dir=self._mesh_dir,
+            visuals=self._visuals,
         )
-
-    def _build_dots(self, puck_xy: np.ndarray) -> list[int]:
-        """One static, visual-only body per puck: its coloured dot, just above its top."""
-        cid = self._client
-        if self._n_pucks == 0:
-            return []
-        vertices, indices, normals = _disc_mesh(PUCK_DOT_RADIUS_M, 0.0, 0.0005)
-        shapes = [
-            p.createVisualShape(
-                p.GEOM_MESH,
-                vertices=vertices,
-                indices=indices,
-                normals=normals,
-                rgbaColor=[*PUCK_COLOURS_RGB[colour], 1.0],
-                physicsClientId=cid,
-            )
-            for colour in range(self._n_colours)
-        ]
-        return [
-            p.createMultiBody(
-                baseMass=0.0,
-                baseCollisionShapeIndex=-1,
-                baseVisualShapeIndex=shapes[int(self._colours[k])],
-                basePosition=[float(puck_xy[k, 0]), float(puck_xy[k, 1]), PUCK_HEIGHT_M],
-                useMaximalCoordinates=True,
-                physicsClientId=cid,
-            )
-            for k in range(self._n_pucks)
-        ]
-
-    def _build_robot_parts(self, poses: np.ndarray) -> list[tuple[int, int]]:
-        """Visual-only bodies for each robot's treads and gripper (see _robot_visuals)."""
-        cid = self._client
-        out = []
-        for pose in poses:
-            pair = []
-            for visual in getattr(self, "_part_visuals", ()):
-                pair.append(
-                    p.createMultiBody(
-                        baseMass=0.0,
-                        baseCollisionShapeIndex=-1,
-                        baseVisualShapeIndex=visual,
-                        basePosition=[float(pose[0]), float(pose[1]), _ROBOT_FRAME_Z_M],
-                        baseOrientation=_yaw_quat(float(pose[2])),
-                        # The same inertial frame as the robot, so that the same
-                        # base pose places the parts where the robot's are.
-                        baseInertialFramePosition=[ROBOT_COM_XY_M[0], ROBOT_COM_XY_M[1], 0.0],
-                        useMaximalCoordinates=True,
-                        physicsClientId=cid,
-                    )
-                )
-            out.append(tuple(pair))
-        return out
 
     def sync_visuals(self, indices: Sequence[int] | None = None) -> None:
         """Move the dot bodies onto their pucks (before rendering; physics never needs it).
@@ -1317,399 +1762,6 @@ class PhysicsWorld:
         for parts, st in zip(self._body_ids.robot_parts, self._robot_state.tolist(), strict=True):
             for b in parts:
                 reset(b, st[:3], st[3:], physicsClientId=cid)
-
-    def _build_floor(self) -> int:
-        """The floor: only a visual box, since nothing rests on it (see the module docstring)."""
-        cid = self._client
-        half = self._half_m + WALL_THICKNESS_M
-        body = p.createMultiBody(
-            baseMass=0.0,
-            baseCollisionShapeIndex=-1,
-            baseVisualShapeIndex=p.createVisualShape(
-                p.GEOM_BOX,
-                halfExtents=[half, half, 0.0005],
-                visualFramePosition=[0.0, 0.0, -0.0005],
-                rgbaColor=[*FLOOR_RGB, 1.0],
-                physicsClientId=cid,
-            ),
-            useMaximalCoordinates=True,
-            physicsClientId=cid,
-        )
-        _sleep(body, cid)
-        return body
-
-    def _build_walls(self) -> tuple[int, tuple[int, ...]]:
-        """Create the visible walls and one static body per wall collision box."""
-        cid = self._client
-        vertices, indices, normals = _wall_mesh(self._half_m, self._corner_m, self._wall_height_m)
-        visual = p.createMultiBody(
-            baseMass=0.0,
-            baseCollisionShapeIndex=-1,
-            baseVisualShapeIndex=p.createVisualShape(
-                p.GEOM_MESH,
-                vertices=vertices,
-                indices=indices,
-                normals=normals,
-                rgbaColor=[*WALL_RGB, 1.0],
-                physicsClientId=cid,
-            ),
-            useMaximalCoordinates=True,
-            physicsClientId=cid,
-        )
-        _sleep(visual, cid)
-        shapes: dict[tuple[float, float], int] = {}
-        boxes = []
-        half_z = (_WALL_BOX_TOP_M - _WALL_BOX_BOTTOM_M) / 2.0
-        centre_z = (_WALL_BOX_TOP_M + _WALL_BOX_BOTTOM_M) / 2.0
-        for (hx, hy), centre, yaw in _wall_boxes(self._half_m, self._corner_m):
-            key = (round(hx, 12), round(hy, 12))
-            if key not in shapes:
-                shapes[key] = p.createCollisionShape(
-                    p.GEOM_BOX, halfExtents=[hx, hy, half_z], physicsClientId=cid
-                )
-            body = p.createMultiBody(
-                baseMass=0.0,
-                baseCollisionShapeIndex=shapes[key],
-                baseVisualShapeIndex=-1,
-                basePosition=[float(centre[0]), float(centre[1]), centre_z],
-                baseOrientation=_yaw_quat(yaw),
-                useMaximalCoordinates=True,
-                physicsClientId=cid,
-            )
-            p.changeDynamics(
-                body, -1, lateralFriction=_FRICTION_SQRT, restitution=0.0, physicsClientId=cid
-            )
-            _sleep(body, cid)
-            # pybullet renders a body without a visual shape by its collision shape;
-            # a fully transparent colour keeps these tall boxes out of camera images.
-            p.changeVisualShape(body, -1, rgbaColor=[0.0, 0.0, 0.0, 0.0], physicsClientId=cid)
-            boxes.append(body)
-        return visual, tuple(boxes)
-
-    def _build_pucks(self, puck_xy: np.ndarray) -> list[int]:
-        cid = self._client
-        if self._n_pucks == 0:
-            return []
-        # The body frame is the capsule's centre: an offset collision frame would
-        # turn the capsule into a compound shape, which gets no speculative contacts.
-        collision = p.createCollisionShape(
-            p.GEOM_CAPSULE, radius=PUCK_RADIUS_M, height=_PUCK_PROXY_LENGTH_M, physicsClientId=cid
-        )
-        # A 16-sided prism: pybullet's cylinder meshes cost TinyRenderer about three
-        # times as much per render.  The coloured dot is a body of its own (_build_dots).
-        vertices, indices, normals = _disc_mesh(
-            PUCK_RADIUS_M, -_PUCK_PROXY_Z_M, PUCK_HEIGHT_M - _PUCK_PROXY_Z_M
-        )
-        white = p.createVisualShape(
-            p.GEOM_MESH,
-            vertices=vertices,
-            indices=indices,
-            normals=normals,
-            rgbaColor=[*PUCK_BODY_RGB, 1.0],
-            physicsClientId=cid,
-        )
-        visuals = [white] * self._n_colours
-        yaw_inertia = 0.5 * PUCK_MASS_KG * PUCK_RADIUS_M**2
-        ids = []
-        for k in range(self._n_pucks):
-            body = p.createMultiBody(
-                baseMass=PUCK_MASS_KG,
-                baseCollisionShapeIndex=collision,
-                baseVisualShapeIndex=visuals[int(self._colours[k])],
-                basePosition=[float(puck_xy[k, 0]), float(puck_xy[k, 1]), _PUCK_PROXY_Z_M],
-                useMaximalCoordinates=True,
-                physicsClientId=cid,
-            )
-            p.changeDynamics(
-                body,
-                -1,
-                # pybullet zeroes the mass unless it comes with the inertia; zero
-                # roll and pitch inertia lock those axes (Bullet inverts 0 to 0).
-                mass=PUCK_MASS_KG,
-                localInertiaDiagonal=[0.0, 0.0, yaw_inertia],
-                activationState=p.ACTIVATION_STATE_ENABLE_SLEEPING,
-                sleepThreshold=_SLEEP_THRESHOLD,
-                **_MOVING_BODY_DYNAMICS,
-                physicsClientId=cid,
-            )
-            ids.append(body)
-        return ids
-
-    def _robot_visuals(self) -> tuple[int, int, int]:
-        """Create the visual shapes shared by all robots: ``(top, treads, gripper)``.
-
-        Each is one colour, so that a renderer can hide and show it with one
-        ``changeVisualShape`` call (pybullet recolours every shape of a link at once).
-        The top is the robot body's own visual; the treads and the gripper are
-        visual-only bodies that :meth:`sync_visuals` keeps on the robot."""
-        cid = self._client
-        z_floor = -_ROBOT_FRAME_Z_M  # the floor, in the robot body's frame
-        top_obj = os.path.join(self._mesh_dir, "robot_top.obj")
-        gripper_obj = os.path.join(self._mesh_dir, "robot_gripper.obj")
-        if not os.path.exists(gripper_obj):
-            _write_obj(
-                top_obj,
-                _prism_faces(_HULL, z_floor + ROBOT_TOP_BOTTOM_M, z_floor + ROBOT_BODY_HEIGHT_M),
-            )
-            _write_obj(gripper_obj, _gripper_faces(z_floor))
-        (_, _), (back_x, back_y), (front_x, _) = ROBOT_HULL_XY_M[:3]
-        tread = [(front_x - back_x) / 2.0, ROBOT_TREAD_WIDTH_M / 2.0, ROBOT_TREAD_HEIGHT_M / 2.0]
-        tread_x = (front_x + back_x) / 2.0
-        tread_y = -back_y - ROBOT_TREAD_WIDTH_M / 2.0
-        tread_z = z_floor + ROBOT_TREAD_HEIGHT_M / 2.0
-        top = p.createVisualShape(
-            p.GEOM_MESH, fileName=top_obj, rgbaColor=[*ROBOT_TOP_RGB, 1.0], physicsClientId=cid
-        )
-        treads = p.createVisualShapeArray(
-            shapeTypes=[p.GEOM_BOX, p.GEOM_BOX],
-            halfExtents=[tread, tread],
-            rgbaColors=[[*TREAD_RGB, 1.0], [*TREAD_RGB, 1.0]],
-            visualFramePositions=[[tread_x, tread_y, tread_z], [tread_x, -tread_y, tread_z]],
-            physicsClientId=cid,
-        )
-        gripper = p.createVisualShape(
-            p.GEOM_MESH, fileName=gripper_obj, rgbaColor=[*GRIPPER_RGB, 1.0], physicsClientId=cid
-        )
-        return top, treads, gripper
-
-    def _build_robots(self, poses: np.ndarray) -> list[int]:
-        """Create the robots: one rigid body each, with a compound collision shape.
-
-        The compound has two layers.  The lower one (6 to 16 cm above the
-        floor) holds the hull, the shoulders and the 10 arc boxes that pucks
-        meet.  The upper *bow layer*, above the pucks' tall capsules, holds a
-        copy of the hull and a solid disc filling the gripper, so that robots
-        meet robots and walls with their bows, as in the original: grippers
-        cannot hook into each other or into hulls (a 6 mm arc would tunnel
-        through another in one physics step), and two robots carrying pucks
-        head-on meet bow to bow before the pucks touch.
-        """
-        cid = self._client
-        if self._n_robots == 0:
-            return []
-        boxes = _robot_collision_boxes()
-        hull = _offset_convex_polygon(_HULL, _MESH_MARGIN_M)
-        low_obj = os.path.join(self._mesh_dir, "robot_hull_low.obj")
-        high_obj = os.path.join(self._mesh_dir, "robot_hull_high.obj")
-        frame_z = _ROBOT_FRAME_Z_M
-        if not os.path.exists(low_obj):
-            _write_obj(
-                low_obj,
-                _prism_faces(hull, _ROBOT_BOX_BOTTOM_M - frame_z, _ROBOT_BOX_TOP_M - frame_z),
-            )
-            _write_obj(high_obj, _prism_faces(hull, _BOW_BOTTOM_M - frame_z, _BOW_TOP_M - frame_z))
-        half_z = (_ROBOT_BOX_TOP_M - _ROBOT_BOX_BOTTOM_M) / 2.0
-        box_z = (_ROBOT_BOX_TOP_M + _ROBOT_BOX_BOTTOM_M) / 2.0 - frame_z
-        bow_z = (_BOW_TOP_M + _BOW_BOTTOM_M) / 2.0 - frame_z
-        n = len(boxes)
-        shape_types = [p.GEOM_MESH, p.GEOM_MESH] + [p.GEOM_BOX] * n + [p.GEOM_CYLINDER]
-        if len(shape_types) > _MAX_COMPOUND_CHILDREN:  # pragma: no cover - a bad geometry edit
-            raise RuntimeError(
-                f"a robot needs {len(shape_types)} collision shapes; pybullet keeps 16"
-            )
-        zero = [0.0, 0.0, 0.0]
-        identity = [0.0, 0.0, 0.0, 1.0]
-        collision = p.createCollisionShapeArray(
-            shapeTypes=shape_types,
-            fileNames=[low_obj, high_obj] + [""] * (n + 1),
-            meshScales=[[1.0, 1.0, 1.0]] * (n + 3),
-            halfExtents=[zero, zero] + [[hx, hy, half_z] for (hx, hy), _, _ in boxes] + [zero],
-            radii=[0.0] * (n + 2) + [GRIPPER_OUTER_RADIUS_M],
-            lengths=[0.0] * (n + 2) + [_BOW_TOP_M - _BOW_BOTTOM_M],
-            collisionFramePositions=[zero, zero]
-            + [[float(c[0]), float(c[1]), box_z] for _, c, _ in boxes]
-            + [[GRIPPER_CENTRE_XY_M[0], GRIPPER_CENTRE_XY_M[1], bow_z]],
-            collisionFrameOrientations=[identity, identity]
-            + [list(_yaw_quat(yaw)) for _, _, yaw in boxes]
-            + [identity],
-            physicsClientId=cid,
-        )
-        visual, treads, gripper = self._robot_visuals()
-        self._part_visuals = (treads, gripper)
-        ids = []
-        for pose in poses:
-            body = p.createMultiBody(
-                baseMass=ROBOT_MASS_KG,
-                baseCollisionShapeIndex=collision,
-                baseVisualShapeIndex=visual,
-                # createMultiBody places the link frame (the camera origin); reset
-                # and get calls use the centre of mass (see _teleport_robot).
-                basePosition=[float(pose[0]), float(pose[1]), _ROBOT_FRAME_Z_M],
-                baseOrientation=_yaw_quat(float(pose[2])),
-                baseInertialFramePosition=[ROBOT_COM_XY_M[0], ROBOT_COM_XY_M[1], 0.0],
-                useMaximalCoordinates=True,
-                physicsClientId=cid,
-            )
-            p.changeDynamics(
-                body,
-                -1,
-                mass=ROBOT_MASS_KG,  # see _build_pucks
-                localInertiaDiagonal=[0.0, 0.0, ROBOT_INERTIA_KG_M2],
-                activationState=p.ACTIVATION_STATE_DISABLE_SLEEPING,
-                **_MOVING_BODY_DYNAMICS,
-                physicsClientId=cid,
-            )
-            ids.append(body)
-        return ids
-
-    # ------------------------------------------------------------------ #
-    # Placement
-    # ------------------------------------------------------------------ #
-    def _puck_capacity(self, area_share: float) -> int:
-        """Conservative number of pucks that random placement fits in a share of the arena."""
-        inset = PUCK_RADIUS_M + PLACEMENT_MARGIN_M
-        area = area_share * _rounded_square_area(
-            max(self._half_m - inset, 0.0), max(self._corner_m - inset, 0.0)
-        )
-        grow = PUCK_RADIUS_M + PLACEMENT_MARGIN_M
-        robot_area = _FOOTPRINT_AREA_M2 + _FOOTPRINT_PERIMETER_M * grow + math.pi * grow**2
-        area -= self._n_robots * robot_area
-        per_puck = math.pi * (PUCK_RADIUS_M + PLACEMENT_MARGIN_M / 2.0) ** 2
-        return max(int(PACKING_FRACTION * area / per_puck), 0)
-
-    def _robot_capacity(self) -> int:
-        """Conservative number of robots that random placement fits in the arena."""
-        inset = _BOUND_RADIUS_M + PLACEMENT_MARGIN_M
-        if self._half_m <= inset:
-            return 0
-        area = _rounded_square_area(self._half_m - inset, max(self._corner_m - inset, 0.0))
-        per_robot = math.pi * (_BOUND_RADIUS_M + PLACEMENT_MARGIN_M / 2.0) ** 2
-        return int(PACKING_FRACTION * area / per_robot)
-
-    def _check_capacity(self) -> None:
-        if self._n_robots > 0:
-            fit = self._robot_capacity()
-            if self._n_robots > fit:
-                raise ValueError(
-                    f"n_robots={self._n_robots} is too many to place in an arena of "
-                    f"arena_scale={self._scale:g}: at most {fit} robots fit"
-                )
-        if self._n_pucks == 0:
-            return
-        if self._modified:
-            left = pucks_per_colour(self._n_pucks, self._n_colours)[0]
-            right = self._n_pucks - left
-            fit = self._puck_capacity(0.5)
-            if max(left, right) > fit:
-                side = "x < 0 (colour 0)" if left >= right else "x > 0 (colours 1 and up)"
-                raise ValueError(
-                    f"n_pucks={self._n_pucks} is too many to place with "
-                    f"modified_puck_placement: {max(left, right)} pucks go in {side}, where at "
-                    f"most {fit} fit with arena_scale={self._scale:g} and n_robots={self._n_robots}"
-                )
-        else:
-            fit = self._puck_capacity(1.0)
-            if self._n_pucks > fit:
-                raise ValueError(
-                    f"n_pucks={self._n_pucks} is too many to place: at most {fit} pucks fit "
-                    f"in an arena of arena_scale={self._scale:g} with n_robots={self._n_robots}"
-                )
-
-    def _uniform_points(self, rng: np.random.Generator, n: int, x_side: int = 0) -> np.ndarray:
-        """``n`` points uniform in the arena's bounding square, or in its half ``x_side``."""
-        h = self._half_m
-        x_lo, x_hi = {0: (-h, h), -1: (-h, 0.0), 1: (0.0, h)}[x_side]
-        return np.column_stack([rng.uniform(x_lo, x_hi, n), rng.uniform(-h, h, n)])
-
-    def _robot_outline_inside(self, poses: np.ndarray) -> np.ndarray:
-        """True for poses ``(M, 3)`` whose whole robot outline is inside the arena."""
-        verts = poses[:, None, :2] + _rotate(_OUTLINE_VERTICES[None], poses[:, None, 2])
-        sdf = rounded_square_sdf(
-            verts.reshape(-1, 2), half_width_m=self._half_m, corner_radius_m=self._corner_m
-        ).reshape(len(poses), -1)
-        return np.all(sdf <= -PLACEMENT_MARGIN_M, axis=1)
-
-    def _robot_spots_ok(self, cand: np.ndarray, placed: np.ndarray, *, spaced: bool) -> np.ndarray:
-        sdf = rounded_square_sdf(
-            cand[:, :2], half_width_m=self._half_m, corner_radius_m=self._corner_m
-        )
-        ok = (sdf <= -ROBOT_WALL_CLEARANCE_M) & self._robot_outline_inside(cand)
-        if placed.shape[0]:
-            cb = cand[:, :2] + _rotate(_BOUND_CENTRE, cand[:, 2])
-            pb = placed[:, :2] + _rotate(_BOUND_CENTRE, placed[:, 2])
-            d = np.hypot(*np.moveaxis(cb[:, None, :] - pb[None, :, :], -1, 0))
-            ok &= np.all(d >= 2.0 * _BOUND_RADIUS_M + PLACEMENT_MARGIN_M, axis=1)
-            if spaced:
-                d0 = np.hypot(*np.moveaxis(cand[:, None, :2] - placed[None, :, :2], -1, 0))
-                ok &= np.all(d0 >= ROBOT_SPACING_M, axis=1)
-        return ok
-
-    def _place_robots(self, rng: np.random.Generator) -> np.ndarray:
-        placed = np.zeros((0, 3))
-        batch = 64
-        for k in range(self._n_robots):
-            tries = 0
-            chosen = None
-            spaced = True
-            while tries < MAX_PLACEMENT_TRIES:
-                cand = np.column_stack(
-                    [self._uniform_points(rng, batch), rng.uniform(0.0, 2.0 * math.pi, batch)]
-                )
-                spaced = tries < ROBOT_SPACING_TRIES
-                if spaced:
-                    cand = cand[: ROBOT_SPACING_TRIES - tries]
-                ok = self._robot_spots_ok(cand, placed, spaced=spaced)
-                tries += len(cand)
-                if np.any(ok):
-                    chosen = cand[int(np.argmax(ok))]
-                    break
-            if chosen is None:
-                raise ValueError(
-                    f"could not place robot {k} of n_robots={self._n_robots} in an arena of "
-                    f"arena_scale={self._scale:g} after {MAX_PLACEMENT_TRIES} tries; "
-                    f"use fewer robots or a larger arena"
-                )
-            if not spaced:
-                logger.info(
-                    "robot %d placed closer than %.2f m to another robot after %d tries",
-                    k,
-                    ROBOT_SPACING_M,
-                    ROBOT_SPACING_TRIES,
-                )
-            placed = np.vstack([placed, chosen])
-        return placed
-
-    def _puck_spots_ok(
-        self, cand: np.ndarray, pucks: np.ndarray, robot_poses: np.ndarray
-    ) -> np.ndarray:
-        sdf = rounded_square_sdf(cand, half_width_m=self._half_m, corner_radius_m=self._corner_m)
-        ok = sdf <= -(PUCK_RADIUS_M + PLACEMENT_MARGIN_M)
-        if pucks.shape[0]:
-            dx = cand[:, None, 0] - pucks[None, :, 0]
-            dy = cand[:, None, 1] - pucks[None, :, 1]
-            ok &= np.all(dx * dx + dy * dy >= (PUCK_SPACING_M + PLACEMENT_MARGIN_M) ** 2, axis=1)
-        return ok & (_robot_clearance(cand, robot_poses) >= PUCK_RADIUS_M + PLACEMENT_MARGIN_M)
-
-    def _free_puck_spot(
-        self, rng: np.random.Generator, pucks: np.ndarray, robot_poses: np.ndarray, x_side: int
-    ) -> np.ndarray | None:
-        """A uniform random spot where a puck touches nothing, or None if none was found."""
-        batch = 128
-        for _ in range(MAX_PLACEMENT_TRIES // batch):
-            cand = self._uniform_points(rng, batch, x_side)
-            ok = self._puck_spots_ok(cand, pucks, robot_poses)
-            if np.any(ok):
-                return cand[int(np.argmax(ok))]
-        return None
-
-    def _puck_side(self, k: int) -> int:
-        """Half of the arena (-1: x < 0, 1: x > 0, 0: any) where puck ``k`` is placed."""
-        if not self._modified:
-            return 0
-        return -1 if self._colours[k] == 0 else 1
-
-    def _place_pucks(self, rng: np.random.Generator, robot_poses: np.ndarray) -> np.ndarray:
-        placed = np.zeros((self._n_pucks, 2))
-        for k in range(self._n_pucks):
-            spot = self._free_puck_spot(rng, placed[:k], robot_poses, self._puck_side(k))
-            if spot is None:
-                raise ValueError(
-                    f"could not place puck {k} of n_pucks={self._n_pucks} in an arena of "
-                    f"arena_scale={self._scale:g} with n_robots={self._n_robots}; "
-                    f"use fewer pucks or a larger arena"
-                )
-            placed[k] = spot
-        return placed
 
     # ------------------------------------------------------------------ #
     # Commands and stepping
@@ -1823,9 +1875,7 @@ class PhysicsWorld:
             step(cid)
         self.bullet_seconds += time.perf_counter() - t0
         self._step_count += 1
-        self._read_state()
-        if self._any_fault():
-            self._correct_faults()
+        self._check_invariants()
 
     def enforce_invariants(self) -> FaultCounts:
         """Check the invariants now, and count, log and correct every fault found.
@@ -1841,16 +1891,39 @@ class PhysicsWorld:
             :attr:`faults`).
         """
         self._require_open()
-        before = self.faults
+        return self._check_invariants()
+
+    def _check_invariants(self) -> FaultCounts:
+        """Read the state back, test it cheaply and, if that finds anything, exactly.
+
+        The exact checks read the state again exactly (with the pucks' yaw,
+        which the corrections keep), correct what they find, and the state is
+        read back once more.  Returns the faults found.
+        """
         self._read_state()
-        if self._any_fault():
-            self._correct_faults()
-        after = self.faults
-        return FaultCounts(
-            escapes=after.escapes - before.escapes,
-            flips=after.flips - before.flips,
-            overlaps=after.overlaps - before.overlaps,
+        if not any_fault(
+            self._puck_state,
+            self._robot_state,
+            pucks_upright=self._pucks_upright,
+            arena=self._arena,
+            diagonal_inf=self._diagonal_inf,
+        ):
+            return FaultCounts()
+        self._read_state(exact=True)
+        found, holds = correct_faults(
+            self._client,
+            self._body_ids,
+            self._puck_state,
+            self._robot_state,
+            arena=self._arena,
+            rng=self._fault_rng,
+            puck_sides=self._sides,
+            step=self._step_count,
         )
+        self._faults += found
+        self._height_holds += holds
+        self._read_state()
+        return found
 
     # ------------------------------------------------------------------ #
     # State
@@ -1866,7 +1939,13 @@ class PhysicsWorld:
         wide and deep, which the box of no capsule tilted by more than about
         1e-7 rad is (:func:`_tilted_capsules`).  A puck whose box is
         not upright is read exactly; the others are recorded upright and at
-        yaw 0 (pucks are round; :meth:`_correct_faults` reads their yaw).
+        yaw 0 (pucks are round; the exact read for fault corrections gets
+        their yaw).
+
+        Sets ``_state`` (rows ``(x, y, z, qx, qy, qz, qw)``, pucks then robots'
+        centres of mass), its views ``_puck_state`` and ``_robot_state``, and
+        ``_pucks_upright``: whether every puck's orientation is known to be
+        exactly upright (then the fault test need not look at it).
         """
         cid = self._client
         get = p.getBasePositionAndOrientation
@@ -1890,8 +1969,6 @@ class PhysicsWorld:
             extend(position)
             extend(orientation)
         raw = np.array(values)
-        # Whether every puck's orientation is known to be exactly upright (then the
-        # fault check need not look at it).
         self._pucks_upright = False
         if exact:
             state = raw.reshape(n + self._n_robots, 7)
@@ -1923,12 +2000,12 @@ class PhysicsWorld:
     def puck_tilts_rad(self) -> np.ndarray:
         """Angle of each puck's axis from the vertical, radians: (n_pucks,) float64."""
         self._require_open()
-        return _quat_tilt(self._puck_state[:, 3:7])
+        return quat_tilt(self._puck_state[:, 3:7])
 
     def puck_lifts_m(self) -> np.ndarray:
         """Height of each puck above its resting height on the floor: (n_pucks,) float64."""
         self._require_open()
-        return self._puck_state[:, 2] - _PUCK_PROXY_Z_M
+        return self._puck_state[:, 2] - PUCK_REST_Z_M
 
     @property
     def puck_colours(self) -> np.ndarray:
@@ -1951,30 +2028,17 @@ class PhysicsWorld:
         """:meth:`robot_poses` as a list of ``(x, y, theta)`` tuples (for a few robots,
         cheaper to build and to read than an array)."""
         self._require_open()
-        # A few robots: plain Python, with numpy's arctan2 (as _quat_yaw; its results
-        # differ from math.atan2's in the last bit) and math's cos and sin (the same
-        # as numpy's).
-        rows = self._robot_state.tolist()
-        theta = np.arctan2(
-            [2.0 * (w * z + x * y) for *_, x, y, z, w in rows],
-            [1.0 - 2.0 * (y * y + z * z) for *_, x, y, z, w in rows],
-        ).tolist()
-        cx, cy = _CAMERA_FROM_COM_XY
-        poses = []
-        for (px, py, *_), th in zip(rows, theta, strict=True):
-            c, s = math.cos(th), math.sin(th)
-            poses.append((px + (c * cx - s * cy), py + (s * cx + c * cy), th))
-        return poses
+        return camera_pose_rows(self._robot_state.tolist())
 
     def robot_tilts_rad(self) -> np.ndarray:
         """Angle of each robot's z axis from the vertical, radians: (n_robots,) float64."""
         self._require_open()
-        return _quat_tilt(self._robot_state[:, 3:7])
+        return quat_tilt(self._robot_state[:, 3:7])
 
     @property
     def faults(self) -> FaultCounts:
         """Invariant faults found (and corrected) since the last reset."""
-        return FaultCounts(escapes=self._escapes, flips=self._flips, overlaps=self._overlaps)
+        return self._faults
 
     @property
     def height_holds(self) -> int:
@@ -2013,14 +2077,19 @@ class PhysicsWorld:
         return self._scale
 
     @property
+    def arena(self) -> Arena:
+        """The arena's shape."""
+        return self._arena
+
+    @property
     def arena_half_width_m(self) -> float:
         """Half the inner width of the arena (0.935 m times the scale)."""
-        return self._half_m
+        return self._arena.half_width_m
 
     @property
     def arena_corner_radius_m(self) -> float:
         """Radius of the arena's rounded corners (0.155 m times the scale)."""
-        return self._corner_m
+        return self._arena.corner_radius_m
 
     @property
     def visuals(self) -> bool:
@@ -2071,33 +2140,11 @@ class PhysicsWorld:
         pts = np.asarray(points_m, dtype=np.float64)
         if pts.ndim != 2 or pts.shape[1] != 2:
             raise ValueError(f"points_m must have shape (N, 2), got {pts.shape}")
-        sdf = rounded_square_sdf(pts, half_width_m=self._half_m, corner_radius_m=self._corner_m)
-        return sdf <= -clearance_m
+        return self._arena.sdf(pts) <= -clearance_m
 
     # ------------------------------------------------------------------ #
-    # Moving bodies (disturbances, calibration layouts, corrections)
+    # Moving bodies (disturbances, calibration layouts)
     # ------------------------------------------------------------------ #
-    def _teleport_puck(self, k: int, xy, yaw: float = 0.0) -> None:
-        cid = self._client
-        body = self._body_ids.pucks[k]
-        p.resetBasePositionAndOrientation(
-            body, [float(xy[0]), float(xy[1]), _PUCK_PROXY_Z_M], _yaw_quat(yaw), physicsClientId=cid
-        )
-        p.resetBaseVelocity(body, [0.0, 0.0, 0.0], [0.0, 0.0, 0.0], physicsClientId=cid)
-
-    def _teleport_robot(self, k: int, pose) -> None:
-        cid = self._client
-        body = self._body_ids.robots[k]
-        pose = np.asarray(pose, dtype=np.float64)
-        com = _camera_to_com(pose)
-        p.resetBasePositionAndOrientation(
-            body,
-            [float(com[0]), float(com[1]), _ROBOT_FRAME_Z_M],
-            _yaw_quat(float(pose[2])),
-            physicsClientId=cid,
-        )
-        p.resetBaseVelocity(body, [0.0, 0.0, 0.0], [0.0, 0.0, 0.0], physicsClientId=cid)
-
     @staticmethod
     def _check_indices(indices, count: int) -> np.ndarray:
         idx = np.arange(count) if indices is None else np.asarray(indices)
@@ -2139,7 +2186,7 @@ class PhysicsWorld:
                 f"{PUCK_RADIUS_M} m from the wall; rows {np.flatnonzero(bad).tolist()} do not"
             )
         for k, xy in zip(idx.tolist(), pos, strict=True):
-            self._teleport_puck(k, xy)
+            teleport_puck(self._client, self._body_ids.pucks[k], xy)
         self._read_state()
 
     def set_robot_poses(self, poses: np.ndarray, *, indices: Sequence[int] | None = None) -> None:
@@ -2160,14 +2207,14 @@ class PhysicsWorld:
             raise ValueError(f"poses must have shape ({len(idx)}, 3), got {arr.shape}")
         if not np.all(np.isfinite(arr)):
             raise ValueError("poses must be finite")
-        bad = ~self._robot_outline_inside(arr) if len(arr) else np.zeros(0, dtype=bool)
+        bad = ~robot_outline_inside(self._arena, arr) if len(arr) else np.zeros(0, dtype=bool)
         if np.any(bad):
             raise ValueError(
                 f"poses must keep each robot inside the arena; rows "
                 f"{np.flatnonzero(bad).tolist()} put part of a robot in or beyond the wall"
             )
         for k, pose in zip(idx.tolist(), arr, strict=True):
-            self._teleport_robot(k, pose)
+            teleport_robot(self._client, self._body_ids.robots[k], pose)
         self._read_state()
 
     def relocate_pucks_randomly(self, indices: Sequence[int], rng: np.random.Generator) -> None:
@@ -2194,237 +2241,12 @@ class PhysicsWorld:
         keep[idx] = False
         fixed = self._puck_state[keep, :2]
         for k in idx.tolist():
-            spot = self._free_puck_spot(rng, fixed, poses, self._puck_side(k))
+            spot = free_puck_spot(rng, self._arena, fixed, poses, self._sides[k])
             if spot is None:
                 raise RuntimeError(f"no free spot found for puck {k}: the arena is too full")
-            self._teleport_puck(k, spot)
+            teleport_puck(self._client, self._body_ids.pucks[k], spot)
             fixed = np.vstack([fixed, spot])
         self._read_state()
-
-    # ------------------------------------------------------------------ #
-    # Invariants
-    # ------------------------------------------------------------------ #
-    def _any_fault(self) -> bool:
-        """Cheap check of all invariants on the state just read.
-
-        A few whole-array numpy operations on the pucks, and plain Python on
-        the few robots; the exact, per-body tests run only when this finds
-        something.
-        """
-        core = self._half_m - self._corner_m
-        corner2 = self._corner_m**2
-        if self._n_pucks:
-            pucks = self._puck_state
-            if not self._pucks_upright:
-                quat_xy = pucks[:, 3:5]
-                if (quat_xy * quat_xy).sum(axis=1).max() > _COS_MAX_TILT_HALF:
-                    return True
-            if np.abs(pucks[:, 2] - _PUCK_PROXY_Z_M).max() > _HOLD_Z_M:
-                return True  # a flip, or only a drift to hold (_fix_flips)
-            beyond = np.abs(pucks[:, :2]) - core
-            np.maximum(beyond, 0.0, out=beyond)
-            if (beyond * beyond).sum(axis=1).max() > corner2:
-                return True
-            if self._n_pucks > 1:
-                x, y = pucks[:, 0], pucks[:, 1]
-                d2 = x[:, None] - x[None, :]
-                d2 *= d2
-                dy = y[:, None] - y[None, :]
-                dy *= dy
-                d2 += dy
-                d2 += self._self_pairs
-                if d2.min() < self._overlap_limit2:
-                    return True
-        reach = _GRIPPER_REACH_M
-        for x, y, z, qx, qy, qz, qw in self._robot_state.tolist():
-            if qx * qx + qy * qy > _COS_MAX_TILT_HALF:
-                return True
-            if abs(z - _ROBOT_FRAME_Z_M) > _HOLD_Z_M:
-                return True
-            # The centre of mass, and the gripper centre (yaw quaternion: cos = 1 - 2
-            # qz^2, sin = 2 qz qw).
-            grip = (x + (reach - 2.0 * reach * qz * qz), y + 2.0 * reach * qz * qw)
-            for px, py in ((x, y), grip):
-                bx = max(abs(px) - core, 0.0)
-                by = max(abs(py) - core, 0.0)
-                if bx * bx + by * by > corner2:
-                    return True
-        return False
-
-    def _correct_faults(self) -> None:
-        """Count, log and correct every fault in the state just read, then re-read it."""
-        self._read_state(exact=True)  # with the pucks' yaw, which corrections keep
-        self._fix_flips()
-        self._fix_escapes()
-        self._fix_overlaps()
-        self._read_state()
-
-    def _fix_flips(self) -> None:
-        cid = self._client
-        groups = (
-            ("puck", self._body_ids.pucks, self._puck_state, _PUCK_PROXY_Z_M),
-            ("robot", self._body_ids.robots, self._robot_state, _ROBOT_FRAME_Z_M),
-        )
-        for kind, bodies, state, rest_z in groups:
-            if not bodies:
-                continue
-            tilt = _quat_tilt(state[:, 3:7])
-            lift = state[:, 2] - rest_z
-            flipped = (tilt > MAX_TILT_RAD) | (np.abs(lift) > MAX_LIFT_M)
-            held = ~flipped & (np.abs(lift) > _HOLD_Z_M)
-            for k in np.flatnonzero(flipped | held).tolist():
-                if flipped[k]:
-                    self._flips += 1
-                    logger.warning(
-                        "step %d: %s %d flipped (tilt %.2f deg, %.4f m off the floor); set upright",
-                        self._step_count,
-                        kind,
-                        k,
-                        math.degrees(float(tilt[k])),
-                        lift[k],
-                    )
-                    orientation = _yaw_quat(float(_quat_yaw(state[k, 3:7])))
-                    linear, angular = (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)
-                else:
-                    self._height_holds += 1
-                    logger.debug(
-                        "step %d: %s %d drifted %.5f m off its height; put back",
-                        self._step_count,
-                        kind,
-                        k,
-                        lift[k],
-                    )
-                    orientation = tuple(state[k, 3:7].tolist())
-                    # Read the speed first: resetting the position zeroes it.
-                    (vx, vy, _), angular = p.getBaseVelocity(bodies[k], physicsClientId=cid)
-                    linear = (vx, vy, 0.0)
-                p.resetBasePositionAndOrientation(
-                    bodies[k],
-                    [float(state[k, 0]), float(state[k, 1]), rest_z],
-                    orientation,
-                    physicsClientId=cid,
-                )
-                p.resetBaseVelocity(bodies[k], linear, angular, physicsClientId=cid)
-                state[k, 2] = rest_z
-                state[k, 3:7] = orientation
-
-    def _fix_escapes(self) -> None:
-        core = self._half_m - self._corner_m
-        if self._n_pucks:
-            puck_xy = self._puck_state[:, :2]
-            for k in np.flatnonzero(
-                _outside_rounded_square(puck_xy, core, self._corner_m)
-            ).tolist():
-                self._escapes += 1
-                old = puck_xy[k].copy()
-                others = np.delete(puck_xy, k, axis=0)
-                spot = self._free_puck_spot(
-                    self._fault_rng, others, self.robot_poses(), self._puck_side(k)
-                )
-                if spot is None:  # pragma: no cover - only in an arena packed full
-                    spot = _push_inside(old, PUCK_RADIUS_M, self._half_m, self._corner_m)[0]
-                self._teleport_puck(k, spot)
-                puck_xy[k] = spot
-                logger.warning(
-                    "step %d: puck %d escaped the arena at (%.4f, %.4f) m; moved to (%.4f, %.4f) m",
-                    self._step_count,
-                    k,
-                    old[0],
-                    old[1],
-                    spot[0],
-                    spot[1],
-                )
-        if self._n_robots:
-            poses = self.robot_poses()
-            com = self._robot_state[:, :2]
-            grip = poses[:, :2] + _rotate(_GRIPPER_CENTRE, poses[:, 2])
-            out = _outside_rounded_square(com, core, self._corner_m) | _outside_rounded_square(
-                grip, core, self._corner_m
-            )
-            for k in np.flatnonzero(out).tolist():
-                self._escapes += 1
-                new_pose = self._free_robot_pose(k, poses)
-                self._teleport_robot(k, new_pose)
-                logger.warning(
-                    "step %d: robot %d escaped the arena at (%.4f, %.4f) m; "
-                    "moved to (%.4f, %.4f) m",
-                    self._step_count,
-                    k,
-                    poses[k, 0],
-                    poses[k, 1],
-                    new_pose[0],
-                    new_pose[1],
-                )
-                poses[k] = new_pose
-
-    def _free_robot_pose(self, k: int, poses: np.ndarray) -> np.ndarray:
-        """A random pose for robot ``k``, keeping its heading, clear of walls, robots and pucks."""
-        others = np.delete(poses, k, axis=0)
-        pucks = self._puck_state[:, :2]
-        batch = 64
-        for _ in range(MAX_PLACEMENT_TRIES // batch):
-            cand = np.column_stack(
-                [self._uniform_points(self._fault_rng, batch), np.full(batch, poses[k, 2])]
-            )
-            ok = self._robot_spots_ok(cand, others, spaced=False)
-            for c in np.flatnonzero(ok).tolist():
-                clear = _robot_clearance(pucks, cand[c][None]).min() if len(pucks) else np.inf
-                if clear >= PUCK_RADIUS_M + PLACEMENT_MARGIN_M:
-                    return cand[c]
-        raise RuntimeError(f"no free spot found for robot {k}: the arena is too full")
-
-    def _fix_overlaps(self) -> None:
-        if self._n_pucks < 2:
-            return
-        xy = self._puck_state[:, :2]
-        i_all, j_all = self._pairs
-        d = np.hypot(xy[i_all, 0] - xy[j_all, 0], xy[i_all, 1] - xy[j_all, 1])
-        bad = np.flatnonzero(d < PUCK_SPACING_M - MAX_PUCK_OVERLAP_M)
-        if bad.size == 0:
-            return
-        pos = xy.copy()
-        moved: set[int] = set()
-        for pair in bad.tolist():
-            i, j = int(i_all[pair]), int(j_all[pair])
-            self._overlaps += 1
-            logger.warning(
-                "step %d: pucks %d and %d overlap by %.4f m; pushed apart",
-                self._step_count,
-                i,
-                j,
-                PUCK_SPACING_M - d[pair],
-            )
-            delta = pos[j] - pos[i]
-            dist = math.hypot(delta[0], delta[1])
-            if dist < 1e-9:
-                angle = self._fault_rng.uniform(0.0, 2.0 * math.pi)
-                direction = np.array([math.cos(angle), math.sin(angle)])
-            else:
-                direction = delta / dist
-            push = 0.5 * (_CORRECTION_SPACING_M - dist)
-            if push > 0.0:
-                pos[i] -= direction * push
-                pos[j] += direction * push
-                moved.update((i, j))
-        pos = _push_inside(pos, PUCK_RADIUS_M, self._half_m, self._corner_m)
-        for k in sorted(moved):
-            self._teleport_puck(k, pos[k], float(_quat_yaw(self._puck_state[k, 3:7])))
-
-
-def _camera_to_com(pose: np.ndarray) -> np.ndarray:
-    """World (x, y) of the centre of mass of a robot whose camera pose is ``pose``."""
-    return pose[:2] + _rotate(_COM, pose[2])
-
-
-def _sleep(body: int, client: int) -> None:
-    """Send a static body to sleep, as Bullet's own ``addRigidBody`` does and pybullet's not.
-
-    An awake static body has its bounding box renewed and its transform
-    reported in every physics step (with 84 wall boxes, 20 per corner, 8 % of
-    the physics instructions), and pairs with every sleeping puck near it.  Asleep, it
-    still stops everything that moves.
-    """
-    p.changeDynamics(body, -1, activationState=p.ACTIVATION_STATE_SLEEP, physicsClientId=client)
 
 
 def _release(client: int, mesh_dir: str) -> None:
