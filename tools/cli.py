@@ -16,7 +16,7 @@ from collections.abc import Sequence
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from tools import calibrate, sim_calibrate, sweep, synth, trial
+    from tools import calibrate, report, rescore, sim_calibrate, sweep, synth, trial
 
     p = argparse.ArgumentParser(
         prog="cachecons",
@@ -29,6 +29,8 @@ def build_parser() -> argparse.ArgumentParser:
     sim_calibrate.add_parser(sub)
     trial.add_parser(sub)
     sweep.add_parser(sub)
+    rescore.add_parser(sub)
+    report.add_parser(sub)
     for command in sub.choices.values():  # -v also works after the subcommand
         command.add_argument(
             "-v", "--verbose", action="count", default=argparse.SUPPRESS, help="more log output"
