@@ -1,5 +1,5 @@
 """Tests of the pybullet simulator's physical world (platforms/pybullet_sim/physics.py and
-the modules it is built from: arena, robot, motion, visuals)."""
+the modules it is built from: arena, robot, motion, visuals, bodies, placement)."""
 
 from __future__ import annotations
 
@@ -13,8 +13,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from platforms.pybullet_sim import bodies, placement, robot
 from platforms.pybullet_sim import physics as ph
-from platforms.pybullet_sim import robot
 from platforms.pybullet_sim.arena import Arena
 from platforms.pybullet_sim.physics import PhysicsWorld
 
@@ -279,7 +279,7 @@ def test_placement_follows_the_reference_rules(seed):
         assert robot.robot_clearance(xy, poses).min() >= ph.PUCK_RADIUS_M
         robot_sdf = ph.rounded_square_sdf(poses[:, :2], half_width_m=half, corner_radius_m=radius)
         assert robot_sdf.max() <= -ph.ROBOT_WALL_CLEARANCE_M
-        assert ph.robot_outline_inside(w.arena, poses).all()
+        assert placement.robot_outline_inside(w.arena, poses).all()
         gaps = np.hypot(*(poses[:, None, :2] - poses[None, :, :2]).transpose(2, 0, 1))
         assert (gaps + np.diag(np.full(4, np.inf))).min() >= ph.ROBOT_SPACING_M
         assert np.all(np.abs(poses[:, 2]) <= math.pi)
@@ -435,7 +435,7 @@ def test_robots_carrying_pucks_head_on_meet_bow_to_bow():
         )
         assert bow_gap < 0.01  # they did drive into each other
         assert w.faults.total == 0
-        assert np.abs(w._robot_state[:, 2] - ph.ROBOT_REST_Z_M).max() < 1e-3
+        assert np.abs(w._robot_state[:, 2] - bodies.ROBOT_REST_Z_M).max() < 1e-3
 
 
 # --------------------------------------------------------------------------- #
@@ -468,7 +468,7 @@ def test_no_faults_in_a_crowded_small_arena():
 
 
 def test_an_escaped_puck_is_counted_logged_and_put_back(world, caplog):
-    ph.teleport_puck(
+    bodies.teleport_puck(
         world.client_id, world.body_ids().pucks[3], (world.arena_half_width_m + 0.05, 0.0)
     )
     with caplog.at_level(logging.WARNING, logger=ph.__name__):
@@ -569,7 +569,7 @@ def test_robot_poses_equal_the_vectorised_formula(world):
             world.set_command(k, float(rng.uniform(-1, 1)), float(rng.normal(0.0, 1.0)))
         world.step_control()
         state = world._robot_state
-        theta = ph.quat_yaw(state[:, 3:7])
+        theta = bodies.quat_yaw(state[:, 3:7])
         camera = np.array(robot.CAMERA_FROM_COM_XY)
         want = np.column_stack([state[:, :2] + robot.rotate(camera, theta), theta])
         assert np.array_equal(world.robot_poses(), want)
@@ -634,13 +634,13 @@ def test_a_small_height_drift_is_held_without_a_fault(world):
 
 
 def test_an_escaped_robot_is_put_back(world, caplog):
-    ph.teleport_robot(
+    bodies.teleport_robot(
         world.client_id, world.body_ids().robots[1], (world.arena_half_width_m + 0.3, 0.0, 0.0)
     )
     with caplog.at_level(logging.WARNING, logger=ph.__name__):
         assert world.enforce_invariants() == ph.FaultCounts(escapes=1)
     assert "robot 1 escaped" in caplog.text
-    assert ph.robot_outline_inside(world.arena, world.robot_poses()).all()
+    assert placement.robot_outline_inside(world.arena, world.robot_poses()).all()
 
 
 # --------------------------------------------------------------------------- #
