@@ -316,17 +316,39 @@ def test_bilinear_lookup_falls_back_to_the_nearest_pixel():
     point is the nearest pixel's (NaN when that does not see the floor either)."""
     import cv2
 
-    from visionmap.perceive import _bilinear_all
+    from visionmap.perceive import _ground_points
 
     rng = np.random.default_rng(3)
     lut = rng.uniform(-0.3, 0.3, (12, 16, 2)).astype(np.float32)
     lut[4:6, 5:8] = np.nan
     uv = [(float(u), float(v)) for u, v in rng.uniform(0, 15, (300, 2)) * [1.0, 11 / 15]]
-    xs, ys = _bilinear_all(lut, uv)
+    xs, ys = _ground_points(lut, uv, 0)
     m = np.array(uv, np.float32).reshape(1, -1, 2)
     lin = cv2.remap(lut, m, None, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)[0]
     near = cv2.remap(lut, m, None, cv2.INTER_NEAREST, borderMode=cv2.BORDER_REPLICATE)[0]
     want = np.where(np.isnan(lin[:, :1]), near, lin)
     assert np.isnan(lin[:, 0]).any() and not np.isnan(want[:, 0]).all()
     assert np.array_equal(np.c_[xs, ys], want.astype(float), equal_nan=True)
-    assert _bilinear_all(lut, []) == ([], [])
+    assert _ground_points(lut, [], 0) == ([], [])
+
+
+def test_results_built_without_init_equal_the_constructors(cal):
+    """The hot path builds its results without running their __init__
+    (types._instance_without_init): every field is set, and the objects equal what the
+    constructors make from the same fields (the result types validate nothing)."""
+    import dataclasses
+
+    from visionmap.types import Cluster, LocalMap, OccupancyGrid, Puck
+
+    for cls in (Puck, Cluster, OccupancyGrid, LocalMap):
+        assert not hasattr(cls, "__post_init__"), cls
+    lab = project_scene(cal, [(0.0612, 0.0), (0.20, 0.0), (0.20, 0.09), (0.3, -0.1)], [0, 0, 0, 1])
+    lm = perceive_labels(lab, cal)
+    assert len(lm.pucks) == 4 and any(c.size == 2 for c in lm.clusters)
+    for obj in (lm, lm.grid, *lm.pucks, *lm.clusters):
+        fields = {f.name: getattr(obj, f.name) for f in dataclasses.fields(obj)}
+        assert vars(obj) == fields  # every field, nothing else
+        again = type(obj)(**fields)
+        for name, value in fields.items():
+            got = getattr(again, name)
+            assert got is value or got == value

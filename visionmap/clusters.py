@@ -11,7 +11,7 @@ from collections.abc import Iterable, Sequence
 
 import numpy as np
 
-from visionmap.types import Cluster, _new
+from visionmap.types import Cluster, _instance_without_init
 
 PUCK_DIAMETER_M = 0.063
 LINK_DISTANCE_M = 1.5 * PUCK_DIAMETER_M
@@ -150,7 +150,7 @@ def _assemble(
             sy += ys[k]
         c = colour_index[root]
         out.append(
-            _new(
+            _instance_without_init(
                 Cluster,
                 {
                     "colour": colours[c],

@@ -13,8 +13,9 @@ OBSTACLE = 1
 """Walls and anything black (the original's WALL)."""
 ROBOT = 2
 """Another robot's visible body."""
-PUCK_BASE = 3
-"""Label of puck colour 0; colour ``k`` is ``PUCK_BASE + k``."""
+PUCK_BASE = ROBOT + 1
+"""Label of puck colour 0 (3); colour ``k`` is ``PUCK_BASE + k``.  It follows ``ROBOT``,
+so that the labels of robots and pucks are one range (perception finds both at once)."""
 MAX_PUCK_COLOURS = 8
 UNSEEN = 255
 """A pixel that does not see the floor, or a grid cell that no pixel fills."""

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import difflib
 from dataclasses import dataclass
+from functools import cached_property
 from pathlib import Path
 
 import yaml
@@ -77,7 +78,7 @@ class Palette:
     robot: ColourClass
     pucks: tuple[ColourClass, ...]
 
-    @property
+    @cached_property
     def colours(self) -> tuple[str, ...]:
         """Puck colour names in index order."""
         return tuple(c.name for c in self.pucks)

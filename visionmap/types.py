@@ -15,11 +15,19 @@ import numpy as np
 from visionmap import labels as L
 
 
-def _new(cls: type, values: dict) -> Any:
-    """Build a frozen dataclass without running its ``__init__`` (hot path only: for
-    result types that have no validation of their own)."""
+def _instance_without_init(cls: type, fields: dict) -> Any:
+    """An instance of the frozen dataclass ``cls`` holding ``fields``, made without
+    running its ``__init__``.
+
+    For perception's hot path only.  A frozen dataclass's ``__init__`` sets each field
+    through ``object.__setattr__``, which makes a ``Puck`` or a ``Cluster`` cost about
+    1.5 us more than filling its ``__dict__`` does; a control step of 4 robots builds
+    50 to 100 of them, 5 to 10 % of the step.  Safe only for the result types of this
+    module, which have no ``__post_init__``, and only with every field given
+    (``tests/test_perception.py`` checks both against the real constructors).
+    """
     o: Any = object.__new__(cls)
-    o.__dict__.update(values)
+    o.__dict__.update(fields)
     return o
 
 
