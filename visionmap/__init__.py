@@ -5,13 +5,8 @@ blobs and pucks, the occupancy grid, gripper state and puck clusters.
 """
 
 from visionmap import calibration, labels
-from visionmap.clusters import (
-    LINK_DISTANCE_M,
-    PUCK_DIAMETER_M,
-    find_clusters,
-    largest_cluster,
-    smallest_cluster,
-)
+from visionmap.clusters import LINK_DISTANCE_M, find_clusters, largest_cluster, smallest_cluster
+from visionmap.geometry import PUCK_DIAMETER_M
 from visionmap.palette import Palette, builtin_palette_path, load_palette
 from visionmap.perceive import PerceptionParams, perceive, perceive_labels, segment
 from visionmap.types import Cluster, LocalMap, OccupancyGrid, Puck

@@ -11,9 +11,9 @@ from collections.abc import Iterable, Sequence
 
 import numpy as np
 
+from visionmap.geometry import PUCK_DIAMETER_M
 from visionmap.types import Cluster, _instance_without_init
 
-PUCK_DIAMETER_M = 0.063
 LINK_DISTANCE_M = 1.5 * PUCK_DIAMETER_M
 """The paper's cluster link distance: 1.5 puck diameters, 9.45 cm."""
 

@@ -14,6 +14,7 @@ import math
 import numpy as np
 
 from visionmap.camera import FisheyeCamera
+from visionmap.geometry import PUCK_DOT_RADIUS_M, PUCK_HEIGHT_M, PUCK_RADIUS_M
 
 GRID_X_M = (0.3556, 0.2540, 0.1524, 0.0508)
 """Rows of the calibration grid, far to near (REFERENCE section 7)."""
@@ -22,9 +23,8 @@ GRID_Y_M = (0.3048, 0.2032, 0.1016, 0.0, -0.1016, -0.2032, -0.3048)
 ROBOT_POINTS_M = ((0.0254, 0.03175), (0.0254, -0.03175))
 """The two clicked points on the robot in the original files."""
 
-PUCK_RADIUS_M = 0.0315
-DISC_RADIUS_M = 0.021
-PUCK_HEIGHT_M = 0.01
+DISC_RADIUS_M = PUCK_DOT_RADIUS_M
+"""Radius of the coloured disc on a puck's top (``geometry.PUCK_DOT_RADIUS_M``)."""
 
 
 def reference_camera(
