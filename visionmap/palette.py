@@ -18,7 +18,6 @@ radius and minimum blob area.  Radii and areas are given for the palette's
 
 from __future__ import annotations
 
-import difflib
 from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
@@ -26,6 +25,7 @@ from pathlib import Path
 import yaml
 
 from visionmap import labels as L
+from visionmap.suggest import did_you_mean
 
 
 class PaletteError(ValueError):
@@ -88,9 +88,10 @@ class Palette:
         for k, c in enumerate(self.pucks):
             if c.name == name:
                 return k
-        hint = difflib.get_close_matches(name, self.colours, n=1)
-        extra = f"; did you mean {hint[0]!r}?" if hint else ""
-        raise ValueError(f"unknown puck colour {name!r}, known: {list(self.colours)}{extra}")
+        raise ValueError(
+            f"unknown puck colour {name!r}, known: {list(self.colours)}"
+            f"{did_you_mean(name, self.colours)}"
+        )
 
     def classes(self) -> tuple[ColourClass, ...]:
         """All classes in order of precedence: pucks, then robot, then obstacle."""
@@ -113,9 +114,10 @@ _TOP_KEYS = {"format", "name", "description", "reference_size", "obstacle", "rob
 
 
 def _unknown(path: str, where: str, key: str, allowed: set[str]) -> PaletteError:
-    hint = difflib.get_close_matches(key, sorted(allowed), n=1)
-    extra = f"; did you mean {hint[0]!r}?" if hint else ""
-    return PaletteError(f"{path}: {where}{key}: unknown key{extra} (allowed: {sorted(allowed)})")
+    return PaletteError(
+        f"{path}: {where}{key}: unknown key{did_you_mean(key, sorted(allowed))} "
+        f"(allowed: {sorted(allowed)})"
+    )
 
 
 def _parse_class(path: str, where: str, d: object, label: int, name: str | None) -> ColourClass:
