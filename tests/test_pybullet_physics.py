@@ -1,5 +1,5 @@
 """Tests of the pybullet simulator's physical world (platforms/pybullet_sim/physics.py and
-the modules it is built from: arena, robot, motion, visuals, bodies, placement)."""
+the modules it is built from: arena, robot, motion, visuals, bodies, placement, invariants)."""
 
 from __future__ import annotations
 

@@ -3,120 +3,29 @@
 :class:`PhysicsWorld` owns one pybullet client (``p.DIRECT``) that holds a
 rounded square arena with black walls and a white floor, white pucks with a
 coloured dot, and SRV-1 robots with a passive C-shaped gripper.  It advances
-the world one control step (:data:`CONTROL_STEP_S`) at a time and after every
-control step checks the world's invariants: no body outside the arena, no
-tilted or lifted puck, no overlapping pucks.  Every violation is counted in
-:attr:`PhysicsWorld.faults`, logged and corrected.
+the world one control step (:data:`CONTROL_STEP_S`) at a time, reads the
+state back and after every control step checks the world's invariants: no
+body outside the arena, no tilted or lifted puck, no overlapping pucks.
+Every violation is counted in :attr:`PhysicsWorld.faults`, logged and
+corrected.
 
-Model
------
 The original simulator (JBox2D) is two-dimensional, and so in effect is this
-one, although every body is a 3-D pybullet body that a camera can render:
+one, although every body is a 3-D pybullet body that a camera can render.
+The world's parts each have a module of their own:
 
-- The world is planar.  There is no gravity and the floor has no collision
-  shape (it is only seen), so nothing has floor friction (robots cannot
-  crawl or drift, pucks cannot creep) and no physics time goes on resting
-  contacts.  (Earlier versions had a frictionless floor under gravity; with
-  sleeping static bodies and fewer corner boxes, see below, the planar world
-  takes 36 % fewer physics instructions at the same solver iterations, for
-  wandering robots over 1050 control steps, measured with the bow layer at
-  1.10 m.)  Roll and pitch are locked
-  (zero inverse inertia about x and y; the limit of "1000 times the
-  inertia"), so nothing tips over, and friction acts only in the plane
-  (anisotropic friction, 1/1000 along z), so contacts between the vertical
-  faces of pucks, robots and walls push nothing up or down, except by
-  rounding: a body whose height drifts by more than 0.5 mm is put back on
-  its height, counted in :attr:`PhysicsWorld.height_holds` (0 to 4 times in
-  100,000 control steps of the stress runs).
-- Collision shapes are *proxies* that differ from the visible bodies out of
-  the plane; in the plane they are exactly the original's shapes.  Every
-  puck is a vertical capsule of the puck's radius with its foot at the floor,
-  1.06 m tall.  Walls are boxes 1.4 m high and 20 cm thick.  A robot is a
-  compound of two layers: the hull (a convex prism), shoulders
-  and 10-segment gripper arc from 6 to 16 cm, which pucks meet, and a *bow
-  layer* from 1.20 to 1.30 m, well above the pucks, with a copy of the hull and a
-  solid disc filling the gripper.  As with the original's bow fixture,
-  robots meet other robots and walls with it, so grippers cannot hook into
-  each other (a 6 mm arc would tunnel through another in one physics step)
-  and two robots carrying pucks head-on meet bow to bow before the pucks
-  touch.  Pucks and walls are tall because Bullet scales its
-  speculative-contact distance with a shape's size: at this height every
-  puck contact is predicted about 2 cm ahead, more than any body travels in
-  one physics step, so pucks do not sink into walls or each other before a
-  contact exists.
-- Each wall box is a separate static rigid body, and pucks are single
-  capsules, because Bullet gives no speculative contacts to the children of a
-  compound shape.  (A robot has to be a compound; its contacts with pucks
-  start on touching, which costs at most a few millimetres of overlap for one
-  step.)  Static bodies are sent to sleep, as Bullet's own ``addRigidBody``
-  does (pybullet's does not), so that they cost little in a physics step
-  until something touches them.
-- Robots move by the original's force and torque law (REFERENCE section 1)
-  under the original's damping: every physics step a force along the heading
-  and a yaw torque are applied, and linear and angular damping of rate
-  17.5/s (the Box2D 2.1 factor 0.2857 per 1/14 s) act on robots and pucks
-  alike.  The force and torque are scaled so that the steady speeds are
-  exactly :func:`command_velocities`; they are reached with a first-order lag,
-  97.7 % within one control step.  Because a robot's push is a finite force,
-  a robot jammed against pucks and walls stalls instead of squeezing them
-  through.
-- Contacts use friction 0.2 and restitution 0, as in the original.
+========================================  ===================================================
+:mod:`~platforms.pybullet_sim.arena`      the rounded square: distances, inside tests, walls
+:mod:`~platforms.pybullet_sim.robot`      the robot's outline, gripper and centre of mass
+:mod:`~platforms.pybullet_sim.motion`     control step, masses, damping, the drive law
+:mod:`~platforms.pybullet_sim.visuals`    colours, visible sizes and meshes
+:mod:`~platforms.pybullet_sim.bodies`     collision proxies, dynamics, building the bodies
+:mod:`~platforms.pybullet_sim.placement`  initial placement and random free spots
+:mod:`~platforms.pybullet_sim.invariants` faults: the cheap test, the exact checks, the fixes
+this module                               the world: building, stepping, commands, read-back
+========================================  ===================================================
 
-Solver settings (defaults of :class:`PhysicsWorld`) and why
-------------------------------------------------------------
-- 3 physics steps of 71.3 ms per 0.214 s control step, and up to 40 solver
-  iterations.  A robot moves at most 1.5 cm per physics step, within the
-  speculative-contact distance.  A robot pushing pucks into walls, corners
-  or another robot is a chain of contacts between a heavy body (the robot,
-  4.7 times a puck) and light ones, which Gauss-Seidel solves slowly; most
-  islands (a robot and what it touches) stop iterating early, after about 5
-  iterations on average, so the iteration limit costs time only in those
-  chains.  Robots pushing pucks into walls and corners, 32 seeds of 5000
-  control steps, in the planar world: the worst puck overlap was 0.83 mm
-  with 40 iterations (no step above 1 mm), 1.31 mm with 30 (1 step) and
-  1.70 mm with 25 (8 steps); the earlier world with a floor under gravity,
-  at 25 iterations, had 1.30 mm (5 steps).  (These runs had the bow layer
-  at 1.10 m; with it at 1.20 m and 40 iterations, the same 32 seeds: worst
-  0.90 mm, no step above 1 mm.)  40 iterations cost 3 % more instructions than 25 in the
-  CACHECONS trial loop.  With the final settings, six 100,000-step runs of
-  wandering, mixed and pushing robots had no fault, a worst puck overlap of
-  0.55-0.69 mm and a worst wall penetration of 0.32-0.54 mm.
-  With 3 steps of 15 iterations (and a floor), robots pushing pucks into
-  walls overlapped two pucks by 2-3 mm 5 times in 100,000 control steps;
-  without the bow layer, 4 steps of 15 iterations did so about once per
-  100,000 steps.  2 steps of 35 overlapped two pucks by 2.1 mm once in
-  100,000 mixed steps.
-- Sorting does not depend on these settings beyond the seed-to-seed spread:
-  CACHECONS's TWC over 20,000 steps, seeds 0-25, had a median of 0.9956
-  with 3 x 25 against 0.9945 with 4 x 20, in the world with a floor (any
-  small change moves a seed's TWC by up to 0.03).
-- The solver's early exit stays at pybullet's 1e-7 (``solver_residual``).
-  1e-5 saves 10-25 % of the physics time (wandering robots 0.92 -> 0.68 ms
-  per control step, mixed 0.64 -> 0.57; 2 % of the CACHECONS trial loop's
-  instructions) and kept every fault count at zero over 100,000 steps each
-  of wandering (seeds 0 and 1), mixed and pushing (seeds 0 and 1) robots and
-  over the 100,000-step standard trial, but the worst puck overlap seen rose
-  from 0.6-1.1 mm to 2.0 mm, at the fault limit: Gauss-Seidel converges
-  slowly along a heavy robot's chain of pushed pucks, in small steps that an
-  early exit takes for convergence.  (Measured in the world with a floor.)
-- Contact ERP 1.0 and warm-starting factor 1.0: full warm starting carries
-  the last step's impulses over, so a sustained push converges over steps.
-- Cone friction off; resting pucks may sleep (threshold 5 mm/s); robots never
-  sleep; deterministic pair ordering, so the same seed and commands give a
-  bit-identical run.
-
-Rendering
----------
-Only the visual shapes are meant to be seen: walls (one black mesh), floor
-(a white box), pucks (white body and coloured dot) and robots (black treads,
-blue top, grey gripper).  The tall collision proxies never show: pucks and
-robots have their own visuals, and the wall boxes' automatic stand-in
-visuals are fully transparent, which TinyRenderer skips at no cost.  The
-dots, treads and gripper are bodies of their own, kept in place by
-:meth:`PhysicsWorld.sync_visuals`; a world built with ``visuals=False`` (the
-projected camera's, which renders nothing) leaves them out, since pybullet
-updates every body in every physics step, and shows plain white pucks and
-blue robots.
+``docs/design/physics.md`` explains the model and the solver settings, with
+the measurements behind them.
 
 Frames and units
 ----------------
@@ -127,14 +36,12 @@ original calibration files).  A robot pose is ``(x, y, theta)`` of that origin.
 
 from __future__ import annotations
 
-import logging
 import math
 import shutil
 import tempfile
 import time
 import weakref
 from collections.abc import Sequence
-from dataclasses import dataclass
 from types import TracebackType
 
 import numpy as np
@@ -151,14 +58,19 @@ from platforms.pybullet_sim.arena import (
 from platforms.pybullet_sim.bodies import (
     CONTACT_BREAKING_THRESHOLD,
     PUCK_REST_Z_M,
-    ROBOT_REST_Z_M,
     BodyIds,
     build_bodies,
     quat_tilt,
-    quat_yaw,
     teleport_puck,
     teleport_robot,
-    yaw_quat,
+)
+from platforms.pybullet_sim.invariants import (
+    MAX_LIFT_M,
+    MAX_PUCK_OVERLAP_M,
+    MAX_TILT_RAD,
+    FaultCounts,
+    any_fault,
+    correct_faults,
 )
 from platforms.pybullet_sim.motion import (
     CONTROL_STEP_S,
@@ -177,7 +89,6 @@ from platforms.pybullet_sim.placement import (
     ROBOT_WALL_CLEARANCE_M,
     check_capacity,
     free_puck_spot,
-    free_robot_pose,
     place_pucks,
     place_robots,
     puck_sides,
@@ -185,20 +96,16 @@ from platforms.pybullet_sim.placement import (
     robot_outline_inside,
 )
 from platforms.pybullet_sim.robot import (
-    GRIPPER_CENTRE,
     GRIPPER_CENTRE_XY_M,
     GRIPPER_INNER_RADIUS_M,
     GRIPPER_OPENING_HALF_ANGLE_RAD,
     GRIPPER_OUTER_RADIUS_M,
-    GRIPPER_REACH_M,
     GRIPPER_SEGMENTS,
     GRIPPER_THICKNESS_M,
     ROBOT_COM_XY_M,
     ROBOT_HULL_XY_M,
     ROBOT_SHOULDERS_XY_M,
     camera_pose_rows,
-    camera_poses,
-    rotate,
 )
 from platforms.pybullet_sim.visuals import (
     FLOOR_RGB,
@@ -272,375 +179,6 @@ __all__ = [
     "pucks_per_colour",
     "rounded_square_sdf",
 ]
-
-logger = logging.getLogger(__name__)
-
-
-MAX_TILT_RAD = math.radians(5.0)
-"""A puck or robot tilted further than this has flipped."""
-MAX_LIFT_M = 0.005
-"""A puck or robot more than this above (or below) its resting height has also flipped."""
-MAX_PUCK_OVERLAP_M = 0.002
-"""Two pucks whose discs overlap by more than this are a fault."""
-HOLD_Z_M = 0.0005
-"""A puck or robot this far off its resting height is put back on it (a hold)."""
-MIN_PUCK_DISTANCE_M = PUCK_SPACING_M - MAX_PUCK_OVERLAP_M
-"""Two puck centres closer than this overlap by more than :data:`MAX_PUCK_OVERLAP_M`."""
-CORRECTION_SPACING_M = 2.0 * PUCK_RADIUS_M + 0.0005
-"""Distance to which overlapping pucks are pushed apart."""
-MAX_TILT_QUAT_XY2 = (1.0 - math.cos(MAX_TILT_RAD)) / 2.0
-"""Largest ``qx^2 + qy^2`` of a unit quaternion whose z axis is tilted by at most
-:data:`MAX_TILT_RAD` (the z axis's vertical component is ``1 - 2 (qx^2 + qy^2)``)."""
-
-
-@dataclass(frozen=True)
-class FaultCounts:
-    """Counts of invariant violations since the last reset.
-
-    Each count is the number of bodies (or puck pairs) found violating an
-    invariant after a control step, before the violation was corrected.
-
-    Attributes
-    ----------
-    escapes : int
-        Pucks or robots found outside the arena.
-    flips : int
-        Pucks or robots tilted past :data:`MAX_TILT_RAD`, or more than
-        :data:`MAX_LIFT_M` off their resting height.
-    overlaps : int
-        Puck pairs overlapping by more than :data:`MAX_PUCK_OVERLAP_M`.
-    """
-
-    escapes: int = 0
-    flips: int = 0
-    overlaps: int = 0
-
-    @property
-    def total(self) -> int:
-        """Sum of all counts."""
-        return self.escapes + self.flips + self.overlaps
-
-    def as_dict(self) -> dict[str, int]:
-        """Return ``{"escapes": ..., "flips": ..., "overlaps": ...}``."""
-        return {"escapes": self.escapes, "flips": self.flips, "overlaps": self.overlaps}
-
-    def __add__(self, other: FaultCounts) -> FaultCounts:
-        """Counts of both, added field by field."""
-        return FaultCounts(
-            escapes=self.escapes + other.escapes,
-            flips=self.flips + other.flips,
-            overlaps=self.overlaps + other.overlaps,
-        )
-
-
-# --------------------------------------------------------------------------- #
-# The cheap test, after every control step
-# --------------------------------------------------------------------------- #
-def any_fault(
-    puck_state: np.ndarray,
-    robot_state: np.ndarray,
-    *,
-    pucks_upright: bool,
-    arena: Arena,
-    diagonal_inf: np.ndarray,
-) -> bool:
-    """Whether the state may hold a fault or a height to hold, cheaply.
-
-    A few whole-array numpy operations on the pucks, and plain Python on the
-    few robots.  It tests what :func:`correct_faults` tests, in squared
-    distances and quaternion components instead of angles and square roots.
-
-    Parameters
-    ----------
-    puck_state : (N, 7) float64
-        The pucks' state rows.
-    robot_state : (R, 7) float64
-        The robots' state rows (centres of mass).
-    pucks_upright : bool
-        True if every puck is known to be exactly upright, so that its tilt
-        need not be tested (the world's read-back knows this for free).
-    arena : Arena
-        The arena.
-    diagonal_inf : (N, N) float64
-        Zero, with inf on the diagonal: added to the pucks' squared distances
-        so that no puck counts as overlapping itself.  (The caller makes it
-        once; building it costs more than the rest of the puck pair test.)
-
-    Returns
-    -------
-    bool
-        False only if there is certainly nothing for :func:`correct_faults` to do.
-    """
-    core = arena.core_m
-    corner2 = arena.corner_radius_m**2
-    if len(puck_state):
-        # Flipped: tilted, or off its height (also a mere drift to hold).
-        if not pucks_upright:
-            quat_xy = puck_state[:, 3:5]
-            if (quat_xy * quat_xy).sum(axis=1).max() > MAX_TILT_QUAT_XY2:
-                return True
-        if np.abs(puck_state[:, 2] - PUCK_REST_Z_M).max() > HOLD_Z_M:
-            return True
-        # Escaped: the centre beyond the wall (Arena.outside, in place).
-        beyond = np.abs(puck_state[:, :2]) - core
-        np.maximum(beyond, 0.0, out=beyond)
-        if (beyond * beyond).sum(axis=1).max() > corner2:
-            return True
-        # Overlapping: the closest two centres, in squared distances, in place.
-        if len(puck_state) > 1:
-            x, y = puck_state[:, 0], puck_state[:, 1]
-            d2 = x[:, None] - x[None, :]
-            d2 *= d2
-            dy = y[:, None] - y[None, :]
-            dy *= dy
-            d2 += dy
-            d2 += diagonal_inf
-            if d2.min() < MIN_PUCK_DISTANCE_M**2:
-                return True
-    reach = GRIPPER_REACH_M
-    for x, y, z, qx, qy, qz, qw in robot_state.tolist():
-        if qx * qx + qy * qy > MAX_TILT_QUAT_XY2:
-            return True
-        if abs(z - ROBOT_REST_Z_M) > HOLD_Z_M:
-            return True
-        # Escaped: the centre of mass, or the gripper centre, beyond the wall
-        # (yaw quaternion: cos = 1 - 2 qz^2, sin = 2 qz qw).
-        grip = (x + (reach - 2.0 * reach * qz * qz), y + 2.0 * reach * qz * qw)
-        for px, py in ((x, y), grip):
-            bx = max(abs(px) - core, 0.0)
-            by = max(abs(py) - core, 0.0)
-            if bx * bx + by * by > corner2:
-                return True
-    return False
-
-
-# --------------------------------------------------------------------------- #
-# The exact checks and their fixes
-# --------------------------------------------------------------------------- #
-def correct_faults(
-    client: int,
-    bodies: BodyIds,
-    puck_state: np.ndarray,
-    robot_state: np.ndarray,
-    *,
-    arena: Arena,
-    rng: np.random.Generator,
-    puck_sides: Sequence[int],
-    step: int,
-) -> tuple[FaultCounts, int]:
-    """Find, count, log and correct every fault in an exactly read state.
-
-    In this order, each on the state the one before left:
-
-    - a puck or robot tilted past :data:`MAX_TILT_RAD`, or more than
-      :data:`MAX_LIFT_M` off its resting height, is set upright on the floor
-      at rest; one only :data:`HOLD_Z_M` or more off its height is put back
-      on it, keeping its speed in the plane (a hold);
-    - a puck whose centre, or a robot whose centre of mass or gripper centre,
-      is beyond the wall is moved to a random free spot (a robot keeps its
-      heading);
-    - two pucks overlapping by more than :data:`MAX_PUCK_OVERLAP_M` are
-      pushed apart to :data:`CORRECTION_SPACING_M`, and kept inside.
-
-    Parameters
-    ----------
-    client : int
-        The pybullet client.
-    bodies : BodyIds
-        The world's bodies.
-    puck_state, robot_state : (N, 7), (R, 7) float64
-        The state just read, pucks with their yaw; updated in place to what
-        the fixes leave.
-    arena : Arena
-        The arena.
-    rng : numpy.random.Generator
-        Source of the free spots (and of the push direction of two pucks at
-        the same centre).
-    puck_sides : sequence of int
-        Half of the arena where each puck belongs (``placement.puck_sides``).
-    step : int
-        The control step, for the log.
-
-    Returns
-    -------
-    found : FaultCounts
-        The faults found.
-    holds : int
-        The bodies put back on their height without a fault.
-    """
-    puck_flips, puck_holds = _fix_flips(client, "puck", bodies.pucks, puck_state, step)
-    robot_flips, robot_holds = _fix_flips(client, "robot", bodies.robots, robot_state, step)
-    escapes = _fix_puck_escapes(
-        client, bodies.pucks, puck_state, robot_state, arena, rng, puck_sides, step
-    )
-    escapes += _fix_robot_escapes(client, bodies.robots, puck_state, robot_state, arena, rng, step)
-    overlaps = _fix_overlaps(client, bodies.pucks, puck_state, arena, rng, step)
-    found = FaultCounts(escapes=escapes, flips=puck_flips + robot_flips, overlaps=overlaps)
-    return found, puck_holds + robot_holds
-
-
-def _fix_flips(
-    client: int, kind: str, bodies: Sequence[int], state: np.ndarray, step: int
-) -> tuple[int, int]:
-    """Set flipped bodies upright and put drifted ones back on their height.
-
-    Returns the numbers of flips and of holds.
-    """
-    if not bodies:
-        return 0, 0
-    rest_z = PUCK_REST_Z_M if kind == "puck" else ROBOT_REST_Z_M
-    tilt = quat_tilt(state[:, 3:7])
-    lift = state[:, 2] - rest_z
-    flipped = (tilt > MAX_TILT_RAD) | (np.abs(lift) > MAX_LIFT_M)
-    held = ~flipped & (np.abs(lift) > HOLD_Z_M)
-    flips = holds = 0
-    for k in np.flatnonzero(flipped | held).tolist():
-        if flipped[k]:
-            flips += 1
-            logger.warning(
-                "step %d: %s %d flipped (tilt %.2f deg, %.4f m off the floor); set upright",
-                step,
-                kind,
-                k,
-                math.degrees(float(tilt[k])),
-                lift[k],
-            )
-            orientation = yaw_quat(float(quat_yaw(state[k, 3:7])))
-            linear, angular = (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)
-        else:
-            holds += 1
-            logger.debug(
-                "step %d: %s %d drifted %.5f m off its height; put back", step, kind, k, lift[k]
-            )
-            orientation = tuple(state[k, 3:7].tolist())
-            # Read the speed first: resetting the position zeroes it.
-            (vx, vy, _), angular = p.getBaseVelocity(bodies[k], physicsClientId=client)
-            linear = (vx, vy, 0.0)
-        p.resetBasePositionAndOrientation(
-            bodies[k],
-            [float(state[k, 0]), float(state[k, 1]), rest_z],
-            orientation,
-            physicsClientId=client,
-        )
-        p.resetBaseVelocity(bodies[k], linear, angular, physicsClientId=client)
-        state[k, 2] = rest_z
-        state[k, 3:7] = orientation
-    return flips, holds
-
-
-def _fix_puck_escapes(
-    client: int,
-    bodies: Sequence[int],
-    puck_state: np.ndarray,
-    robot_state: np.ndarray,
-    arena: Arena,
-    rng: np.random.Generator,
-    puck_sides: Sequence[int],
-    step: int,
-) -> int:
-    """Move every puck whose centre is beyond the wall to a random free spot."""
-    if not bodies:
-        return 0
-    puck_xy = puck_state[:, :2]
-    escapes = 0
-    for k in np.flatnonzero(arena.outside(puck_xy)).tolist():
-        escapes += 1
-        old = puck_xy[k].copy()
-        others = np.delete(puck_xy, k, axis=0)
-        spot = free_puck_spot(rng, arena, others, camera_poses(robot_state), puck_sides[k])
-        if spot is None:  # pragma: no cover - only in an arena packed full
-            spot = arena.push_inside(old, PUCK_RADIUS_M)[0]
-        teleport_puck(client, bodies[k], spot)
-        puck_xy[k] = spot
-        logger.warning(
-            "step %d: puck %d escaped the arena at (%.4f, %.4f) m; moved to (%.4f, %.4f) m",
-            step,
-            k,
-            old[0],
-            old[1],
-            spot[0],
-            spot[1],
-        )
-    return escapes
-
-
-def _fix_robot_escapes(
-    client: int,
-    bodies: Sequence[int],
-    puck_state: np.ndarray,
-    robot_state: np.ndarray,
-    arena: Arena,
-    rng: np.random.Generator,
-    step: int,
-) -> int:
-    """Move every robot whose centre of mass or gripper centre is beyond the wall."""
-    if not bodies:
-        return 0
-    poses = camera_poses(robot_state)
-    grip = poses[:, :2] + rotate(GRIPPER_CENTRE, poses[:, 2])
-    out = arena.outside(robot_state[:, :2]) | arena.outside(grip)
-    escapes = 0
-    for k in np.flatnonzero(out).tolist():
-        escapes += 1
-        new_pose = free_robot_pose(rng, arena, k, poses, puck_state[:, :2])
-        teleport_robot(client, bodies[k], new_pose)
-        logger.warning(
-            "step %d: robot %d escaped the arena at (%.4f, %.4f) m; moved to (%.4f, %.4f) m",
-            step,
-            k,
-            poses[k, 0],
-            poses[k, 1],
-            new_pose[0],
-            new_pose[1],
-        )
-        poses[k] = new_pose
-    return escapes
-
-
-def _fix_overlaps(
-    client: int,
-    bodies: Sequence[int],
-    puck_state: np.ndarray,
-    arena: Arena,
-    rng: np.random.Generator,
-    step: int,
-) -> int:
-    """Push every pair of pucks that overlap too much apart, keeping them inside."""
-    if len(bodies) < 2:
-        return 0
-    xy = puck_state[:, :2]
-    i_all, j_all = np.triu_indices(len(bodies), k=1)
-    d = np.hypot(xy[i_all, 0] - xy[j_all, 0], xy[i_all, 1] - xy[j_all, 1])
-    bad = np.flatnonzero(d < MIN_PUCK_DISTANCE_M)
-    if bad.size == 0:
-        return 0
-    pos = xy.copy()
-    moved: set[int] = set()
-    for pair in bad.tolist():
-        i, j = int(i_all[pair]), int(j_all[pair])
-        logger.warning(
-            "step %d: pucks %d and %d overlap by %.4f m; pushed apart",
-            step,
-            i,
-            j,
-            PUCK_SPACING_M - d[pair],
-        )
-        delta = pos[j] - pos[i]
-        dist = math.hypot(delta[0], delta[1])
-        if dist < 1e-9:
-            angle = rng.uniform(0.0, 2.0 * math.pi)
-            direction = np.array([math.cos(angle), math.sin(angle)])
-        else:
-            direction = delta / dist
-        push = 0.5 * (CORRECTION_SPACING_M - dist)
-        if push > 0.0:
-            pos[i] -= direction * push
-            pos[j] += direction * push
-            moved.update((i, j))
-    pos = arena.push_inside(pos, PUCK_RADIUS_M)
-    for k in sorted(moved):
-        teleport_puck(client, bodies[k], pos[k], float(quat_yaw(puck_state[k, 3:7])))
-    return len(bad)
 
 
 SOLVER_RESIDUAL = 1e-7
