@@ -19,11 +19,28 @@ centimetres; they are converted here, once, at the edge.
 
 Examples
 --------
+Points the model can explain exactly, the calibration grid as an ideal fisheye
+sees it, come back to within a micrometre:
+
 >>> from visionmap.synthetic import reference_camera, grid_clicks
->>> uv, xy = grid_clicks(reference_camera((160, 120)))
+>>> camera = reference_camera((160, 120))
+>>> uv, xy = grid_clicks(camera, quantize=False)
 >>> cal = fit(uv, xy, image_size=(160, 120))
->>> bool(np.allclose(cal.pixel_to_ground(uv), xy, atol=1e-3))
+>>> bool(np.allclose(cal.pixel_to_ground(uv), xy, atol=1e-6))
 True
+
+Real clicks are whole pixels.  Rounding moves a click by up to 0.71 px, and the
+fit's reprojection error stays below a pixel; but a pixel of the grid's far row
+spans 3.6 to 5.6 cm of floor, so the ground error there is centimetres (2.5 cm
+at most here, against a few millimetres for most points):
+
+>>> uv, xy = grid_clicks(camera)  # rounded to whole pixels
+>>> cal = fit(uv, xy, image_size=(160, 120))
+>>> bool(cal.residual_px().max() < 1.0)
+True
+>>> error_m = np.hypot(*(cal.pixel_to_ground(uv) - xy).T)
+>>> bool(error_m.max() < 0.03), bool(np.median(error_m) < 0.005)
+(True, True)
 """
 
 from __future__ import annotations
