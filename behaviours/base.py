@@ -296,12 +296,15 @@ class FSMBehaviour(Behaviour, Generic[View]):
         forced = self.forced_state(view)
         if forced is not None:
             self._enter(forced)
+            handler = self._handlers[forced]
         else:
-            following = self._handlers[m.state].next_state(view, rng)
+            handler = self._handlers[m.state]
+            following = handler.next_state(view, rng)
             if following is not m.state:
                 self._enter(following)
+                handler = self._handlers[following]
         m.timer += 1
-        return self._handlers[m.state].act(view, rng)
+        return handler.act(view, rng)
 
     @property
     def state_name(self) -> str:
