@@ -1,5 +1,8 @@
 """Tests of the pybullet simulator's physical world (platforms/pybullet_sim/physics.py and
-the modules it is built from: arena, robot, motion, visuals, bodies, placement, invariants)."""
+the modules it is built from: arena, robot, motion, visuals, bodies, placement, invariants).
+
+The cheap fault test's oracle test is in test_pybullet_invariants.py.
+"""
 
 from __future__ import annotations
 

@@ -14,7 +14,8 @@ After every control step the world runs :func:`any_fault`, a cheap test on
 the state it has just read back, and only if that finds something does it
 read the state exactly and run :func:`correct_faults`, the exact per-body
 checks and their fixes.  The cheap test must therefore find everything the
-exact checks would.
+exact checks would; ``tests/test_pybullet_invariants.py`` checks that against
+a slow reference.
 
 A state here is an array of rows ``(x, y, z, qx, qy, qz, qw)``: a body's
 position (a robot's centre of mass) in the arena frame and its orientation
@@ -187,9 +188,13 @@ def any_fault(
             return True
         if abs(z - ROBOT_REST_Z_M) > HOLD_Z_M:
             return True
-        # Escaped: the centre of mass, or the gripper centre, beyond the wall
-        # (yaw quaternion: cos = 1 - 2 qz^2, sin = 2 qz qw).
-        grip = (x + (reach - 2.0 * reach * qz * qz), y + 2.0 * reach * qz * qw)
+        # Escaped: the centre of mass, or the gripper centre, beyond the wall.
+        # The gripper centre is `reach` ahead along the heading: the body x
+        # axis's horizontal part, (1 - 2 (qy^2 + qz^2), 2 (qw qz + qx qy)).
+        heading_x = 1.0 - 2.0 * (qy * qy + qz * qz)
+        heading_y = 2.0 * (qw * qz + qx * qy)
+        ahead = reach / math.hypot(heading_x, heading_y)  # nonzero: tilted by 5 degrees at most
+        grip = (x + ahead * heading_x, y + ahead * heading_y)
         for px, py in ((x, y), grip):
             bx = max(abs(px) - core, 0.0)
             by = max(abs(py) - core, 0.0)
