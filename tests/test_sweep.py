@@ -313,6 +313,7 @@ def _probe():
 # --------------------------------------------------------------------------- Dask
 
 
+@pytest.mark.slow  # a scheduler and two worker processes: about 8 s on a quiet machine
 @pytest.mark.filterwarnings("ignore::DeprecationWarning")
 @pytest.mark.filterwarnings("ignore::ResourceWarning")
 @pytest.mark.filterwarnings("ignore::pytest.PytestUnraisableExceptionWarning")
@@ -347,6 +348,7 @@ def test_dask_local_cluster_gives_the_same_trials(local_run, tmp_path):
 # --------------------------------------------------------------------------- SIGKILL
 
 
+@pytest.mark.slow  # two real sweeps in subprocesses: about 10 s on a quiet machine
 def test_resume_after_sigkill_in_the_middle(tmp_path):
     src = write_sweep(tmp_path, {**SWEEP, "conditions": [], "trials": 3, "steps": 400})
     out = tmp_path / "out"
