@@ -47,6 +47,8 @@ from types import TracebackType
 import numpy as np
 import pybullet as p
 
+# The world's parts; every name in __all__ (what physics.py defined before the split)
+# stays importable from here.
 from platforms.pybullet_sim.arena import (
     CORNER_BOXES,
     CORNER_SEGMENTS,
@@ -180,7 +182,6 @@ __all__ = [
     "rounded_square_sdf",
 ]
 
-
 SOLVER_RESIDUAL = 1e-7
 """Default early-exit threshold of the constraint solver, (m/s)^2 (see PhysicsWorld)."""
 
@@ -198,9 +199,6 @@ _UPRIGHT_BOX_HIGH = np.array(
     + [2.0 * PUCK_REST_Z_M + _BOX_TOLERANCE_M]
 )
 """Largest size (x, y, z) of the bounding box of an upright puck capsule."""
-_BOX_TO_CENTRE_SIZE = np.block([[0.5 * np.eye(3), -np.eye(3)], [0.5 * np.eye(3), np.eye(3)]])
-"""Maps bounding boxes ``(low, high)`` (rows of 6) to ``(centre, size)``, exactly
-(every product is by a power of two and each sum has one nonzero term besides)."""
 
 
 def _tilted_capsules(sizes: np.ndarray) -> list[int]:
@@ -717,11 +715,12 @@ class PhysicsWorld:
         if exact:
             state = raw.reshape(n + self._n_robots, 7)
         else:
-            centre_size = raw[: 6 * n].reshape(n, 6) @ _BOX_TO_CENTRE_SIZE
+            boxes = raw[: 6 * n].reshape(n, 2, 3)  # per puck: the low and the high corner
+            low, high = boxes[:, 0], boxes[:, 1]
             state = self._upright_state.copy()
-            state[:n, :3] = centre_size[:, :3]
+            state[:n, :3] = 0.5 * (low + high)
             state[n:] = raw[6 * n :].reshape(self._n_robots, 7)
-            tilted = _tilted_capsules(centre_size[:, 3:])
+            tilted = _tilted_capsules(high - low)
             self._pucks_upright = not tilted
             for k in tilted:
                 position, orientation = get(pucks[k], cid)
