@@ -11,18 +11,16 @@ corrected.
 
 The original simulator (JBox2D) is two-dimensional, and so in effect is this
 one, although every body is a 3-D pybullet body that a camera can render.
-The world's parts each have a module of their own:
+The world's parts each have a module of their own in this package:
 
-========================================  ===================================================
-:mod:`~platforms.pybullet_sim.arena`      the rounded square: distances, inside tests, walls
-:mod:`~platforms.pybullet_sim.robot`      the robot's outline, gripper and centre of mass
-:mod:`~platforms.pybullet_sim.motion`     control step, masses, damping, the drive law
-:mod:`~platforms.pybullet_sim.visuals`    colours, visible sizes and meshes
-:mod:`~platforms.pybullet_sim.bodies`     collision proxies, dynamics, building the bodies
-:mod:`~platforms.pybullet_sim.placement`  initial placement and random free spots
-:mod:`~platforms.pybullet_sim.invariants` faults: the cheap test, the exact checks, the fixes
-this module                               the world: building, stepping, commands, read-back
-========================================  ===================================================
+- ``arena``: the rounded square (distances, inside tests, wall boxes);
+- ``robot``: the robot's outline, gripper and centre of mass;
+- ``motion``: control step, masses, damping and the drive law;
+- ``visuals``: colours, visible sizes and meshes;
+- ``bodies``: collision proxies, dynamics, building the bodies;
+- ``placement``: initial placement and random free spots;
+- ``invariants``: faults (the cheap test, the exact checks, the fixes);
+- this module: the world (building, stepping, commands, reading the state back).
 
 ``docs/design/physics.md`` explains the model and the solver settings, with
 the measurements behind them.

@@ -239,7 +239,7 @@ def robot_collision_boxes() -> list[tuple[tuple[float, float], np.ndarray, float
     Robot frame.  Each shoulder is a box along its outer edge, short enough to
     stay out of the pocket; the gripper arc is 10 boxes whose inner faces are
     the chords of the 3.6 cm circle, overlapping behind the joints.  (The
-    hull is a convex mesh, see :func:`platforms.pybullet_sim.bodies.build_robots`.)
+    hull is a convex mesh, built in :mod:`platforms.pybullet_sim.bodies`.)
     """
     boxes = []
     for shoulder in SHOULDERS:
