@@ -80,7 +80,7 @@ def test_config_file_errors(tmp_path):
     p.write_text("robots: {count: 0}\n")
     with pytest.raises(ConfigError, match=r"bad\.yaml: robots.count: must be in 1..256, got 0"):
         load_config(p)
-    with pytest.raises(ConfigError, match="no such file"):
+    with pytest.raises(ConfigError, match="no such config file"):
         load_config(tmp_path / "missing.yaml")
 
 

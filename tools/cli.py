@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import os
 import sys
 from collections.abc import Sequence
 
@@ -78,5 +79,21 @@ def user_error_message(e: BaseException) -> str | None:
     return None
 
 
+def entry() -> None:
+    """The console script: ``main`` with its exit status.
+
+    After Ctrl-C the process ends with ``os._exit`` once its output is
+    flushed: CPython remembers a KeyboardInterrupt that arrives while an
+    extension module runs Python code during its import (pybullet, cv2), and
+    would end the process by SIGINT (status -2) even though ``main`` caught
+    it.  Everything a trial writes is already on disk by then."""
+    code = main()
+    if code == 130:
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code)
+    sys.exit(code)
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    entry()

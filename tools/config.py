@@ -113,6 +113,8 @@ class OutputConfig:
     video: bool = False
     video_every: int = 20
     progress: bool = True
+    flush_every_s: float = 5.0
+    """How often the partial results are written while the trial runs."""
 
 
 @dataclass(frozen=True)
@@ -275,17 +277,27 @@ def validate(cfg: TrialConfig) -> TrialConfig:
     o = cfg.outputs
     _check(o.every >= 1, "outputs.every", "must be >= 1", o.every)
     _check(o.video_every >= 1, "outputs.video_every", "must be >= 1", o.video_every)
+    _check(
+        0 < o.flush_every_s <= 3600,
+        "outputs.flush_every_s",
+        "must be in (0, 3600]",
+        o.flush_every_s,
+    )
     for s in o.snapshots:  # steps past the end are simply never reached
         _check(s >= 0, "outputs.snapshots", "steps must be >= 0", s)
     return cfg
 
 
 def config_from_dict(data: Any, *, source: str = "<config>") -> TrialConfig:
-    """Parse and validate plain data into a :class:`TrialConfig`."""
-    if data is None:
-        data = {}
+    """Parse and validate plain data into a :class:`TrialConfig`.
+
+    ``{}`` is the standard configuration; anything but a mapping is refused.
+    """
     if not isinstance(data, dict):
-        raise ConfigError(f"{source}: the top level must be a mapping")
+        raise ConfigError(
+            f"{source}: the top level must be a mapping of sections (like 'steps: 1000'), "
+            f"got {type(data).__name__}"
+        )
     top = {f.name: f for f in dataclasses.fields(TrialConfig)}
     kw: dict[str, Any] = {}
     for k, v in data.items():
@@ -298,27 +310,71 @@ def config_from_dict(data: Any, *, source: str = "<config>") -> TrialConfig:
     return validate(TrialConfig(**kw))
 
 
+class _UniqueKeyLoader(yaml.SafeLoader):
+    """``yaml.SafeLoader`` that refuses a mapping with a repeated key (PyYAML keeps the last)."""
+
+    def construct_mapping(self, node: yaml.MappingNode, deep: bool = False) -> dict:
+        seen: dict[Any, int] = {}
+        for key_node, _ in node.value:
+            key = self.construct_object(key_node, deep=True)  # type: ignore[no-untyped-call]
+            line = key_node.start_mark.line + 1
+            if key in seen:
+                raise ConfigError(f"line {line}: duplicate key {key!r} (first at line {seen[key]})")
+            seen[key] = line
+        return super().construct_mapping(node, deep=deep)
+
+
+def read_yaml(path: str | Path, *, what: str = "config") -> Any:
+    """The data of a YAML file, read strictly: UTF-8, no duplicate keys, not empty.
+
+    Raises :class:`ConfigError` naming the file (and the line, where there is one).
+    """
+    p = Path(path)
+    try:
+        raw = p.read_bytes()
+    except FileNotFoundError:
+        raise ConfigError(f"{p}: no such {what} file") from None
+    except IsADirectoryError:
+        raise ConfigError(f"{p}: is a directory, not a {what} file") from None
+    except OSError as e:
+        raise ConfigError(f"{p}: cannot read: {e.strerror}") from None
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as e:
+        raise ConfigError(f"{p}: not UTF-8 text (byte {e.start} is {raw[e.start]:#04x})") from None
+    try:
+        data = yaml.load(text, Loader=_UniqueKeyLoader)
+    except ConfigError as e:
+        raise ConfigError(f"{p}: {e}") from None
+    except yaml.YAMLError as e:
+        mark = getattr(e, "problem_mark", None)
+        where = f" at line {mark.line + 1}" if mark is not None else ""
+        problem = getattr(e, "problem", None) or str(e).splitlines()[0]
+        raise ConfigError(f"{p}: not valid YAML{where}: {problem}") from None
+    if data is None:
+        raise ConfigError(f"{p}: the {what} file is empty; write at least one key")
+    return data
+
+
 def load_config(path: str | Path, *, overrides: dict[str, Any] | None = None) -> TrialConfig:
-    """Read a trial config YAML file (``yaml.safe_load``), apply ``overrides`` and validate.
+    """Read a trial config YAML file, apply ``overrides`` and validate.
 
     ``overrides`` maps dotted paths to values, e.g. ``{"steps": 500, "camera.type": "rendered"}``.
     """
     p = Path(path)
-    if not p.is_file():
-        raise ConfigError(f"{p}: no such file")
-    try:
-        data = yaml.safe_load(p.read_text()) or {}
-    except yaml.YAMLError as e:
-        raise ConfigError(f"{p}: not valid YAML: {e}") from None
+    data = read_yaml(p)
     if not isinstance(data, dict):
-        raise ConfigError(f"{p}: the top level must be a mapping")
+        raise ConfigError(
+            f"{p}: the top level must be a mapping of sections (like 'steps: 1000'), "
+            f"got {type(data).__name__}"
+        )
     for dotted, value in (overrides or {}).items():
         node = data
         parts = dotted.split(".")
         for part in parts[:-1]:
             node = node.setdefault(part, {})
             if not isinstance(node, dict):
-                raise ConfigError(f"{dotted}: cannot set inside a non-mapping")
+                raise ConfigError(f"{p}: {dotted}: cannot set inside a non-mapping")
         node[parts[-1]] = value
     try:
         return config_from_dict(data, source=str(p))

@@ -21,7 +21,7 @@ MP4.  Results go to one directory:
 ``snapshots/step_NNNNNNN.png`` and ``video.mp4``.
 
 Files are written atomically (a temporary file renamed into place), at least
-every few seconds and when the trial ends.  Ctrl-C leaves a consistent partial
+every ``outputs.flush_every_s`` (5 s) and when the trial ends.  Ctrl-C leaves a consistent partial
 result marked incomplete; ``--resume`` continues it: the trial is replayed
 deterministically up to the last recorded step (checking that it reproduces
 the recorded metrics) and goes on from there.
@@ -30,12 +30,17 @@ the recorded metrics) and goes on from there.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import csv
 import io
 import json
 import logging
 import math
+import shlex
+import signal
+import threading
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from importlib import metadata
 from pathlib import Path
@@ -64,8 +69,6 @@ from visionmap.geometry import ARENA_WIDTH_M
 
 log = logging.getLogger(__name__)
 
-FLUSH_EVERY_S = 5.0
-
 
 def package_version() -> str:
     try:
@@ -75,9 +78,17 @@ def package_version() -> str:
 
 
 def _atomic_write(path: Path, text: str) -> None:
+    """Write ``text`` to ``path`` through a temporary file renamed into place.
+
+    A failed write (a full disk, say) removes the temporary file and leaves
+    the old ``path`` as it was."""
     tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(text)
-    tmp.replace(path)
+    try:
+        tmp.write_text(text)
+        tmp.replace(path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
 
 
 def _csv_text(header: list[str], rows: list[list[Any]]) -> str:
@@ -103,8 +114,14 @@ class TrialResult:
 
 
 def make_platform_for(cfg: TrialConfig) -> Platform:
-    """Build the platform a config asks for, by its name in the platform registry."""
-    return make_platform(cfg.platform.name, cfg.world_spec(), **cfg.platform.params)
+    """Build the platform a config asks for, by its name in the platform registry.
+
+    A platform refuses what it cannot build with a ``ValueError`` that names the
+    config path (``pucks.count: ...``); that becomes a :class:`ConfigError`."""
+    try:
+        return make_platform(cfg.platform.name, cfg.world_spec(), **cfg.platform.params)
+    except ValueError as e:
+        raise ConfigError(str(e)) from None
 
 
 def _check_capabilities(cfg: TrialConfig, platform: Platform) -> None:
@@ -172,10 +189,14 @@ def run_trial(
     out_dir: str | Path,
     *,
     resume: bool = False,
+    overwrite: bool = False,
     progress: bool | None = None,
     stop_after: int | None = None,
 ) -> TrialResult:
     """Run (or resume) a trial and write its results into ``out_dir``.
+
+    Nothing is written until the config has been accepted and the platform
+    built, so a refused trial leaves no output directory behind.
 
     Parameters
     ----------
@@ -183,6 +204,10 @@ def run_trial(
     out_dir : path
     resume : bool
         Continue an incomplete trial in ``out_dir`` (its config must match).
+        A directory with nothing to replay (a trial killed during its setup,
+        or no directory at all) starts the trial cleanly.
+    overwrite : bool
+        Replace the trial that ``out_dir`` holds (its files only).
     progress : bool, optional
         Show a progress bar (default: ``cfg.outputs.progress``).
     stop_after : int, optional
@@ -191,7 +216,10 @@ def run_trial(
     Raises
     ------
     KeyboardInterrupt
-        After writing a consistent partial result, when interrupted.
+        After writing a consistent partial result, when interrupted (SIGINT,
+        or SIGTERM, which the trial turns into an interrupt while it runs).
+    ConfigError
+        When the config, the output directory or the platform refuse the trial.
 
     Notes
     -----
@@ -204,9 +232,34 @@ def run_trial(
     threads = cv2.getNumThreads()
     cv2.setNumThreads(1)
     try:
-        return _run_trial(cfg, out_dir, resume=resume, progress=progress, stop_after=stop_after)
+        with _sigterm_as_interrupt():
+            return _run_trial(
+                cfg,
+                out_dir,
+                resume=resume,
+                overwrite=overwrite,
+                progress=progress,
+                stop_after=stop_after,
+            )
     finally:
         cv2.setNumThreads(threads)
+
+
+@contextlib.contextmanager
+def _sigterm_as_interrupt() -> Iterator[None]:
+    """While the trial runs, SIGTERM interrupts it as Ctrl-C does (results are kept)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def interrupt(signum: int, frame: object) -> None:
+        raise KeyboardInterrupt
+
+    old = signal.signal(signal.SIGTERM, interrupt)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, old)
 
 
 def _run_trial(
@@ -214,20 +267,12 @@ def _run_trial(
     out_dir: str | Path,
     *,
     resume: bool,
+    overwrite: bool,
     progress: bool | None,
     stop_after: int | None,
 ) -> TrialResult:
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    resolved = {"config": cfg.to_dict(), "seed": cfg.seed, "version": package_version()}
-    done_before: list[list[str]] = []
-    if resume:
-        done_before = _read_for_resume(out, cfg)
-    elif (out / "summary.json").exists():
-        raise ConfigError(f"{out}: already holds a trial; use --resume or another --out")
-    _atomic_write(out / "config.yaml", yaml.safe_dump(resolved, sort_keys=False))
-    (out / "snapshots").mkdir(exist_ok=True)
-
+    done_before = _check_out_dir(out, cfg, resume=resume, overwrite=overwrite)
     colours = cfg.colour_names()
     seq = np.random.SeedSequence(cfg.seed)
     children = seq.spawn(cfg.robots.count + 1)
@@ -242,21 +287,27 @@ def _run_trial(
         )
         for i in range(cfg.robots.count)
     ]
+    t_start = time.perf_counter()
+    sim = make_platform_for(cfg)
+    try:
+        _check_capabilities(cfg, sim)
+        if overwrite:
+            _remove_trial_files(out)
+        out.mkdir(parents=True, exist_ok=True)
+        resolved = {"config": cfg.to_dict(), "seed": cfg.seed, "version": package_version()}
+        _atomic_write(out / "config.yaml", yaml.safe_dump(resolved, sort_keys=False))
+        (out / "snapshots").mkdir(exist_ok=True)
+    except BaseException:
+        sim.close()
+        raise
     replay_until = int(done_before[-1][0]) if done_before else -1
     expected = {int(r[0]): r for r in done_before}
     steps_l: list[int] = []
     pc_l: list[float] = []
     show = cfg.outputs.progress if progress is None else progress
     video = None
-    t_start = time.perf_counter()
     status = "running"
     step = 0
-    sim = make_platform_for(cfg)
-    try:
-        _check_capabilities(cfg, sim)
-    except ConfigError:
-        sim.close()
-        raise
     rec = _Recorder(out, colours, list(_fault_counts(sim)))
     t_loop = time.perf_counter()  # set again once the progress bar and video are made
     bar = None
@@ -303,7 +354,7 @@ def _run_trial(
             sim.step()
             if bar is not None:
                 bar.update(1)
-            if not replaying and time.monotonic() - rec.last_flush > FLUSH_EVERY_S:
+            if not replaying and time.monotonic() - rec.last_flush > cfg.outputs.flush_every_s:
                 rec.flush(_summary(rec, sim, steps_l, pc_l, step, t_start, t_loop, "running", cfg))
         status = "complete"
     except KeyboardInterrupt:
@@ -320,20 +371,88 @@ def _run_trial(
     return TrialResult(out_dir=out, summary=summary, steps=steps_l, pc=pc_l)
 
 
+TRIAL_FILES = ("config.yaml", "metrics.csv", "robots.csv", "pucks.csv", "summary.json", "video.mp4")
+"""The files a trial directory holds (beside ``snapshots/``)."""
+
+
+def _check_out_dir(
+    out: Path, cfg: TrialConfig, *, resume: bool, overwrite: bool
+) -> list[list[str]]:
+    """Check what ``out`` holds before anything is written; return the metrics rows to replay."""
+    if out.exists() and not out.is_dir():
+        raise ConfigError(f"{out}: exists and is not a directory; choose another --out")
+    held = [f for f in TRIAL_FILES if (out / f).exists()]
+    if resume:
+        return _read_for_resume(out, cfg) if held else []
+    if held and not overwrite:
+        status = _read_summary(out).get("status", "unknown")
+        raise ConfigError(
+            f"{out}: already holds a trial (status {status}); use --resume to continue it, "
+            "--overwrite to replace it, or another --out"
+        )
+    return []
+
+
+def _remove_trial_files(out: Path) -> None:
+    """Remove a trial's own files from ``out`` (nothing else that lives there)."""
+    for name in TRIAL_FILES:
+        (out / name).unlink(missing_ok=True)
+    for tmp in out.glob("*.tmp*"):
+        tmp.unlink()
+    snaps = out / "snapshots"
+    if snaps.is_dir():
+        for png in snaps.glob("step_*.png"):
+            png.unlink()
+
+
+def _read_summary(out: Path) -> dict[str, Any]:
+    try:
+        summ = json.loads((out / "summary.json").read_text())
+    except (OSError, ValueError):
+        return {}
+    return summ if isinstance(summ, dict) else {}
+
+
 def _read_for_resume(out: Path, cfg: TrialConfig) -> list[list[str]]:
     if not (out / "config.yaml").is_file():
-        raise ConfigError(f"{out}: nothing to resume (no config.yaml)")
-    old = yaml.safe_load((out / "config.yaml").read_text())
-    if old.get("config") != cfg.to_dict():
-        raise ConfigError(f"{out}: the config differs from the one of the trial to resume")
-    summ = (
-        json.loads((out / "summary.json").read_text()) if (out / "summary.json").is_file() else {}
-    )
-    if summ.get("status") == "complete":
+        raise ConfigError(
+            f"{out}: holds trial files but no config.yaml, so it cannot be resumed; "
+            "use --overwrite to start it again"
+        )
+    try:
+        old = yaml.safe_load((out / "config.yaml").read_text())
+        old_cfg = old["config"]
+    except (OSError, UnicodeDecodeError, yaml.YAMLError, KeyError, TypeError):
+        raise ConfigError(
+            f"{out}/config.yaml: unreadable, so the trial cannot be resumed; "
+            "use --overwrite to start it again"
+        ) from None
+    differ = _differing_keys(old_cfg, cfg.to_dict())
+    if differ:
+        raise ConfigError(
+            f"{out}: cannot resume: the config differs from the trial's in "
+            + ", ".join(differ)
+            + " (give the same config and --steps/--seed, or use --overwrite)"
+        )
+    if _read_summary(out).get("status") == "complete":
         raise ConfigError(f"{out}: the trial is already complete")
-    with open(out / "metrics.csv", newline="") as fh:
-        rows = list(csv.reader(fh))[1:]
-    return rows
+    try:
+        with open(out / "metrics.csv", newline="") as fh:
+            return list(csv.reader(fh))[1:]
+    except FileNotFoundError:
+        return []  # killed before the first flush: start cleanly
+
+
+def _differing_keys(old: Any, new: Any, prefix: str = "") -> list[str]:
+    """The dotted paths where two config dicts differ, with both values."""
+    if isinstance(old, dict) and isinstance(new, dict):
+        out: list[str] = []
+        for k in sorted(set(old) | set(new), key=str):
+            out += _differing_keys(old.get(k), new.get(k), f"{prefix}{k}.")
+        return out
+    if old != new:
+        return [f"{prefix.rstrip('.')} ({old!r} in the trial, {new!r} now)"]
+    return []
 
 
 def _record(
@@ -466,15 +585,22 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--steps", type=int, help="override steps")
     p.add_argument("--seed", type=int, help="override seed")
     p.add_argument("--camera", choices=("rendered", "projected"), help="override camera.type")
-    p.add_argument("--out", metavar="DIR", help="results directory (default runs/<config>_seed<S>)")
+    p.add_argument(
+        "--out",
+        metavar="DIR",
+        help="results directory (default runs/<config>_seed<S>, relative to the working directory)",
+    )
     p.add_argument("--video", action="store_true", help="also write an overhead MP4")
     p.add_argument("--snapshots", metavar="0,1000,...", help="steps to draw overhead snapshots at")
     p.add_argument("--resume", action="store_true", help="continue an interrupted trial in --out")
+    p.add_argument(
+        "--overwrite", action="store_true", help="replace the trial that --out already holds"
+    )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=_main)
 
 
-def _main(args: argparse.Namespace) -> int:
+def _overrides(args: argparse.Namespace) -> dict[str, Any]:
     over: dict[str, Any] = {}
     if args.steps is not None:
         over["steps"] = args.steps
@@ -491,17 +617,41 @@ def _main(args: argparse.Namespace) -> int:
             raise ConfigError(
                 f"--snapshots: must be step numbers like 0,1000,5000, got {args.snapshots!r}"
             ) from None
-    cfg = load_config(args.config, overrides=over)
+    return over
+
+
+def resume_command(args: argparse.Namespace, out: Path) -> str:
+    """The exact command that resumes this trial: the same config and overrides."""
+    words = ["cachecons", "trial", args.config]
+    for flag in ("steps", "seed", "camera", "snapshots"):
+        value = getattr(args, flag)
+        if value is not None:
+            words += [f"--{flag}", str(value)]
+    if args.video:
+        words.append("--video")
+    words += ["--out", str(out), "--resume"]
+    return shlex.join(words)
+
+
+def _main(args: argparse.Namespace) -> int:
+    cfg = load_config(args.config, overrides=_overrides(args))
     out = Path(args.out) if args.out else Path("runs") / f"{Path(args.config).stem}_seed{cfg.seed}"
     try:
         res = run_trial(
-            cfg, out, resume=args.resume, progress=not args.no_progress and cfg.outputs.progress
+            cfg,
+            out,
+            resume=args.resume,
+            overwrite=args.overwrite,
+            progress=not args.no_progress and cfg.outputs.progress,
         )
     except KeyboardInterrupt:
-        print(
-            f"interrupted: partial results in {out} (status interrupted); "
-            f"continue with --resume --out {out}"
-        )
+        if (out / "config.yaml").is_file():
+            print(
+                f"interrupted: partial results in {out} (status interrupted); "
+                f"continue with: {resume_command(args, out)}"
+            )
+        else:
+            print("interrupted before the trial started: nothing was written")
         return 130
     s = res.summary
     print(

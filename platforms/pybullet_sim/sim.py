@@ -43,6 +43,21 @@ log = logging.getLogger(__name__)
 _CAMERA_KEYS = ("type", "view", "max_range_m", "face_px")
 
 
+_CONFIG_PATHS = {
+    "n_pucks": "pucks.count",
+    "n_robots": "robots.count",
+    "n_colours": "pucks.colours",
+    "arena_scale": "arena.scale",
+}
+"""The trial-config path of each constructor argument that building the world checks."""
+
+
+def _with_config_path(message: str) -> str:
+    """``message`` prefixed with the config path of the first argument it names, if any."""
+    named = [(message.find(arg), path) for arg, path in _CONFIG_PATHS.items() if arg in message]
+    return f"{min(named)[1]}: {message}" if named else message
+
+
 def _one_of(path: str, value: object, allowed: tuple[str, ...]) -> None:
     if value not in allowed:
         raise ValueError(
@@ -277,18 +292,21 @@ class PyBulletSim:
         cls.check_spec(spec, params)
         cam = {k: v for k, v in spec.camera.items() if v is not None}
         palette = params.get("palette")
-        return cls(
-            n_robots=spec.n_robots,
-            n_pucks=spec.n_pucks,
-            n_colours=spec.n_colours,
-            arena_scale=spec.arena_scale,
-            camera=cam.pop("type", "projected"),
-            seed=spec.seed,
-            calibration=params.get("calibration"),
-            palette=load_palette(palette) if palette else None,
-            modified_puck_placement=spec.modified_puck_placement,
-            **cam,  # view, max_range_m, face_px: the constructor's defaults where unset
-        )
+        try:
+            return cls(
+                n_robots=spec.n_robots,
+                n_pucks=spec.n_pucks,
+                n_colours=spec.n_colours,
+                arena_scale=spec.arena_scale,
+                camera=cam.pop("type", "projected"),
+                seed=spec.seed,
+                calibration=params.get("calibration"),
+                palette=load_palette(palette) if palette else None,
+                modified_puck_placement=spec.modified_puck_placement,
+                **cam,  # view, max_range_m, face_px: the constructor's defaults where unset
+            )
+        except ValueError as e:
+            raise ValueError(_with_config_path(str(e))) from None
 
     def reset(self, seed: int) -> None:
         """Place pucks and robots anew from ``seed``."""
