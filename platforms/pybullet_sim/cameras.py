@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, NamedTuple
 
 import cv2
 import numpy as np
@@ -114,6 +114,23 @@ def _hull_polygon_m() -> np.ndarray:
     return np.asarray(ROBOT_HULL_XY_M, dtype=float)
 
 
+class _Drawn(NamedTuple):
+    """What one ``ProjectedCamera.draw`` drew, for the next one to erase."""
+
+    cells: np.ndarray  # the flat raster cells of the discs
+    boxes: list[tuple[int, int, int, int]]  # per robot: rows r0:r1, columns c0:c1
+    on_floor: bool  # whether all those disc cells are floor in the base raster
+
+
+class _Stamp(NamedTuple):
+    """A disc as the cells around its centre's cell (``ProjectedCamera._stamp``)."""
+
+    offsets: np.ndarray  # (k,) flat raster offsets
+    rows: np.ndarray  # (k,) the same as row offsets
+    cols: np.ndarray  # and column offsets
+    floor_around: np.ndarray  # (n * n,) bool: a disc centred in this cell covers only floor
+
+
 class ProjectedCamera:
     """The original GridCamera: each pixel looks up the floor at its ground point.
 
@@ -167,15 +184,9 @@ class ProjectedCamera:
         self.base = np.where(sdf > 0, L.OBSTACLE, L.FLOOR).astype(np.uint8)
         self.raster = self.base.copy()
         self._hull_xy = [tuple(v) for v in _hull_polygon_m().tolist()]
-        # What the last draw() changed (raster cells, robot bounding boxes, and whether
-        # those cells are all floor in the base raster).
-        self._dirty: tuple[np.ndarray, list[tuple[int, int, int, int]], bool] = (
-            np.zeros(0, np.intp),
-            [],
-            True,
-        )
+        self._drawn = _Drawn(np.zeros(0, np.intp), [], True)  # what the last draw() drew
         self._labels: tuple[tuple[bytes, int], np.ndarray] | None = None
-        self._stamps: dict[float, tuple[np.ndarray, np.ndarray]] = {}  # per disc radius
+        self._stamps: dict[float, _Stamp] = {}  # per disc radius
         self._flat_pix: dict[int, np.ndarray] = {}  # image indices, per robot count
 
     def draw(
@@ -186,60 +197,117 @@ class ProjectedCamera:
         *,
         disc_radius_m: float,
     ) -> None:
-        """Redraw the world raster: visible puck discs and robot hulls.
+        """Redraw the world raster: the base raster (the arena's floor, walls outside
+        it), each puck's disc on it in turn, then every robot's hull on top.
 
-        Only the cells drawn last time are reset (not the whole 0.4 MB raster,
-        whose copy also evicts the perception tables from the CPU caches): to
-        floor where the base raster is floor there, which saves reading it;
-        the result is the same.
+        Cell ``(i, j)`` has its centre at ``x = (j + 0.5) * cell_m - origin_m`` and
+        ``y = origin_m - (i + 0.5) * cell_m``.  A disc is the cells whose offsets
+        ``(di, dj)`` from the cell that holds the puck's centre have ``(di**2 +
+        dj**2) * cell_m**2 <= disc_radius_m**2`` (3 mm cells, a third of a pixel's
+        footprint at 20 cm); a hull is filled by OpenCV's ``fillPoly`` with its
+        vertices at 4 bits of sub-cell precision, cell centres at integer
+        coordinates.  Nothing is drawn beyond the raster.
+
+        Parameters
+        ----------
+        puck_xy_m : (P, 2) float
+            Puck centres, arena frame.
+        puck_colour : (P,) int
+            Colour index per puck.
+        robot_poses : (R, 3) float, or a list of ``(x, y, theta)`` rows
+        disc_radius_m : float
+            Radius of the coloured disc that the camera sees on a puck.
         """
-        r = self.raster
-        flat = r.reshape(-1)
-        base = self.base
-        old_cells, old_boxes, old_on_floor = self._dirty
-        if old_on_floor:
-            flat[old_cells] = L.FLOOR  # (no read of the base raster)
+        # Only the cells drawn last time are reset, not the whole 0.4 MB raster,
+        # whose copy also evicts the perception tables from the CPU caches.
+        self._erase(self._drawn)
+        cells, on_floor = self._draw_discs(puck_xy_m, puck_colour, disc_radius_m)
+        boxes = self._draw_hulls(robot_poses)
+        self._drawn = _Drawn(cells, boxes, on_floor)
+
+    def _erase(self, drawn: _Drawn) -> None:
+        """Reset what ``drawn`` drew to the base raster: its disc cells (to floor,
+        without reading the base raster, where they all were floor in it), then the
+        boxes around its hulls."""
+        raster, base = self.raster, self.base
+        cells, boxes, on_floor = drawn
+        if on_floor:
+            raster.reshape(-1)[cells] = L.FLOOR
         else:
-            flat[old_cells] = base.reshape(-1)[old_cells]
-        for r0, r1, c0, c1 in old_boxes:
-            r[r0:r1, c0:c1] = base[r0:r1, c0:c1]
+            raster.reshape(-1)[cells] = base.reshape(-1)[cells]
+        for r0, r1, c0, c1 in boxes:
+            raster[r0:r1, c0:c1] = base[r0:r1, c0:c1]
+
+    def _draw_discs(
+        self, puck_xy_m: np.ndarray, puck_colour: np.ndarray, radius_m: float
+    ) -> tuple[np.ndarray, bool]:
+        """Stamp every puck's disc, puck by puck (a later one covers an earlier one);
+        return the flat cells drawn, and whether they all are floor in the base raster."""
         xy = np.asarray(puck_xy_m, dtype=np.float64).reshape(-1, 2)
+        if not len(xy):
+            return np.zeros(0, np.intp), True
+        stamp = self._stamp(radius_m)
+        labels = self._stamp_labels(puck_colour, stamp.offsets.size)
         n = self.raster_n
         inv = 1.0 / self.cell_m
         o = self.origin_m
-        cells = np.zeros(0, np.intp)
-        on_floor = True
-        if len(xy):
-            # Stamp every disc at once: precomputed cell offsets of a disc, placed at
-            # each puck's cell (3 mm cells, a third of a pixel's footprint at 20 cm).
-            off, floor_around = self._stamp(disc_radius_m)
-            # (40 pucks: plain Python beats a dozen small numpy calls.)
-            flat_xy = xy.ravel().tolist()
-            cell_l = [
-                int((o - y) * inv) * n + int((x + o) * inv)
-                for x, y in zip(flat_xy[0::2], flat_xy[1::2], strict=True)
-            ]
-            reach = max(map(abs, flat_xy))
-            cell = np.array(cell_l, np.intp)
-            cells = (cell[:, None] + off[None, :]).ravel()
-            if reach > o - disc_radius_m - 2.0 * self.cell_m:
-                cells = np.clip(cells, 0, n * n - 1)  # a disc reaches the raster's edge
-                on_floor = False
-            else:
-                on_floor = bool(floor_around.take(cell).all())
-            flat[cells] = self._stamp_labels(puck_colour, off.size)
+        # (40 pucks: plain Python beats a dozen small numpy calls.)
+        flat_xy = xy.ravel().tolist()
+        if max(map(abs, flat_xy)) > o - radius_m - 2.0 * self.cell_m:
+            cells, labels = self._clipped_discs(flat_xy, stamp, labels)
+            on_floor = False
+        else:
+            # Every disc lies inside the raster (an arena's pucks always do): the
+            # stamp's flat offsets around each puck's cell.
+            cell = np.array(
+                [
+                    int((o - y) * inv) * n + int((x + o) * inv)
+                    for x, y in zip(flat_xy[0::2], flat_xy[1::2], strict=True)
+                ],
+                np.intp,
+            )
+            cells = (cell[:, None] + stamp.offsets[None, :]).ravel()
+            on_floor = bool(stamp.floor_around.take(cell).all())
+        self.raster.reshape(-1)[cells] = labels
+        return cells, on_floor
+
+    def _clipped_discs(
+        self, flat_xy: list[float], stamp: _Stamp, labels: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """The flat cells and labels of discs near or beyond the raster's edge: only
+        their cells inside the raster."""
+        n = self.raster_n
+        inv = 1.0 / self.cell_m
+        o = self.origin_m
+        xs, ys = flat_xy[0::2], flat_xy[1::2]
+        rows = np.array([math.floor((o - y) * inv) for y in ys])[:, None] + stamp.rows
+        cols = np.array([math.floor((x + o) * inv) for x in xs])[:, None] + stamp.cols
+        inside = (rows >= 0) & (rows < n) & (cols >= 0) & (cols < n)
+        return (rows * n + cols)[inside].astype(np.intp), labels.reshape(len(xs), -1)[inside]
+
+    def _draw_hulls(self, robot_poses: np.ndarray | list) -> list[tuple[int, int, int, int]]:
+        """Fill every robot's hull with ``ROBOT``; return per robot the box of cells
+        (rows ``r0:r1``, columns ``c0:c1``) that its fill may have drawn.
+
+        All hulls go to one ``fillPoly`` call, which fills by the even-odd rule: where
+        two hulls overlap (robots pressed together), the overlap stays unfilled.
+        (Filling them one by one would change trials; see
+        ``tests/test_projected_camera_oracle.py``.)
+        """
+        n = self.raster_n
+        inv = 1.0 / self.cell_m
+        o = self.origin_m
         boxes: list[tuple[int, int, int, int]] = []
         polys = []
         # A few robots of a few vertices each: plain Python beats small numpy calls.
-        # Vertices in 1/16 cells (fillPoly's 4 bits of sub-cell precision), cell
-        # centres at integers.
+        # Vertices in 1/16 cells (fillPoly's 4 bits of sub-cell precision).
         hull = self._hull_xy
         for x, y, th in _pose_rows(robot_poses):
             c, s = math.cos(th), math.sin(th)
             us = [round(((x + c * hx - s * hy + o) * inv - 0.5) * 16.0) for hx, hy in hull]
             vs = [round(((o - (y + s * hx + c * hy)) * inv - 0.5) * 16.0) for hx, hy in hull]
             polys.append(list(zip(us, vs, strict=True)))
-            # The cells fillPoly may have drawn: the hull's bounding box, widened.
+            # The hull's bounding box in cells, widened by what fillPoly may round to.
             boxes.append(
                 (
                     min(max((min(vs) >> 4) - 2, 0), n),
@@ -252,11 +320,12 @@ class ProjectedCamera:
             # One (R, V, 2) array: OpenCV takes each row as a polygon (the stubs ask
             # for a sequence of arrays, which costs a conversion per robot).
             pts = np.array(polys, np.int32)
-            cv2.fillPoly(r, pts, L.ROBOT, cv2.LINE_8, 4)  # type: ignore[call-overload]
-        self._dirty = (cells, boxes, on_floor)
+            cv2.fillPoly(self.raster, pts, L.ROBOT, cv2.LINE_8, 4)  # type: ignore[call-overload]
+        return boxes
 
     def _stamp_labels(self, puck_colour: np.ndarray, size: int) -> np.ndarray:
-        """The label of every stamped cell, ``size`` per puck (cached per colour list)."""
+        """The label of every stamped cell, ``size`` per puck (kept while the colour list
+        stays the same: it does for a whole trial)."""
         key = (np.asarray(puck_colour).tobytes(), size)
         got = self._labels
         if got is None or got[0] != key:
@@ -265,16 +334,15 @@ class ProjectedCamera:
             self._labels = got
         return got[1]
 
-    def _stamp(self, radius_m: float) -> tuple[np.ndarray, np.ndarray]:
-        """Flat raster offsets of the cells a disc of ``radius_m`` covers, and per raster
-        cell (flat) whether a disc placed there covers only floor of the base raster."""
+    def _stamp(self, radius_m: float) -> _Stamp:
+        """The disc of ``radius_m`` as offsets from its centre's cell (made once per
+        radius)."""
         got = self._stamps.get(radius_m)
         if got is None:
             k = math.ceil(radius_m / self.cell_m) + 1
             off = np.arange(-k, k + 1)
             dr, dc = np.meshgrid(off, off, indexing="ij")
             inside = (dr**2 + dc**2) * self.cell_m**2 <= radius_m**2
-            offsets = (dr[inside] * self.raster_n + dc[inside]).astype(np.intp)
             # The disc is symmetric: an erosion by it is the minimum over its cells.
             floor_around = cv2.erode(
                 (self.base == L.FLOOR).astype(np.uint8),
@@ -282,7 +350,12 @@ class ProjectedCamera:
                 borderType=cv2.BORDER_CONSTANT,
                 borderValue=0,
             )
-            got = (offsets, floor_around.reshape(-1) > 0)
+            got = _Stamp(
+                offsets=(dr[inside] * self.raster_n + dc[inside]).astype(np.intp),
+                rows=dr[inside],
+                cols=dc[inside],
+                floor_around=floor_around.reshape(-1) > 0,
+            )
             self._stamps[radius_m] = got
         return got
 
