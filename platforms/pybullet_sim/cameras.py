@@ -90,7 +90,15 @@ class ViewRegion:
         return ok & (inside | cal.hole)
 
     def reach_m(self) -> float:
-        """How far from the robot anything it senses can be."""
+        """How far from the robot anything it senses can be.
+
+        Examples
+        --------
+        >>> round(ViewRegion().reach_m(), 4)  # the paper's region's far corners
+        0.4684
+        >>> ViewRegion(mode="range", max_range_m=0.5).reach_m()
+        0.5
+        """
         if self.mode == "paper":
             return math.hypot(self.x_max_m, self.y_abs_max_m)
         return self.max_range_m
@@ -410,14 +418,20 @@ def _pose_rows(robot_poses: Any) -> list:
 
 
 def _points_in_convex_polygon(pts: np.ndarray, poly: np.ndarray) -> np.ndarray:
-    """(N,) bool: points inside a convex polygon given counter-clockwise or clockwise."""
-    n = len(poly)
+    """(N,) bool: points inside a convex polygon given counter-clockwise or clockwise
+    (on the same side of every edge).
+
+    Examples
+    --------
+    >>> square = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]])
+    >>> _points_in_convex_polygon(np.array([[0.5, 0.5], [1.5, 0.5]]), square).tolist()
+    [True, False]
+    """
     a = poly
     b = np.roll(poly, -1, axis=0)
     cross = (b[None, :, 0] - a[None, :, 0]) * (pts[:, None, 1] - a[None, :, 1]) - (
         b[None, :, 1] - a[None, :, 1]
     ) * (pts[:, None, 0] - a[None, :, 0])
-    del n
     return np.all(cross >= 0, axis=1) | np.all(cross <= 0, axis=1)
 
 
