@@ -200,8 +200,9 @@ class FSMMemory:
     state : Enum
         The current state.
     timer : int
-        Control steps since the current state was entered (0 in the step it is
-        entered, before it acts).
+        Steps acted in the current state: 0 on entering it, and the dispatch adds
+        1 before each action, so the action in the step a state is entered sees 1,
+        and so do its exit rules in the next step.
     """
 
     state: enum.Enum
