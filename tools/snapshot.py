@@ -33,8 +33,15 @@ def draw_snapshot(
     robot_outline_m: np.ndarray | None = None,
     puck_radius_m: float = PUCK_RADIUS_M,
     dpi: int = 100,
+    colour_names: Sequence[str] | None = None,
+    legend: bool = True,
 ) -> Path:
     """Write an overhead PNG of the arena and return its path.
+
+    With ``legend`` (the default), a legend below the arena names the puck
+    colours (``colour_names``, else by index) and the marks: a robot's outline
+    (its edge colour tells robots apart), its carried puck, and a cache point
+    (a square filled with the puck colour, edged in the robot's colour).
 
     Parameters
     ----------
@@ -51,10 +58,11 @@ def draw_snapshot(
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.lines import Line2D
     from matplotlib.patches import Circle, FancyBboxPatch, Polygon
 
     hw = half_width_m
-    fig, ax = plt.subplots(figsize=(5, 5), dpi=dpi)
+    fig, ax = plt.subplots(figsize=(5, 5.9 if legend else 5), dpi=dpi)
     ax.add_patch(
         FancyBboxPatch(
             (-hw + corner_radius_m, -hw + corner_radius_m),
@@ -119,7 +127,49 @@ def draw_snapshot(
     ax.set_yticks([])
     if title:
         ax.set_title(title, fontsize=9)
-    fig.tight_layout()
+    if legend:
+        names = list(colour_names) if colour_names is not None else []
+        handles = [
+            Line2D(
+                [],
+                [],
+                ls="",
+                marker="o",
+                ms=7,
+                mfc=colour_rgb[k],
+                mec="0.3",
+                label=f"puck: {names[k] if k < len(names) else f'colour {k}'}",
+            )
+            for k in range(len(colour_rgb))
+        ]
+        handles += [
+            Line2D(
+                [],
+                [],
+                ls="",
+                marker="p",
+                ms=9,
+                mfc=(0.75, 0.8, 1.0),
+                mec="0.1",
+                label="robot (edge colour: which)",
+            ),
+            Line2D([], [], ls="", marker="o", ms=5, mfc="black", mec="none", label="carried puck"),
+            Line2D(
+                [],
+                [],
+                ls="",
+                marker="s",
+                ms=7,
+                mfc="white",
+                mec="0.1",
+                mew=1.5,
+                label="cache point (fill: puck colour)",
+            ),
+        ]
+        fig.legend(handles=handles, loc="lower center", ncol=3, fontsize=7, frameon=False)
+        fig.tight_layout(rect=(0, 0.02 + 0.03 * math.ceil(len(handles) / 3), 1, 1))
+    else:
+        fig.tight_layout()
     p = Path(path)
     p.parent.mkdir(parents=True, exist_ok=True)
     tmp = p.with_name(p.name + ".tmp.png")

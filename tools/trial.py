@@ -542,10 +542,15 @@ def _scene(sim: Platform, reports: list) -> dict[str, Any]:
 def _snapshot(out: Path, sim: Platform, reports: list, step: int, cfg: TrialConfig) -> Path:
     from tools.snapshot import draw_snapshot
 
+    scene = _scene(sim, reports)
+    pc, _ = percentage_completion(
+        scene["puck_xy_m"], scene["puck_colour"], n_colours=cfg.pucks.colours
+    )
     return draw_snapshot(
         out / "snapshots" / f"step_{step:07d}.png",
-        title=f"{cfg.behaviour.name}, step {step}",
-        **_scene(sim, reports),
+        title=f"{cfg.behaviour.name}, step {step}, PC {pc:.1f} %",
+        colour_names=cfg.colour_names(),
+        **scene,
     )
 
 
