@@ -311,3 +311,22 @@ def test_random_yaml_gives_only_config_errors(tmp_path, data):
     p.write_text(yaml.safe_dump(data))
     with contextlib.suppress(ConfigError):
         load_config(p)
+
+
+# ----------------------------------------------------------------------------- behaviours
+def test_behaviours_lists_every_behaviour_and_its_parameters(capsys):
+    import dataclasses
+
+    from behaviours import BEHAVIOURS, get_behaviour
+
+    code, out, _ = run_cli(capsys, "behaviours")
+    assert code == 0
+    for name in BEHAVIOURS.names():
+        assert f"\n{name}: " in "\n" + out
+        for f in dataclasses.fields(get_behaviour(name).Params):
+            assert f"  {f.name} " in out
+    code, out, _ = run_cli(capsys, "behaviours", "cachecons")
+    assert code == 0 and out.startswith("cachecons: ")
+    assert "separation                'accept_larger'" in out and "probseek" not in out
+    code, _, err = run_cli(capsys, "behaviours", "cachecon")
+    assert code == 2 and "did you mean 'cachecons'" in err

@@ -17,7 +17,16 @@ from collections.abc import Sequence
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from tools import calibrate, report, rescore, sim_calibrate, sweep, synth, trial
+    from tools import (
+        behaviours_cmd,
+        calibrate,
+        report,
+        rescore,
+        sim_calibrate,
+        sweep,
+        synth,
+        trial,
+    )
 
     p = argparse.ArgumentParser(
         prog="cachecons",
@@ -29,6 +38,7 @@ def build_parser() -> argparse.ArgumentParser:
     synth.add_parser(sub)
     sim_calibrate.add_parser(sub)
     trial.add_parser(sub)
+    behaviours_cmd.add_parser(sub)
     sweep.add_parser(sub)
     rescore.add_parser(sub)
     report.add_parser(sub)
