@@ -65,6 +65,7 @@ import multiprocessing
 import os
 import re
 import shutil
+import signal
 import sys
 import time
 import uuid
@@ -77,7 +78,7 @@ from typing import Any
 import yaml
 
 from tools.config import ConfigError, TrialConfig, config_from_dict, load_config
-from tools.sweep_worker import THREAD_ENV, init_worker
+from tools.sweep_worker import THREAD_ENV, init_worker, running_trial
 from visionmap.suggest import did_you_mean
 
 log = logging.getLogger(__name__)
@@ -504,10 +505,14 @@ def run_sweep_trial(cfg: TrialConfig, trial_dir: str) -> dict[str, Any]:
     A trial cut short is resumed when its files allow it, else its directory
     is cleared and the trial run again from the start.
     """
+    pin_threads()
+    with running_trial():
+        return _run_or_resume(cfg, Path(trial_dir))
+
+
+def _run_or_resume(cfg: TrialConfig, d: Path) -> dict[str, Any]:
     from tools.trial import run_trial
 
-    pin_threads()
-    d = Path(trial_dir)
     state = trial_state(d)
     if state == "done":
         return {"summary": read_summary(d), "how": "skipped"}
@@ -774,13 +779,19 @@ def _check_trial_config(d: Path, cfg: TrialConfig) -> None:
 
 def _run_local(sweep: Sweep, out: Path, todo: list[tuple[int, int]], jobs: int, finished) -> None:
     ctx = multiprocessing.get_context("spawn")
+    stop = ctx.Event()
+    interrupted = False
     with _pinned_env():
         ex = ProcessPoolExecutor(
-            max_workers=min(jobs, len(todo)), mp_context=ctx, initializer=init_worker
+            max_workers=min(jobs, len(todo)),
+            mp_context=ctx,
+            initializer=init_worker,
+            initargs=(stop,),
         )
-        futs: dict[Future, tuple[int, int]] = {}
-        wait = True
-        try:
+    futs: dict[Future, tuple[int, int]] = {}
+    wait = True
+    try:
+        with _pinned_env():  # workers start on demand, as tasks arrive
             for ci, seed in todo:
                 cond = sweep.conditions[ci]
                 f = ex.submit(
@@ -789,24 +800,30 @@ def _run_local(sweep: Sweep, out: Path, todo: list[tuple[int, int]], jobs: int, 
                     str(out / sweep.trial_dir(cond, seed)),
                 )
                 futs[f] = (ci, seed)
-            for f in as_completed(futs):
-                finished(futs.pop(f), f)
+        for f in as_completed(futs):
+            finished(futs.pop(f), f)
+    except KeyboardInterrupt:
+        interrupted = True
+        log.warning("interrupted: waiting for the running trials to save their results")
+        stop.set()  # running trials are interrupted, queued ones do not start
+        for f in list(futs):
+            if f.cancel():
+                futs.pop(f)
+        try:
+            for f, key in list(futs.items()):
+                with contextlib.suppress(Exception):
+                    f.exception()  # waits for it
+                finished(key, f)
         except KeyboardInterrupt:
-            log.warning("interrupted: waiting for the running trials to save their results")
-            for f in list(futs):
-                if f.cancel():
-                    futs.pop(f)
-            try:
-                for f, key in list(futs.items()):
-                    with contextlib.suppress(Exception):
-                        f.exception()  # waits for it
-                    finished(key, f)
-            except KeyboardInterrupt:
-                log.warning("interrupted again: not waiting for the running trials")
-                wait = False
-            raise
-        finally:
-            ex.shutdown(wait=wait, cancel_futures=True)
+            log.warning("interrupted again: not waiting for the running trials")
+            wait = False
+    finally:
+        ex.shutdown(wait=wait, cancel_futures=True)
+    if interrupted:
+        # raised afresh, out of the handler, so that no traceback keeps the pool's
+        # semaphores alive until exit (the resource tracker would call them leaked)
+        del ex, stop, futs
+        raise KeyboardInterrupt
 
 
 def _run_dask(sweep: Sweep, out: Path, todo: list[tuple[int, int]], address: str, finished) -> None:
@@ -868,7 +885,12 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=_main)
 
 
+def _sigterm(signum: int, frame: object) -> None:
+    raise KeyboardInterrupt
+
+
 def _main(args: argparse.Namespace) -> int:
+    signal.signal(signal.SIGTERM, _sigterm)  # stop like Ctrl-C: running trials save their state
     sweep = load_sweep(args.sweep, trials=args.trials, steps=args.steps)
     out = Path(args.out) if args.out else Path("runs") / Path(args.sweep).stem
     n = len(sweep.conditions) * sweep.trials
