@@ -330,3 +330,18 @@ def test_behaviours_lists_every_behaviour_and_its_parameters(capsys):
     assert "separation                'accept_larger'" in out and "probseek" not in out
     code, _, err = run_cli(capsys, "behaviours", "cachecon")
     assert code == 2 and "did you mean 'cachecons'" in err
+
+
+def test_a_trial_with_a_calibration_file_of_ones_own(tmp_path, capsys):
+    cal = tmp_path / "my_robot.npz"
+    clicks = REPO / "calib_data" / "synthetic" / "clicks_160x120.csv"
+    assert main(["calibrate", str(clicks), "--image-size", "160x120", "-o", str(cal)]) == 0
+    data = SMALL | {"platform": {"name": "pybullet_sim", "params": {"calibration": str(cal)}}}
+    p = write_config(tmp_path, data)
+    code, out, err = run_cli(capsys, "trial", p, "--out", tmp_path / "out", "--no-progress")
+    assert code == 0, err
+    saved = yaml.safe_load((tmp_path / "out" / "config.yaml").read_text())
+    assert saved["config"]["platform"]["params"]["calibration"] == str(cal)
+    p = write_config(tmp_path, data | {"platform": {"params": {"calibration": "nope.npz"}}})
+    code, _, err = run_cli(capsys, "trial", p, "--out", tmp_path / "out2")
+    assert code == 2 and "nope.npz" in err and not (tmp_path / "out2").exists()
