@@ -143,16 +143,16 @@ def method_name(behaviour: dict[str, Any]) -> str:
     'CACHECONS_INFORMED'
     >>> method_name({"name": "probseek", "params": {"k2": 4, "k1": 1.0}})
     'PROBSEEK k2=4'
+    >>> method_name({"name": "not_installed", "params": {"a": 1}})
+    'NOT_INSTALLED a=1'
     """
     name = str(behaviour.get("name", "?"))
     params = dict(behaviour.get("params") or {})
-    try:
-        from behaviours import get_behaviour
+    from behaviours import BEHAVIOURS, get_behaviour
 
+    if name in BEHAVIOURS:  # else a plugin not installed here: show every parameter
         defaults = get_behaviour(name).Params()
         params = {k: v for k, v in params.items() if getattr(defaults, k, object()) != v}
-    except (KeyError, ValueError, TypeError):  # an unknown plugin: show every parameter
-        pass
     out = name.upper()
     if name == "cachecons" and params.get("separation") == "ignore":
         out += "_IGNORE"
