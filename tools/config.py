@@ -115,6 +115,8 @@ class OutputConfig:
     progress: bool = True
     flush_every_s: float = 5.0
     """How often the partial results are written while the trial runs."""
+    trace_every: int = 10
+    """Steps between the records of the viewer's trace (``trace/``; 0: no trace)."""
 
 
 @dataclass(frozen=True)
@@ -277,6 +279,7 @@ def validate(cfg: TrialConfig) -> TrialConfig:
     o = cfg.outputs
     _check(o.every >= 1, "outputs.every", "must be >= 1", o.every)
     _check(o.video_every >= 1, "outputs.video_every", "must be >= 1", o.video_every)
+    _check(o.trace_every >= 0, "outputs.trace_every", "must be >= 0 (0: off)", o.trace_every)
     _check(
         0 < o.flush_every_s <= 3600,
         "outputs.flush_every_s",

@@ -65,6 +65,7 @@ from tools.metrics import (
     steps_to_completion,
     time_weighted_completion,
 )
+from tools.trace import start_trace
 from visionmap.geometry import ARENA_WIDTH_M
 
 log = logging.getLogger(__name__)
@@ -297,6 +298,7 @@ def _run_trial(
         resolved = {"config": cfg.to_dict(), "seed": cfg.seed, "version": package_version()}
         _atomic_write(out / "config.yaml", yaml.safe_dump(resolved, sort_keys=False))
         (out / "snapshots").mkdir(exist_ok=True)
+        trace = start_trace(out, cfg, sim)
     except BaseException:
         sim.close()
         raise
@@ -308,6 +310,7 @@ def _run_trial(
     video = None
     status = "running"
     step = 0
+    obs: list = []  # the robots' last observations (the trace takes carried colours from them)
     rec = _Recorder(out, colours, list(_fault_counts(sim)))
     t_loop = time.perf_counter()  # set again once the progress bar and video are made
     bar = None
@@ -324,7 +327,10 @@ def _run_trial(
             record = step % cfg.outputs.every == 0 or step == cfg.steps
             snap = step in cfg.outputs.snapshots and not replaying
             frame = video is not None and step % cfg.outputs.video_every == 0
-            reports = [b.report() for b in behaviours] if record or snap or frame else []
+            traced = trace is not None and trace.due(step)
+            reports = [b.report() for b in behaviours] if record or snap or frame or traced else []
+            if traced:
+                trace.record(step, sim.world_state(), reports, obs)
             if record:
                 got = _record(rec, sim, reports, step, colours)
                 steps_l.append(step)
@@ -367,6 +373,8 @@ def _run_trial(
             video.close()
         summary = _summary(rec, sim, steps_l, pc_l, step, t_start, t_loop, status, cfg)
         rec.flush(summary)
+        if trace is not None:
+            trace.close()
         sim.close()
     return TrialResult(out_dir=out, summary=summary, steps=steps_l, pc=pc_l)
 
