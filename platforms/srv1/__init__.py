@@ -1,0 +1,48 @@
+"""The ``srv1`` platform: real SRV-1 robots over Wi-Fi, seen by an overhead camera.
+
+* :mod:`platforms.srv1.client`: the SRV-1 Blackfin protocol over TCP
+  (:class:`SRV1Client`), and its errors, all subclasses of :class:`SRV1Error`;
+* :mod:`platforms.srv1.tracker`: overhead localisation (:class:`TagTracker`,
+  :func:`fit_homography`, :class:`PuckLocator`).
+
+Importing this package imports neither pybullet nor pupil-apriltags (the
+tracker loads the latter when it is built).
+"""
+
+from platforms.srv1.client import (
+    DEFAULT_PORT,
+    MAX_FRAME_BYTES,
+    SRV1Client,
+    SRV1ConnectionError,
+    SRV1Error,
+    SRV1ProtocolError,
+    SRV1Timeout,
+)
+from platforms.srv1.tracker import (
+    PinholeCamera,
+    PuckLocator,
+    TagPose,
+    TagTracker,
+    apply_homography,
+    fit_homography,
+    load_homography,
+    save_homography,
+)
+
+__all__ = [
+    "DEFAULT_PORT",
+    "MAX_FRAME_BYTES",
+    "PinholeCamera",
+    "PuckLocator",
+    "SRV1Client",
+    "SRV1ConnectionError",
+    "SRV1Error",
+    "SRV1ProtocolError",
+    "SRV1Timeout",
+    "TagPose",
+    "TagTracker",
+    "apply_homography",
+    "fit_homography",
+    "load_homography",
+    "save_homography",
+]

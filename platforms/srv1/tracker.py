@@ -1,0 +1,556 @@
+"""Overhead localisation: AprilTags on the robots, coloured pucks on the floor.
+
+An overhead camera sees the arena.  Each robot carries a tag36h11 AprilTag
+on its top; :class:`TagTracker` finds the tags (pupil-apriltags) and maps
+them into the arena frame through a homography, a 3x3 matrix from image
+pixels to arena metres.  :class:`PuckLocator` finds the pucks' coloured dots
+with a palette and maps them through a homography of its own.
+
+A homography maps one plane.  The tags lie in the plane of the robots' tops
+and the pucks' dots in the plane of the pucks' tops (1 cm up), so each needs
+its own, fitted at its own height (:func:`fit_homography` from four or more
+points of that plane whose arena positions are known; ``docs/hardware.md``
+says how).  A floor-plane homography used for the tags places every robot
+too far from the point below the camera, by ``d * h / (H - h)`` for a tag
+``h`` above the floor, ``d`` from that point, seen from ``H`` up (4 cm at
+0.9 m from it with a camera 2.4 m up and tags 10 cm up; see
+``tests/test_srv1_tracker.py``).
+
+Homographies are saved as YAML (``format: cachecons-homography/1``) or as a
+``.npy`` array; never as pickles.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+import yaml
+
+from visionmap import labels as L
+from visionmap.geometry import PUCK_DOT_RADIUS_M
+from visionmap.palette import Palette
+from visionmap.perceive import segment
+
+log = logging.getLogger(__name__)
+
+HOMOGRAPHY_FORMAT = "cachecons-homography/1"
+TAG_FAMILY = "tag36h11"
+
+
+# --------------------------------------------------------------------------- homographies
+
+
+def _points(name: str, a: Any, dim: int = 2) -> np.ndarray:
+    try:
+        p = np.asarray(a, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be an (N, {dim}) array of numbers") from None
+    if p.ndim != 2 or p.shape[1] != dim:
+        raise ValueError(f"{name} must be an (N, {dim}) array, got shape {p.shape}")
+    if not np.isfinite(p).all():
+        raise ValueError(f"{name} must be finite")
+    return p
+
+
+def check_homography(h: Any, name: str = "image_to_arena") -> np.ndarray:
+    """``h`` as a finite, invertible ``(3, 3) float64`` matrix, or ``ValueError``."""
+    try:
+        m = np.array(h, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a 3x3 matrix of numbers") from None
+    if m.shape != (3, 3):
+        raise ValueError(f"{name} must be a 3x3 matrix, got shape {m.shape}")
+    if not np.isfinite(m).all():
+        raise ValueError(f"{name} must be finite")
+    scale = np.abs(m).max()
+    if scale == 0 or abs(np.linalg.det(m / scale)) < 1e-12:
+        raise ValueError(f"{name} must be invertible (its determinant is 0)")
+    return m
+
+
+def _spread(p: np.ndarray) -> tuple[float, float]:
+    """The larger and the smaller standard deviation of points along their principal axes."""
+    s = np.linalg.svd(p - p.mean(axis=0), compute_uv=False) / math.sqrt(len(p))
+    return float(s[0]), float(s[1])
+
+
+def _general_position(p: np.ndarray, name: str) -> None:
+    big, small = _spread(p)
+    if big == 0 or small < 1e-3 * big:
+        raise ValueError(f"{name}: the points are (nearly) collinear")
+    # With exactly 4 points no 3 may be collinear either.
+    if len(p) == 4:
+        for k in range(4):
+            q = np.delete(p, k, axis=0)
+            b, s = _spread(q)
+            if s < 1e-3 * b:
+                raise ValueError(f"{name}: 3 of the 4 points are (nearly) collinear")
+
+
+def fit_homography(
+    image_points_px: np.ndarray, arena_points_m: np.ndarray, *, ransac_px: float | None = None
+) -> np.ndarray:
+    """Fit the homography from image pixels to arena metres of one plane.
+
+    Parameters
+    ----------
+    image_points_px : (N, 2) float
+        Pixels ``(u, v)`` of N >= 4 points of the plane.
+    arena_points_m : (N, 2) float
+        Their arena positions (metres, arena frame).
+    ransac_px : float, optional
+        Fit robustly, leaving out points whose reprojection is off by more
+        than this many pixels (needs N >= 5); by default a least-squares fit of all.
+
+    Returns
+    -------
+    (3, 3) float64
+        ``H`` with ``H @ (u, v, 1)`` proportional to ``(x, y, 1)``, ``H[2, 2] == 1``.
+
+    Raises
+    ------
+    ValueError
+        For fewer than 4 pairs, shapes that differ, non-finite or duplicate
+        points, points in a line (or 3 of 4 in a line), or a fit that fails.
+
+    Examples
+    --------
+    >>> uv = [[0, 0], [100, 0], [100, 100], [0, 100]]
+    >>> xy = [[-1, 1], [1, 1], [1, -1], [-1, -1]]
+    >>> h = fit_homography(uv, xy)
+    >>> apply_homography(h, [[50, 50], [100, 0]]).round(6).tolist()
+    [[0.0, 0.0], [1.0, 1.0]]
+    """
+    uv = _points("image_points_px", image_points_px)
+    xy = _points("arena_points_m", arena_points_m)
+    if len(uv) != len(xy):
+        raise ValueError(
+            f"image_points_px and arena_points_m must pair up, got {len(uv)} and {len(xy)} points"
+        )
+    if len(uv) < 4:
+        raise ValueError(f"a homography needs at least 4 point pairs, got {len(uv)}")
+    for name, p in (("image_points_px", uv), ("arena_points_m", xy)):
+        if len(np.unique(p, axis=0)) != len(p):
+            raise ValueError(f"{name}: has duplicate points")
+        _general_position(p, name)
+    if ransac_px is not None:
+        if len(uv) < 5 or not (math.isfinite(ransac_px) and ransac_px > 0):
+            raise ValueError(f"ransac_px must be > 0 and needs >= 5 points, got {ransac_px!r}")
+        h, _ = cv2.findHomography(uv, xy, cv2.RANSAC, ransac_px * _metres_per_px(uv, xy))
+    else:
+        h, _ = cv2.findHomography(uv, xy, 0)
+    if h is None or not np.isfinite(h).all() or abs(h[2, 2]) < 1e-12:
+        raise ValueError("the points do not determine a homography")
+    h = h / h[2, 2]
+    return check_homography(h)
+
+
+def _metres_per_px(uv: np.ndarray, xy: np.ndarray) -> float:
+    return _spread(xy)[0] / max(_spread(uv)[0], 1e-12)
+
+
+def apply_homography(h: np.ndarray, points: Any) -> np.ndarray:
+    """Map ``(N, 2)`` points through a homography; ``(N, 2) float64``."""
+    p = np.asarray(points, float).reshape(-1, 2)
+    q = np.c_[p, np.ones(len(p))] @ np.asarray(h, float).T
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return q[:, :2] / q[:, 2:3]
+
+
+def save_homography(
+    path: str | Path, image_to_arena: np.ndarray, *, plane_z_m: float | None = None, note: str = ""
+) -> None:
+    """Write a homography: ``.npy`` (the array alone) or YAML (with its plane height and a note)."""
+    h = check_homography(image_to_arena)
+    p = Path(path)
+    p.parent.mkdir(parents=True, exist_ok=True)
+    tmp = p.with_name(p.name + ".tmp")
+    if p.suffix == ".npy":
+        with open(tmp, "wb") as fh:
+            np.save(fh, h, allow_pickle=False)
+    else:
+        doc = {
+            "format": HOMOGRAPHY_FORMAT,
+            "image_to_arena": [[float(v) for v in row] for row in h],
+            "plane_z_m": None if plane_z_m is None else float(plane_z_m),
+            "note": note,
+        }
+        tmp.write_text(yaml.safe_dump(doc, sort_keys=False))
+    tmp.replace(p)
+
+
+def load_homography(path: str | Path) -> np.ndarray:
+    """Read a homography written by :func:`save_homography` (``.npy`` or YAML)."""
+    p = Path(path)
+    try:
+        if p.suffix == ".npy":
+            with open(p, "rb") as fh:
+                raw: Any = np.load(fh, allow_pickle=False)
+        else:
+            doc = yaml.safe_load(p.read_text())
+            if not isinstance(doc, dict) or doc.get("format") != HOMOGRAPHY_FORMAT:
+                raise ValueError(f"{p}: not a homography file (format: {HOMOGRAPHY_FORMAT})")
+            raw = doc.get("image_to_arena")
+    except FileNotFoundError:
+        raise ValueError(f"{p}: no such file") from None
+    except (OSError, yaml.YAMLError, UnicodeDecodeError) as e:
+        raise ValueError(f"{p}: not a readable homography file ({e})") from None
+    try:
+        return check_homography(raw, f"{p}: image_to_arena")
+    except ValueError as e:
+        raise ValueError(str(e)) from None
+
+
+def as_homography(value: Any, name: str = "image_to_arena") -> np.ndarray:
+    """A homography from a matrix or from the path of a saved one."""
+    if isinstance(value, str | Path):
+        return load_homography(value)
+    return check_homography(value, name)
+
+
+# --------------------------------------------------------------------------- a camera model
+
+
+@dataclass(frozen=True)
+class PinholeCamera:
+    """An ideal overhead camera: for synthetic images, the emulator, and error estimates.
+
+    Attributes
+    ----------
+    image_size : (int, int)
+        ``(width, height)`` pixels.
+    f_px : float
+        Focal length, pixels.
+    position_m : (float, float, float)
+        The optical centre in the arena frame (z up from the floor).
+    rotation : (3, 3) float
+        Arena-to-camera rotation (camera x right, y down, z along the view).
+
+    Pixel centres are at integer coordinates, as in OpenCV.
+    """
+
+    image_size: tuple[int, int]
+    f_px: float
+    position_m: tuple[float, float, float]
+    rotation: np.ndarray
+
+    @classmethod
+    def overhead(
+        cls,
+        image_size: tuple[int, int],
+        f_px: float,
+        position_m: tuple[float, float, float],
+        *,
+        tilt_rad: float = 0.0,
+        yaw_rad: float = 0.0,
+    ) -> PinholeCamera:
+        """A camera at ``position_m`` looking down, tilted ``tilt_rad`` towards the arena's +y.
+
+        With no tilt and no yaw, image columns run along the arena's +x and
+        rows along its -y (the arena as seen from above)."""
+        down = np.array([[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0]])
+        c, s = math.cos(tilt_rad), math.sin(tilt_rad)
+        tilt = np.array([[1.0, 0.0, 0.0], [0.0, c, s], [0.0, -s, c]])
+        cy, sy = math.cos(yaw_rad), math.sin(yaw_rad)
+        yaw = np.array([[cy, sy, 0.0], [-sy, cy, 0.0], [0.0, 0.0, 1.0]])
+        return cls(image_size, float(f_px), tuple(map(float, position_m)), tilt @ down @ yaw)  # type: ignore[arg-type]
+
+    @property
+    def intrinsics(self) -> np.ndarray:
+        w, h = self.image_size
+        return np.array(
+            [[self.f_px, 0.0, (w - 1) / 2.0], [0.0, self.f_px, (h - 1) / 2.0], [0, 0, 1.0]]
+        )
+
+    def project(self, points_m: np.ndarray) -> np.ndarray:
+        """Pixels ``(N, 2)`` of arena points ``(N, 3)`` (NaN behind the camera)."""
+        p = np.asarray(points_m, float).reshape(-1, 3) - np.asarray(self.position_m)
+        q = p @ np.asarray(self.rotation).T @ self.intrinsics.T
+        with np.errstate(divide="ignore", invalid="ignore"):
+            uv = q[:, :2] / q[:, 2:3]
+        uv[q[:, 2] <= 0] = np.nan
+        return uv
+
+    def plane_to_image(self, plane_z_m: float = 0.0) -> np.ndarray:
+        """The homography from arena ``(x, y)`` at height ``plane_z_m`` to pixels."""
+        r = np.asarray(self.rotation)
+        t = -r @ np.asarray(self.position_m)
+        m = np.c_[r[:, 0], r[:, 1], r[:, 2] * plane_z_m + t]
+        h = self.intrinsics @ m
+        return h / h[2, 2]
+
+    def image_to_plane(self, plane_z_m: float = 0.0) -> np.ndarray:
+        """The homography from pixels to arena ``(x, y)`` at height ``plane_z_m``."""
+        h = np.linalg.inv(self.plane_to_image(plane_z_m))
+        return h / h[2, 2]
+
+
+# --------------------------------------------------------------------------- tags
+
+
+@dataclass(frozen=True)
+class TagPose:
+    """Where a tag was, in the arena frame.
+
+    Attributes
+    ----------
+    x_m, y_m : float
+        The tag's centre.
+    theta_rad : float
+        Direction of the tag's own x axis (left to right as printed),
+        counter-clockwise from the arena's x axis, in (-pi, pi].
+    t_s : float
+        When the image it was seen in was taken (the caller's clock).
+    """
+
+    x_m: float
+    y_m: float
+    theta_rad: float
+    t_s: float
+
+
+@dataclass(frozen=True)
+class _Detection:
+    tag_id: int
+    centre_px: np.ndarray
+    corners_px: np.ndarray  # (4, 2): top right, top left, bottom left, bottom right as printed
+    margin: float
+
+
+class TagTracker:
+    """Find tag36h11 AprilTags in overhead images and give their arena poses.
+
+    Parameters
+    ----------
+    image_to_arena : (3, 3) array or path
+        Homography from overhead-image pixels to arena metres, of the plane the
+        tags lie in (the robots' tops), or the path of a saved one.
+    hold_s : float
+        A tag not seen in an image keeps its last pose (with that pose's time)
+        for this long, then is no longer reported.
+    tag_ids : iterable of int, optional
+        Report only these tags (others are ignored).
+    tag_size_m : float, optional
+        The tags' black square's side; detections whose mapped size differs
+        from it by more than 25 % are dropped (misreads, tags off the plane).
+    quad_decimate : float
+        pupil-apriltags' decimation of the image for finding quads (1: none).
+        At 2 (the default) detection is 2 to 3 times faster than at 1 and the
+        poses as accurate (the edges are refined at full resolution), for
+        tags of 30 pixels or more.
+    min_margin : float
+        Detections with a smaller decision margin are dropped.
+    """
+
+    def __init__(
+        self,
+        image_to_arena: Any,
+        *,
+        hold_s: float = 1.0,
+        tag_ids: Any = None,
+        tag_size_m: float | None = None,
+        quad_decimate: float = 2.0,
+        min_margin: float = 10.0,
+    ) -> None:
+        self.image_to_arena = as_homography(image_to_arena)
+        if not (isinstance(hold_s, int | float) and math.isfinite(hold_s) and hold_s >= 0):
+            raise ValueError(f"hold_s must be >= 0, got {hold_s!r}")
+        if tag_size_m is not None and not tag_size_m > 0:
+            raise ValueError(f"tag_size_m must be > 0, got {tag_size_m!r}")
+        if not quad_decimate >= 1:
+            raise ValueError(f"quad_decimate must be >= 1, got {quad_decimate!r}")
+        self.hold_s = float(hold_s)
+        self.tag_ids = None if tag_ids is None else frozenset(int(t) for t in tag_ids)
+        self.tag_size_m = tag_size_m
+        self.min_margin = float(min_margin)
+        from pupil_apriltags import Detector
+
+        self._detector = Detector(
+            families=TAG_FAMILY,
+            nthreads=1,
+            quad_decimate=float(quad_decimate),
+            refine_edges=True,
+        )
+        self._last: dict[int, TagPose] = {}
+
+    def reset(self) -> None:
+        """Forget every held pose."""
+        self._last.clear()
+
+    def detect(self, image: np.ndarray) -> list[_Detection]:
+        """The tags in an image (BGR or grey), best detection per id, in id order."""
+        a = np.asarray(image)
+        if a.dtype != np.uint8 or a.ndim not in (2, 3) or (a.ndim == 3 and a.shape[2] != 3):
+            raise ValueError(
+                f"image_bgr must be (H, W, 3) or (H, W) uint8, got {a.shape} {a.dtype}"
+            )
+        grey = cv2.cvtColor(a, cv2.COLOR_BGR2GRAY) if a.ndim == 3 else np.ascontiguousarray(a)
+        best: dict[int, _Detection] = {}
+        for d in self._detector.detect(grey):
+            tid = int(d.tag_id)
+            if self.tag_ids is not None and tid not in self.tag_ids:
+                continue
+            if d.decision_margin < self.min_margin:
+                continue
+            # pupil-apriltags puts pixel centres at +0.5; ours (OpenCV's) are at integers.
+            det = _Detection(
+                tid,
+                np.asarray(d.center, float) - 0.5,
+                np.asarray(d.corners, float) - 0.5,
+                float(d.decision_margin),
+            )
+            if tid not in best or det.margin > best[tid].margin:
+                best[tid] = det
+        return [best[k] for k in sorted(best)]
+
+    def pose_of(self, det: _Detection, t_s: float) -> TagPose | None:
+        """The arena pose of one detection (None if its size is off)."""
+        c = apply_homography(self.image_to_arena, det.corners_px)
+        centre = apply_homography(self.image_to_arena, det.centre_px[None])[0]
+        if not (np.isfinite(c).all() and np.isfinite(centre).all()):
+            return None
+        # Corners as printed: 0 top right, 1 top left, 2 bottom left, 3 bottom right.
+        x_axis = (c[0] + c[3]) - (c[1] + c[2])
+        y_axis = (c[0] + c[1]) - (c[2] + c[3])
+        if self.tag_size_m is not None:
+            side = 0.25 * (np.hypot(*x_axis) + np.hypot(*y_axis))
+            if abs(side / self.tag_size_m - 1.0) > 0.25:
+                log.debug(
+                    "tag %d: mapped size %.3f m, expected %.3f m: dropped",
+                    det.tag_id,
+                    side,
+                    self.tag_size_m,
+                )
+                return None
+        # The x axis and the y axis turned back by 90 degrees, averaged.
+        d = x_axis + np.array([y_axis[1], -y_axis[0]])
+        theta = math.atan2(d[1], d[0])
+        return TagPose(float(centre[0]), float(centre[1]), theta, float(t_s))
+
+    def locate(self, image_bgr: np.ndarray, t_s: float) -> dict[int, TagPose]:
+        """Tag poses by id: those seen in this image, and those held (seen within ``hold_s``).
+
+        A held pose keeps the time it was seen at, so ``t_s - pose.t_s`` is its age."""
+        seen: dict[int, TagPose] = {}
+        for det in self.detect(image_bgr):
+            pose = self.pose_of(det, t_s)
+            if pose is not None:
+                seen[det.tag_id] = pose
+        for tid, old in list(self._last.items()):
+            if tid not in seen and t_s - old.t_s > self.hold_s:
+                del self._last[tid]
+        self._last.update(seen)
+        return dict(sorted(self._last.items()))
+
+
+# --------------------------------------------------------------------------- pucks
+
+
+class PuckLocator:
+    """Find pucks from above by their coloured dots.
+
+    Parameters
+    ----------
+    image_to_arena : (3, 3) array or path
+        Homography from overhead-image pixels to arena metres of the pucks'
+        top plane (1 cm above the floor).
+    palette : Palette
+        Colour classes of the overhead camera; its puck colours, by index, are
+        the colours reported.
+    dot_radius_m : float
+        The dots' radius.
+    min_fraction, max_fraction : float
+        A blob's area in the arena, relative to one dot's, below which it is
+        dropped and above which it is split into that many pucks.
+    """
+
+    def __init__(
+        self,
+        image_to_arena: Any,
+        palette: Palette,
+        *,
+        dot_radius_m: float = PUCK_DOT_RADIUS_M,
+        min_fraction: float = 0.3,
+        max_fraction: float = 1.6,
+    ) -> None:
+        self.image_to_arena = as_homography(image_to_arena)
+        if not isinstance(palette, Palette):
+            raise ValueError(f"palette must be a Palette, got {type(palette).__name__}")
+        if not 0 < min_fraction < 1 < max_fraction:
+            raise ValueError(
+                f"need 0 < min_fraction < 1 < max_fraction, got {min_fraction}, {max_fraction}"
+            )
+        self.palette = palette
+        self.dot_area_m2 = math.pi * dot_radius_m**2
+        self.min_fraction = min_fraction
+        self.max_fraction = max_fraction
+
+    def locate(self, image_bgr: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(xy_m (N, 2) float64, colour (N,) int64)`` of the pucks seen, by colour then area."""
+        labels = segment(image_bgr, self.palette)
+        xs: list[np.ndarray] = []
+        cols: list[int] = []
+        for k in range(len(self.palette.pucks)):
+            mask = (labels == L.PUCK_BASE + k).astype(np.uint8)
+            n, lab, stats, cents = cv2.connectedComponentsWithStats(mask, connectivity=8)
+            for b in range(1, n):
+                centre = cents[b]
+                area_m2 = stats[b, cv2.CC_STAT_AREA] * self._m2_per_px(centre)
+                count = area_m2 / self.dot_area_m2
+                if count < self.min_fraction:
+                    continue
+                if count <= self.max_fraction:
+                    xs.append(centre[None])
+                else:
+                    vv, uu = np.nonzero(lab == b)
+                    xs.append(_split(np.c_[uu, vv].astype(float), round(count)))
+                cols += [k] * len(xs[-1])
+        if not xs:
+            return np.zeros((0, 2)), np.zeros(0, np.int64)
+        return apply_homography(self.image_to_arena, np.vstack(xs)), np.array(cols, np.int64)
+
+    def _m2_per_px(self, uv: np.ndarray) -> float:
+        """Arena area of one pixel at ``uv`` (the homography's local Jacobian)."""
+        e = 0.5
+        p = apply_homography(self.image_to_arena, uv + np.array([[0, 0], [e, 0], [0, e]]))
+        ju, jv = (p[1] - p[0]) / e, (p[2] - p[0]) / e
+        return abs(ju[0] * jv[1] - ju[1] * jv[0])
+
+
+def _split(pts: np.ndarray, k: int, iterations: int = 10) -> np.ndarray:
+    """``k`` centres of a blob's pixels (deterministic k-means from the ends of its long axis)."""
+    if k <= 1:
+        return pts.mean(axis=0)[None]
+    mean = pts.mean(axis=0)
+    _, _, vt = np.linalg.svd(pts - mean, full_matrices=False)
+    along = (pts - mean) @ vt[0]
+    centres = mean + np.outer(np.linspace(along.min(), along.max(), k + 2)[1:-1], vt[0])
+    for _ in range(iterations):
+        nearest = np.argmin(((pts[:, None] - centres[None]) ** 2).sum(axis=2), axis=1)
+        centres = np.array(
+            [
+                pts[nearest == j].mean(axis=0) if np.any(nearest == j) else centres[j]
+                for j in range(k)
+            ]
+        )
+    return centres
+
+
+__all__ = [
+    "PinholeCamera",
+    "PuckLocator",
+    "TagPose",
+    "TagTracker",
+    "apply_homography",
+    "as_homography",
+    "check_homography",
+    "fit_homography",
+    "load_homography",
+    "save_homography",
+]
