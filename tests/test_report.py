@@ -277,3 +277,26 @@ def test_report_merges_sweep_directories(tiny_sweep):
     one = compute_stats(load_results([tiny_sweep]))
     two = compute_stats(load_results([tiny_sweep, tiny_sweep]))
     assert one.rows == two.rows and one.rows
+
+
+def test_degenerate_data_is_skipped_with_its_reason_not_given_a_bogus_f():
+    censored = with_methods(
+        [cond("PROBSEEK", "probseek", [-1, -1, -1]), cond("CACHECONS", "cachecons", [-1, -1, -1])]
+    )
+    res = compute_stats(censored)
+    assert not res.rows
+    assert ("repeated-measures ANOVA STC", "all 6 STC values are equal") in res.skipped
+    # exactly additive: condition and seed effects, no residual, so F is undefined
+    additive = with_methods(
+        [
+            cond("BHD", "bhd", [900, 1000, 1200]),
+            cond("PROBSEEK", "probseek", [400, 500, 700]),
+            cond("CACHECONS", "cachecons", [100, 200, 400]),
+        ]
+    )
+    res = compute_stats(additive)
+    assert not rows_by(res, "anova_rm")
+    assert (
+        "repeated-measures ANOVA STC",
+        "the STC values leave no residual variance (F is undefined)",
+    ) in res.skipped
