@@ -67,11 +67,12 @@ def reference_grid(seen: np.ndarray, cal: C.Calibration, cell_m: float) -> Occup
     cols = round((x_max - x_min) / cell_m) + 1
     rows = round((y_max - y_min) / cell_m) + 1
     grid = np.full((rows, cols), L.UNSEEN, np.uint8)
-    for v, u in zip(*np.nonzero(valid & ~cal.gripper_hole), strict=True):  # raster order
-        x, y = float(g[v, u, 0]), float(g[v, u, 1])
-        i = math.floor(0.5 + (y_max - y) / cell_m)
-        j = math.floor(0.5 + (x - x_min) / cell_m)
-        grid[i, j] = seen[v, u]
+    vv, uu = np.nonzero(valid & ~cal.gripper_hole)  # raster order
+    i = np.floor(0.5 + (y_max - g[vv, uu, 1]) / cell_m).astype(int)
+    j = np.floor(0.5 + (g[vv, uu, 0] - x_min) / cell_m).astype(int)
+    # The last pixel per cell is the first one in reverse raster order.
+    cells, first = np.unique((i * cols + j)[::-1], return_index=True)
+    grid.ravel()[cells] = seen[vv, uu][::-1][first]
     return OccupancyGrid(labels=grid, cell_m=cell_m, x_min_m=x_min, y_max_m=y_max)
 
 
@@ -282,10 +283,9 @@ def reference_segment(image_bgr: np.ndarray, palette) -> np.ndarray:
             mask = eroded
         min_area = cls.min_area_px * lin**2
         if not L.is_puck_label(cls.label) and min_area > 1:
-            n, comp = cv2.connectedComponents(mask.astype(np.uint8), connectivity=8)
-            for c in range(1, n):
-                if np.count_nonzero(comp == c) < min_area:
-                    mask[comp == c] = False
+            _, comp = cv2.connectedComponents(mask.astype(np.uint8), connectivity=8)
+            area = np.bincount(comp.ravel())  # pixels per component (0: not in the mask)
+            mask &= area[comp] >= min_area
         out[mask] = cls.label
     return out
 
