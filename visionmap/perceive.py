@@ -462,16 +462,16 @@ def _palette_rules(
     return palette.colours, [c.min_area_px * lin**2 for c in palette.pucks], lin
 
 
+_UNSEEN_ONLY = np.full(1, L.UNSEEN, np.uint8)
+_UNSEEN_ONLY.flags.writeable = False
+_ROBOT_U8 = np.uint8(L.ROBOT)
+
+
 def _fill_grids(flat: np.ndarray, t: _Tables, nr: int) -> np.ndarray:
     """Step 2: the ``(R, rows, cols) uint8`` occupancy grids of ``nr`` robots' stacked
     samples ``flat``, in one gather from the samples with ``UNSEEN`` appended."""
     with_unseen = np.concatenate((flat, _UNSEEN_ONLY))
     return with_unseen.take(_grid_gather(t, nr)).reshape(nr, *t.grid_shape)
-
-
-_UNSEEN_ONLY = np.full(1, L.UNSEEN, np.uint8)
-_UNSEEN_ONLY.flags.writeable = False
-_ROBOT_U8 = np.uint8(L.ROBOT)
 
 
 def _robot_and_puck_samples(
@@ -480,9 +480,10 @@ def _robot_and_puck_samples(
     """The indices in ``flat`` of its ``ROBOT`` samples and of its puck samples of the
     first ``n_col`` colours, and those puck samples' labels.
 
-    One pass finds both: ``ROBOT`` and the puck labels are one range of labels
+    One pass over the batch's samples (about 19,000 a step for 4 robots) finds both; two
+    would cost twice as much: ``ROBOT`` and the puck labels are one range of labels
     (``labels.PUCK_BASE`` follows ``labels.ROBOT``), and uint8 subtraction wraps the
-    labels below it past the top of that range.
+    labels below it past the top of that range, so one comparison tests the range.
     """
     sel = (flat - _ROBOT_U8 <= n_col).nonzero()[0]
     sel_labels = flat[sel]
