@@ -26,6 +26,7 @@ def build_parser() -> argparse.ArgumentParser:
         sweep,
         synth,
         trial,
+        view,
     )
 
     p = argparse.ArgumentParser(
@@ -42,6 +43,7 @@ def build_parser() -> argparse.ArgumentParser:
     sweep.add_parser(sub)
     rescore.add_parser(sub)
     report.add_parser(sub)
+    view.add_parser(sub)
     for command in sub.choices.values():  # -v also works after the subcommand
         command.add_argument(
             "-v", "--verbose", action="count", default=argparse.SUPPRESS, help="more log output"
