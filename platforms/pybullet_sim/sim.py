@@ -99,6 +99,13 @@ class _LabelImages:
 class _LabelObservation(Observation):
     """An :class:`Observation` whose label image is built on first access.
 
+    Why: the projected camera's robots are perceived from their samples
+    directly, and behaviours read only the local map, so the full label images
+    are almost never looked at; building them every step (one ``(R, H, W)``
+    scatter) would cost a fifth of a control step.  ``make`` is the one place
+    that builds such an observation, without the dataclass's ``__init__``,
+    holding where its image comes from instead of the image.
+
     Otherwise it is an ordinary, frozen Observation: ``image`` reads as the
     array, ``dataclasses.replace`` works, and copies and pickles are plain
     Observations."""
