@@ -110,9 +110,10 @@ def test_resume_gives_the_same_trace_as_an_uninterrupted_run(tmp_path):
 
 def test_trace_off_and_overwrite_removes_the_old_trace(tmp_path):
     out = tmp_path / "t"
-    run_trial(small(trace_every=50), out)
-    assert (out / TRACE_DIR / "meta.json").is_file()
-    run_trial(small(trace_every=0), out, overwrite=True)
+    run_trial(config_from_dict({"steps": 20, "outputs": {"progress": False}}), out)
+    assert read_trace(out).steps.tolist() == [0, 10, 20]
+    off = config_from_dict({"steps": 20, "outputs": {"progress": False, "trace_every": 0}})
+    run_trial(off, out, overwrite=True)
     assert not (out / TRACE_DIR).exists()
 
 

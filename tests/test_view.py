@@ -297,20 +297,7 @@ def test_a_cut_trace_shows_what_is_complete_and_says_where_it_stops(trial, tmp_p
     )
 
 
-def test_a_trace_cut_after_a_whole_chunk(tmp_path):
-    out = tmp_path / "t"
-    run_trial(small(trace_every=2, snapshots=[]), out)  # 126 records: chunks of 100 and 26
-    chunk = tmp_path / "t" / TRACE_DIR / chunk_name(1)
-    chunk.write_bytes(chunk.read_bytes()[:-100])
-    info = trial_info(out)
-    assert info["frames"]["count"] == 100 and info["frames"]["last_step"] == 198
-    assert info["frames"]["stop"] == (
-        "the trace stops at step 198: trace/chunk_000001.npz is unreadable "
-        "(truncated or half-written)"
-    )
-
-
-def test_a_running_trial_is_followed_as_its_files_grow(tmp_path):
+def test_a_running_trial_is_followed_as_its_files_grow_and_a_cut_trace_stops(tmp_path):
     out = tmp_path / "live"
     cfg = small(trace_every=2, flush_every_s=0.02, snapshots=[])
     done = threading.Event()
@@ -346,6 +333,15 @@ def test_a_running_trial_is_followed_as_its_files_grow(tmp_path):
     assert seen[-1][0] == "finished" and counts[-1] == 126 == frames["count"]
     assert seen[-1][2] == 6
     assert counts == sorted(counts)  # the trace only grows
+    # cut in its second chunk (126 records: 100 and 26), it shows the first one
+    chunk = out / TRACE_DIR / chunk_name(1)
+    chunk.write_bytes(chunk.read_bytes()[:-100])
+    info = trial_info(out)
+    assert info["frames"]["count"] == 100 and info["frames"]["last_step"] == 198
+    assert info["frames"]["stop"] == (
+        "the trace stops at step 198: trace/chunk_000001.npz is unreadable "
+        "(truncated or half-written)"
+    )
 
 
 # --------------------------------------------------------------------------- export
