@@ -22,6 +22,7 @@ from platforms.base import Disturbances, FaultCounting, Platform, WorldSpec, Wor
 
 PLATFORMS: Registry[Any] = Registry("platform", "cachecons.platforms")
 PLATFORMS.register("pybullet_sim", "platforms.pybullet_sim:PyBulletSim")
+PLATFORMS.register("srv1", "platforms.srv1:SRV1Platform")
 
 
 def make_platform(name: str, spec: WorldSpec | None = None, **params: Any) -> Platform:

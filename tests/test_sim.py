@@ -14,7 +14,8 @@ from visionmap import labels as L
 logging.getLogger("platforms.pybullet_sim.physics").setLevel(logging.ERROR)
 
 
-@pytest.mark.parametrize("name", PLATFORMS.names())
+# srv1 needs robots, or its emulator: tests/test_srv1_emulator.py checks it there.
+@pytest.mark.parametrize("name", [n for n in PLATFORMS.names() if n != "srv1"])
 @pytest.mark.parametrize("camera", ["projected", "rendered"])
 def test_platform_conformance(name, camera):
     check_platform(

@@ -23,6 +23,7 @@ def build_parser() -> argparse.ArgumentParser:
         report,
         rescore,
         sim_calibrate,
+        srv1_emulator,
         sweep,
         synth,
         trial,
@@ -43,6 +44,7 @@ def build_parser() -> argparse.ArgumentParser:
     sweep.add_parser(sub)
     rescore.add_parser(sub)
     report.add_parser(sub)
+    srv1_emulator.add_parser(sub)
     view.add_parser(sub)
     for command in sub.choices.values():  # -v also works after the subcommand
         command.add_argument(

@@ -32,10 +32,8 @@ import cv2
 import numpy as np
 import yaml
 
-from visionmap import labels as L
 from visionmap.geometry import PUCK_DOT_RADIUS_M
 from visionmap.palette import Palette
-from visionmap.perceive import segment
 
 log = logging.getLogger(__name__)
 
@@ -181,7 +179,7 @@ def save_homography(
             "plane_z_m": None if plane_z_m is None else float(plane_z_m),
             "note": note,
         }
-        tmp.write_text(yaml.safe_dump(doc, sort_keys=False))
+        tmp.write_text(yaml.safe_dump(doc, sort_keys=False, default_flow_style=None))
     tmp.replace(p)
 
 
@@ -493,11 +491,18 @@ class PuckLocator:
 
     def locate(self, image_bgr: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``(xy_m (N, 2) float64, colour (N,) int64)`` of the pucks seen, by colour then area."""
-        labels = segment(image_bgr, self.palette)
+        img = np.asarray(image_bgr)
+        if img.dtype != np.uint8 or img.ndim != 3 or img.shape[2] != 3:
+            raise ValueError(f"image_bgr must be (H, W, 3) uint8, got {img.shape} {img.dtype}")
+        hsv = cv2.cvtColor(img, cv2.COLOR_BGR2HSV)
         xs: list[np.ndarray] = []
         cols: list[int] = []
-        for k in range(len(self.palette.pucks)):
-            mask = (labels == L.PUCK_BASE + k).astype(np.uint8)
+        for k, cls in enumerate(self.palette.pucks):
+            # The puck classes' HSV ranges only: the palette's erosion and minimum
+            # areas are for the robots' cameras; here a blob's size in the arena decides.
+            mask = np.zeros(hsv.shape[:2], np.uint8)
+            for lo, hi in cls.hsv_ranges:
+                mask |= cv2.inRange(hsv, np.array(lo, np.uint8), np.array(hi, np.uint8))
             n, lab, stats, cents = cv2.connectedComponentsWithStats(mask, connectivity=8)
             for b in range(1, n):
                 centre = cents[b]
