@@ -149,7 +149,7 @@ def any_fault(
     diagonal_inf : (N, N) float64
         Zero, with inf on the diagonal: added to the pucks' squared distances
         so that no puck counts as overlapping itself.  (The caller makes it
-        once; building it costs more than the rest of the puck pair test.)
+        once, not every control step.)
 
     Returns
     -------
