@@ -16,6 +16,7 @@ import math
 import re
 import subprocess
 import sys
+import time
 
 import numpy as np
 import pytest
@@ -207,6 +208,51 @@ def test_a_robot_that_never_answers_is_down_and_the_others_go_on(tmp_path, caplo
         p.close()  # twice is fine
 
 
+def test_one_slow_robot_does_not_add_to_the_others():
+    # Requests 0-2 are the resolution, the version and reset's stop; 3 is the first grab.
+    slow = [{"robot": i, "kind": "slow", "after": 3, "count": 1, "delay_s": 0.5} for i in (0, 1)]
+    emu = Emulator(emulator_config_from_dict(SMALL | {"faults": slow})).start()
+    with EmulatedSRV1(emu, small_spec()) as p:
+        t = time.perf_counter()
+        obs = p.observe_all()  # both grabs are half a second late, at once
+        dt = time.perf_counter() - t
+    assert all(o.local_map is not None for o in obs)
+    assert 0.5 <= dt < 0.9, dt  # one robot after the other would take over 1 s
+
+
+def test_an_overhead_camera_that_fails_is_logged_and_the_robots_go_on(caplog):
+    with Emulator(emulator_config_from_dict(SMALL)) as emu:
+        params = emu.platform_config()
+        params["overhead"]["source"] = "http://127.0.0.1:9/frame.jpg"  # nobody serves it
+        params["overhead"]["timeout_s"] = 0.3
+        with (
+            caplog.at_level(logging.WARNING, "platforms.srv1.platform"),
+            SRV1Platform(parse_config(params), small_spec()) as p,
+        ):
+            obs = p.observe_all()
+            ws = p.world_state()
+    assert "overhead camera: http://127.0.0.1:9/frame.jpg" in caplog.text
+    assert all(o.local_map is not None and o.pose_m_rad is None for o in obs)
+    assert len(ws.puck_xy_m) == 0 and np.isnan(ws.robot_poses).all()
+
+
+def test_frames_at_160x120_and_320x240_with_their_calibrations():
+    from platforms.srv1 import SRV1Client
+    from visionmap import load_palette, perceive
+    from visionmap.palette import builtin_palette_path
+
+    palette = load_palette(builtin_palette_path("sim")).with_colours(1)
+    emu = Emulator(emulator_config_from_dict(SMALL)).start()
+    with emu, SRV1Client("127.0.0.1", emu.ports[0], timeout_s=2.0) as c:
+        assert c.version().startswith("Version - SRV-1 Blackfin")
+        for size in ((160, 120), (320, 240)):
+            c.set_resolution(*size)
+            img = c.grab_image()
+            assert img.shape == (size[1], size[0], 3)
+            lm = perceive(img, C.load(sim_calibration_path(size)), palette)
+            assert lm.grid is not None
+
+
 def test_none_answering_is_refused():
     with Emulator(emulator_config_from_dict(SMALL)) as emu:
         params = emu.platform_config(timeout_s=0.2)
@@ -220,8 +266,10 @@ def test_an_interrupted_trial_stops_every_robot(tmp_path):
     with Emulator(emulator_config_from_dict(SMALL)) as emu:
         with pytest.raises(KeyboardInterrupt):
             run_trial(config_from_dict(trial_config(emu, 50)), tmp_path / "i", stop_after=5)
-        # The last thing each robot got: a stop (zero speeds).
-        assert [r.last_drive[:2] for r in emu.robots] == [(0, 0), (0, 0)]
+        # The last thing each robot got: close()'s stop (zero speeds, no time limit;
+        # the trial's drives all last 21 units of 10 ms).
+        assert [r.last_drive for r in emu.robots] == [(0, 0, 0), (0, 0, 0)]
+        assert all(r.requests > 12 for r in emu.robots)  # 5 steps of grabs and drives
     assert json.loads((tmp_path / "i" / "summary.json").read_text())["status"] == "interrupted"
 
 
