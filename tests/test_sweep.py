@@ -270,6 +270,19 @@ def test_a_changed_sweep_is_refused_naming_what_changed(local_run, tmp_path):
     assert read_csv(out / "trials.csv") == read_csv(out0 / "trials.csv")
 
 
+def test_two_sweeps_cannot_share_a_directory(local_run, tmp_path):
+    import fcntl
+
+    src, out0, _ = local_run
+    out = tmp_path / "out"
+    shutil.copytree(out0, out)
+    with open(out / ".sweep.lock", "w") as fh:
+        fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)  # as a running sweep holds it
+        with pytest.raises(ConfigError, match="another sweep is running in this directory"):
+            run_sweep(load_sweep(src), out, progress=False)
+    assert run_sweep(load_sweep(src), out, progress=False).counts["skipped"] == 6
+
+
 def test_unfinished_trials_are_resumed_or_run_again_cleanly(local_run, tmp_path):
     src, out0, _ = local_run
     out = tmp_path / "out"

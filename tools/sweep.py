@@ -687,6 +687,26 @@ def run_sweep(
         raise ValueError(f"jobs must be >= 1, got {jobs}")
     out = Path(out_dir).resolve()
     out.mkdir(parents=True, exist_ok=True)
+    with _locked(out):
+        return _run_sweep(sweep, out, jobs, dask_address, progress)
+
+
+@contextlib.contextmanager
+def _locked(out: Path) -> Iterator[None]:
+    """Hold ``out/.sweep.lock`` (released by the OS however the process ends)."""
+    import fcntl
+
+    with open(out / ".sweep.lock", "w") as fh:
+        try:
+            fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            raise ConfigError(f"{out}: another sweep is running in this directory") from None
+        yield
+
+
+def _run_sweep(
+    sweep: Sweep, out: Path, jobs: int | None, dask_address: str | None, progress: bool
+) -> SweepResult:
     _check_stored(out, sweep)
     header = trials_header(sweep)
     rows: dict[tuple[int, int], dict[str, Any]] = {}
@@ -701,7 +721,8 @@ def run_sweep(
                 counts["skipped"] += 1
             else:
                 s = read_summary(d)
-                status = s.get("status", "pending") if s else "pending"
+                # nothing else runs here (the lock): a "running" trial was killed
+                status = "pending" if not s else "interrupted"
                 rows[ci, seed] = _row(sweep, cond, seed, None, str(status))
                 todo.append((ci, seed))
     csv_path = out / "trials.csv"
