@@ -23,6 +23,7 @@ from platforms.srv1 import (
     TagTracker,
     apply_homography,
     fit_homography,
+    homography_from_tags,
     load_homography,
     save_homography,
 )
@@ -194,6 +195,29 @@ def test_a_floor_plane_homography_misplaces_tags_at_the_robots_height():
     assert np.allclose(floor_err, d * TAG_HEIGHT_M / (cz - TAG_HEIGHT_M), atol=1e-6)
     # Measured here: 0.2 to 6.6 cm over the arena, median 2.9 cm.
     assert 0.045 < floor_err.max() < 0.07 and 0.02 < np.median(floor_err) < 0.04
+
+
+def test_a_homography_from_tags_at_known_places():
+    """docs/hardware.md's procedure: tags at the height of the plane, their centres measured."""
+    cam = camera()
+    places = {
+        tid: (x, y)
+        for tid, (x, y) in zip(
+            range(20, 29), [(x, y) for x in (-0.8, 0.0, 0.8) for y in (-0.8, 0.0, 0.8)], strict=True
+        )
+    }
+    img = degrade(
+        draw_tags(cam, {t: (x, y, 0.7 * t) for t, (x, y) in places.items()}),
+        np.random.default_rng(2),
+    )
+    h = homography_from_tags(img, places)
+    xy = np.random.default_rng(1).uniform(-0.9, 0.9, (200, 2))
+    uv = cam.project(np.c_[xy, np.full(len(xy), TAG_HEIGHT_M)])
+    err = np.hypot(*(apply_homography(h, uv) - xy).T)
+    assert err.max() < 0.001  # 0.2 mm here, anywhere in the arena, from nine tag centres
+    three = draw_tags(cam, {t: (*places[t], 0.0) for t in (20, 21, 22)})
+    with pytest.raises(ValueError, match=r"found 3 of the tags, need 4; not found: 23, 24"):
+        homography_from_tags(three, {t: places[t] for t in range(20, 25)})
 
 
 @pytest.mark.parametrize(

@@ -35,6 +35,7 @@ from platforms.srv1.tracker import (
     TagTracker,
     apply_homography,
     fit_homography,
+    homography_from_tags,
     load_homography,
     save_homography,
 )
@@ -55,6 +56,7 @@ __all__ = [
     "TagTracker",
     "apply_homography",
     "fit_homography",
+    "homography_from_tags",
     "load_homography",
     "save_homography",
 ]

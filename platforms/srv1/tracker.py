@@ -447,6 +447,53 @@ class TagTracker:
         return dict(sorted(self._last.items()))
 
 
+def homography_from_tags(
+    image_bgr: np.ndarray,
+    arena_points_m: Any,
+    *,
+    ransac_px: float | None = None,
+    quad_decimate: float = 2.0,
+) -> np.ndarray:
+    """Fit the homography of the plane that some tags lie in, from one overhead image.
+
+    Put four or more tags (better: six to nine, spread over the arena) flat
+    at the height the homography is for (the robots' tags, or the pucks'
+    tops), measure their centres' arena positions, take an image, and pass
+    the positions by tag id.
+
+    Parameters
+    ----------
+    image_bgr : (H, W, 3) or (H, W) uint8
+    arena_points_m : mapping of int to (x, y)
+        Each tag's centre, arena metres.
+    ransac_px, quad_decimate
+        As for :func:`fit_homography` and :class:`TagTracker`.
+
+    Raises
+    ------
+    ValueError
+        When fewer than 4 of the tags are found (naming the missing ids), and
+        as :func:`fit_homography`.
+    """
+    known = {int(k): tuple(map(float, v)) for k, v in dict(arena_points_m).items()}
+    tracker = TagTracker(np.eye(3), tag_ids=known, quad_decimate=quad_decimate)
+    found = {d.tag_id: d.centre_px for d in tracker.detect(image_bgr)}
+    missing = sorted(set(known) - set(found))
+    if len(found) < 4:
+        raise ValueError(
+            f"homography_from_tags: found {len(found)} of the tags, need 4; "
+            f"not found: {', '.join(map(str, missing))}"
+        )
+    if missing:
+        log.warning(
+            "homography_from_tags: tags %s not found; fitting the other %d", missing, len(found)
+        )
+    ids = sorted(found)
+    return fit_homography(
+        np.array([found[i] for i in ids]), np.array([known[i] for i in ids]), ransac_px=ransac_px
+    )
+
+
 # --------------------------------------------------------------------------- pucks
 
 
@@ -485,12 +532,13 @@ class PuckLocator:
                 f"need 0 < min_fraction < 1 < max_fraction, got {min_fraction}, {max_fraction}"
             )
         self.palette = palette
+        self._det = float(np.linalg.det(self.image_to_arena))
         self.dot_area_m2 = math.pi * dot_radius_m**2
         self.min_fraction = min_fraction
         self.max_fraction = max_fraction
 
     def locate(self, image_bgr: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """``(xy_m (N, 2) float64, colour (N,) int64)`` of the pucks seen, by colour then area."""
+        """``(xy_m (N, 2) float64, colour (N,) int64)`` of the pucks seen, by colour."""
         img = np.asarray(image_bgr)
         if img.dtype != np.uint8 or img.ndim != 3 or img.shape[2] != 3:
             raise ValueError(f"image_bgr must be (H, W, 3) uint8, got {img.shape} {img.dtype}")
@@ -503,29 +551,37 @@ class PuckLocator:
             mask = np.zeros(hsv.shape[:2], np.uint8)
             for lo, hi in cls.hsv_ranges:
                 mask |= cv2.inRange(hsv, np.array(lo, np.uint8), np.array(hi, np.uint8))
-            n, lab, stats, cents = cv2.connectedComponentsWithStats(mask, connectivity=8)
-            for b in range(1, n):
-                centre = cents[b]
-                area_m2 = stats[b, cv2.CC_STAT_AREA] * self._m2_per_px(centre)
-                count = area_m2 / self.dot_area_m2
+            # Outer contours find the blobs (connected-component labelling of the
+            # whole image costs 100 times more); each blob's own pixels, from its
+            # bounding box, give its area and centroid exactly.
+            contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+            for contour in contours:
+                x, y, w, h = cv2.boundingRect(contour)
+                blob = np.zeros((h, w), np.uint8)
+                cv2.drawContours(blob, [contour - (x, y)], -1, 1, cv2.FILLED)
+                blob &= mask[y : y + h, x : x + w] > 0
+                m = cv2.moments(blob, binaryImage=True)
+                if m["m00"] == 0:
+                    continue
+                centre = np.array([x + m["m10"] / m["m00"], y + m["m01"] / m["m00"]])
+                count = m["m00"] * self._m2_per_px(centre) / self.dot_area_m2
                 if count < self.min_fraction:
                     continue
                 if count <= self.max_fraction:
                     xs.append(centre[None])
                 else:
-                    vv, uu = np.nonzero(lab == b)
-                    xs.append(_split(np.c_[uu, vv].astype(float), round(count)))
+                    vv, uu = np.nonzero(blob)
+                    xs.append(_split(np.c_[uu + x, vv + y].astype(float), round(count)))
                 cols += [k] * len(xs[-1])
         if not xs:
             return np.zeros((0, 2)), np.zeros(0, np.int64)
         return apply_homography(self.image_to_arena, np.vstack(xs)), np.array(cols, np.int64)
 
     def _m2_per_px(self, uv: np.ndarray) -> float:
-        """Arena area of one pixel at ``uv`` (the homography's local Jacobian)."""
-        e = 0.5
-        p = apply_homography(self.image_to_arena, uv + np.array([[0, 0], [e, 0], [0, e]]))
-        ju, jv = (p[1] - p[0]) / e, (p[2] - p[0]) / e
-        return abs(ju[0] * jv[1] - ju[1] * jv[0])
+        """Arena area of one pixel at ``uv``: the homography's Jacobian, ``det(H) / w^3``."""
+        h = self.image_to_arena
+        w = h[2, 0] * uv[0] + h[2, 1] * uv[1] + h[2, 2]
+        return float(abs(self._det / w**3))
 
 
 def _split(pts: np.ndarray, k: int, iterations: int = 10) -> np.ndarray:
@@ -556,6 +612,7 @@ __all__ = [
     "as_homography",
     "check_homography",
     "fit_homography",
+    "homography_from_tags",
     "load_homography",
     "save_homography",
 ]
