@@ -135,6 +135,19 @@ def check_page(d, trial, shot: Path):
     assert state(d)["step"] == 295
     body.send_keys(Keys.HOME)
     assert state(d)["step"] == 0
+    # a click on the chart shows that step; Z zooms the chart's axis
+    chart = d.find_element(By.ID, "pc-chart")
+    box = d.execute_script("return window.cachecons.state().chart")
+    x = box["L"] + 0.5 * box["pw"] - chart.rect["width"] / 2
+    ActionChains(d).move_to_element_with_offset(chart, x, 0).click().perform()
+    assert abs(state(d)["step"] - 150) <= 5
+    body.send_keys("z")
+    assert d.find_element(By.ID, "zoom").get_attribute("value") == "10"
+    s, box = state(d), state(d)["chart"]
+    assert box["x1"] - box["x0"] == 4 * 50  # 1/10 of 300 steps is less than 4 metric records
+    assert box["x0"] < s["step"] < box["x1"]
+    body.send_keys("z", "z", Keys.HOME)
+    assert state(d)["chart"]["x1"] == 300
     # the PC shown at a step is metrics.csv's record at or before it
     for step, pc in _metrics(trial):
         for shown in {step, min(step + 25, 300)}:

@@ -29,6 +29,8 @@
     lastTime: 0,
     speed: 100,
     follow: true,
+    zoom: 1,
+    chartBox: null,
     drawn: { pucks: 0, robots: 0, cachePoints: 0 },
     robotHits: [],
     hover: -1,
@@ -394,6 +396,18 @@
     return Math.max(m, 1);
   }
 
+  // the steps the chart spans: the whole trial, or 1/zoom of it around the shown step
+  function chartRange() {
+    const total = chartMaxStep();
+    const zoom = V.zoom || 1;
+    if (zoom <= 1) return [0, total];
+    const every = V.trial.config.every || 1;
+    const width = Math.min(total, Math.max(total / zoom, 4 * every)); // at least 4 records
+    const centre = V.n ? stepAt(V.index) : 0;
+    const x0 = Math.max(0, Math.min(total - width, centre - width / 2));
+    return [x0, x0 + width];
+  }
+
   function drawChart() {
     const canvas = $("pc-chart");
     const { w, h, dpr } = fit(canvas);
@@ -406,9 +420,10 @@
     ctx.font = `${fs}px system-ui, sans-serif`;
     const L = 2.2 * fs + 18, Rm = 1.6 * fs, T = 8, B = 2.4 * fs + 6;
     const pw = w - L - Rm, ph = h - T - B;
-    const xmax = chartMaxStep();
-    const X = (s) => L + (s / xmax) * pw;
+    const [x0, x1] = chartRange();
+    const X = (s) => L + ((s - x0) / (x1 - x0)) * pw;
     const Y = (v) => T + (1 - v / 100) * ph;
+    V.chartBox = { L, pw, x0, x1 };
     // grid and y axis
     ctx.strokeStyle = "#e3e7ec";
     ctx.lineWidth = 1;
@@ -423,10 +438,10 @@
       ctx.fillText(String(v), L - 5, Y(v));
     }
     // x axis
-    const dx = niceStep(xmax, Math.max(2, Math.floor(pw / (4.5 * fs))));
+    const dx = niceStep(x1 - x0, Math.max(2, Math.floor(pw / (4.5 * fs))));
     ctx.textAlign = "center";
     ctx.textBaseline = "top";
-    for (let s = 0; s <= xmax + 1e-9; s += dx) {
+    for (let s = Math.ceil(x0 / dx) * dx; s <= x1 + 1e-9; s += dx) {
       ctx.beginPath();
       ctx.moveTo(X(s), T);
       ctx.lineTo(X(s), T + ph);
@@ -445,8 +460,12 @@
     ctx.textBaseline = "top";
     ctx.fillText("PC (%)", 0, 0);
     ctx.restore();
-    // 50 % and STC
+    // 50 % and STC, the curve and the cursor, inside the plot
     const summ = V.trial.summary;
+    ctx.save();
+    ctx.beginPath();
+    ctx.rect(L, T - 5, pw, ph + 10);
+    ctx.clip();
     ctx.setLineDash([5, 4]);
     ctx.strokeStyle = "#9aa3ad";
     ctx.beginPath();
@@ -461,18 +480,12 @@
       ctx.stroke();
     }
     ctx.setLineDash([]);
-    // the curve
     const m = V.trial.metrics;
-    ctx.save();
-    ctx.beginPath();
-    ctx.rect(L, T - 2, pw, ph + 4);
-    ctx.clip();
     ctx.beginPath();
     m.step.forEach((s, k) => (k ? ctx.lineTo(X(s), Y(m.pc[k])) : ctx.moveTo(X(s), Y(m.pc[k]))));
     ctx.strokeStyle = "#1f4fd1";
     ctx.lineWidth = 2;
     ctx.stroke();
-    ctx.restore();
     // the cursor at the shown step
     if (V.n) {
       const s = stepAt(V.index);
@@ -490,6 +503,7 @@
         ctx.fill();
       }
     }
+    ctx.restore();
     // legend, bottom right inside the plot
     const items = [["PC", "#1f4fd1", []], ["shown step", "#d9480f", []]];
     if (summ && summ.stc !== null && summ.stc >= 0) items.push(["STC", "#2f9e44", [5, 4]]);
@@ -548,9 +562,10 @@
     row(stats, "Status", status);
     if (s) {
       row(stats, "Steps done", `${fmtInt(s.steps_done)} of ${fmtInt(s.steps_planned)}`);
-      row(stats, "Final PC", s.final_pc === null ? "–" : `${s.final_pc.toFixed(2)} %`);
+      const sofar = t.status === "running" || t.status === "interrupted";
+      row(stats, sofar ? "Latest PC" : "Final PC", s.final_pc === null ? "–" : `${s.final_pc.toFixed(2)} %`);
       row(stats, "STC", s.stc === null ? "–" : s.stc < 0 ? "not reached (PC never 50 %)" : `${fmtInt(s.stc)} steps`);
-      row(stats, "TWC", s.twc === null ? "–" : s.twc.toFixed(3));
+      row(stats, sofar ? "TWC so far" : "TWC", s.twc === null ? "–" : s.twc.toFixed(3));
       const faults = s.faults ? Object.entries(s.faults) : [];
       if (faults.length) row(stats, "Faults", faults.map(([k, v]) => `${k} ${v}`).join(", "));
       if (s.steps_per_s) row(stats, "Speed", `${fmtInt(Math.round(s.steps_per_s))} steps/s`);
@@ -788,6 +803,17 @@
   }
 
   function bindControls() {
+    const zoom = $("zoom");
+    zoom.addEventListener("change", () => {
+      V.zoom = Number(zoom.value);
+      drawChart();
+    });
+    $("pc-chart").addEventListener("click", (e) => {
+      const b = V.chartBox, r = $("pc-chart").getBoundingClientRect();
+      if (!b || !V.n) return;
+      const f = (e.clientX - r.left - b.L) / b.pw;
+      if (f >= 0 && f <= 1) seekIndex(indexAtStep(b.x0 + f * (b.x1 - b.x0)));
+    });
     const sel = $("speed");
     for (const v of SPEEDS) sel.append(el("option", { value: String(v) }, `${fmtInt(v)} steps/s`));
     sel.addEventListener("change", () => setSpeed(Number(sel.value)));
@@ -809,6 +835,13 @@
         case "PageDown": seekIndex(V.index + jump); break;
         case "PageUp": seekIndex(V.index - jump); break;
         case "Home": seekIndex(0); break;
+        case "z": case "Z": {
+          const opts = [1, 10, 100];
+          V.zoom = opts[(opts.indexOf(V.zoom || 1) + 1) % opts.length];
+          $("zoom").value = String(V.zoom);
+          drawChart();
+          break;
+        }
         case "End": seekIndex(V.n - 1); break;
         case "+": case "=": case "]": setSpeed(SPEEDS[Math.min(SPEEDS.length - 1, SPEEDS.indexOf(V.speed) + 1)]); break;
         case "-": case "_": case "[": setSpeed(SPEEDS[Math.max(0, SPEEDS.indexOf(V.speed) - 1)]); break;
@@ -914,6 +947,7 @@
         pcStep: k >= 0 ? V.trial.metrics.step[k] : null,
         pcText: $("pc-now").textContent,
         hover: V.hover,
+        chart: V.chartBox,
       };
     },
     // where each robot's number is drawn, in CSS pixels from the arena canvas's top left
