@@ -338,7 +338,7 @@ def test_a_trial_with_a_calibration_file_of_ones_own(tmp_path, capsys):
     assert main(["calibrate", str(clicks), "--image-size", "160x120", "-o", str(cal)]) == 0
     data = SMALL | {"platform": {"name": "pybullet_sim", "params": {"calibration": str(cal)}}}
     p = write_config(tmp_path, data)
-    code, out, err = run_cli(capsys, "trial", p, "--out", tmp_path / "out", "--no-progress")
+    code, _, err = run_cli(capsys, "trial", p, "--out", tmp_path / "out", "--no-progress")
     assert code == 0, err
     saved = yaml.safe_load((tmp_path / "out" / "config.yaml").read_text())
     assert saved["config"]["platform"]["params"]["calibration"] == str(cal)
