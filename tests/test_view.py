@@ -280,8 +280,13 @@ def test_a_trial_without_a_trace_views_at_the_metric_interval(trial, tmp_path):
     names = frames["state_names"]
     st = decode(frames["arrays"]["state"])
     assert [names[k] for k in st.reshape(-1)] == [r["state"] for r in robots]
-    carried = decode(frames["arrays"]["carried"]).reshape(-1)
-    assert [int(c != -1) for c in carried] == [int(r["carrying"]) for r in robots]
+    carried = decode(frames["arrays"]["carried"])
+    assert [int(c != -1) for c in carried.reshape(-1)] == [int(r["carrying"]) for r in robots]
+    # what a robot carries: the colour of the puck in its pocket, as the trace recorded it
+    t = read_trace(trial)
+    perceived = t.carried[np.searchsorted(t.steps, [0, 50, 100, 150, 200, 250])]
+    held = carried != -1
+    assert held.any() and (carried[held] == perceived[held]).all()
 
 
 def test_a_cut_trace_shows_what_is_complete_and_says_where_it_stops(trial, tmp_path):

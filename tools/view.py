@@ -220,8 +220,14 @@ def _display_rgb(palette: Any, n_colours: int) -> list[list[float]]:
     return [rgb[k % len(rgb)] for k in range(n_colours)]
 
 
-def _csv_frames(d: Path, config: dict[str, Any]) -> tuple[Trace, list[int]]:
-    """Frames from ``robots.csv`` and ``pucks.csv`` (at the metric interval), and puck colours."""
+def _csv_frames(
+    d: Path, config: dict[str, Any], shape: dict[str, Any] | None
+) -> tuple[Trace, list[int]]:
+    """Frames from ``robots.csv`` and ``pucks.csv`` (at the metric interval), and puck colours.
+
+    ``robots.csv`` says whether a robot carries, not what: where the robot's
+    ``shape`` is known, the carried colour is that of the puck whose centre
+    lies in the gripper's pocket (else :data:`CARRIED_UNKNOWN`)."""
     colours = config["colours"]
     c = len(colours)
     index = {name: k for k, name in enumerate(colours)}
@@ -273,7 +279,9 @@ def _csv_frames(d: Path, config: dict[str, Any]) -> tuple[Trace, list[int]]:
                 st_index[name] = len(states)
                 states.append(name)
             state[i, r] = st_index[name]
-            carried[i, r] = CARRIED_UNKNOWN if carrying else CARRIED_NONE
+            carried[i, r] = CARRIED_NONE
+            if carrying:
+                carried[i, r] = _carried_colour(puck_xy[i], puck_colour, (x, y, th), shape)
             cache_xy[i, r] = [cc[:2] for cc in cache]
             cache_size[i, r] = [cc[2] for cc in cache]
     if stop is not None:
@@ -292,6 +300,22 @@ def _csv_frames(d: Path, config: dict[str, Any]) -> tuple[Trace, list[int]]:
         stop=stop,
     )
     return frames, puck_colour
+
+
+def _carried_colour(
+    puck_xy_m: np.ndarray, puck_colour: list[int], pose: tuple[float, float, float], shape: Any
+) -> int:
+    """The colour of the puck in the pocket of a robot at ``pose``, or CARRIED_UNKNOWN."""
+    if shape is None or len(puck_colour) != len(puck_xy_m) or not len(puck_xy_m):
+        return CARRIED_UNKNOWN
+    x, y, th = pose
+    gx, gy = shape["gripper_centre"]
+    centre = np.array(
+        [x + gx * math.cos(th) - gy * math.sin(th), y + gx * math.sin(th) + gy * math.cos(th)]
+    )
+    dist = np.hypot(*(puck_xy_m - centre).T)
+    j = int(np.argmin(dist))
+    return puck_colour[j] if dist[j] <= shape["gripper_inner_radius"] else CARRIED_UNKNOWN
 
 
 def _status(summary: dict[str, Any] | None) -> str:
@@ -360,15 +384,16 @@ class TrialSource:
         else:
             source, every = "csv", config["every"]
             key = (_mtime_ns(self.dir / "pucks.csv"), _mtime_ns(self.dir / "robots.csv"))
+            from tools.trace import robot_shape_m
+
+            shape = robot_shape_m(config["platform"])
             if self._csv_cache is None or self._csv_cache[0] != key:
-                self._csv_cache = (key, _csv_frames(self.dir, config))
+                self._csv_cache = (key, _csv_frames(self.dir, config, shape))
             frames, puck_colour = self._csv_cache[1]
             if config["trace_every"] == 0:
                 notes.append("no trace (outputs.trace_every: 0): replaying the CSV records")
             else:
                 notes.append(f"no trace: replaying robots.csv and pucks.csv, every {every} steps")
-            from tools.trace import robot_shape_m
-
             scale = config["arena_scale"]
             scene = {
                 "half_width_m": ARENA_WIDTH_M * scale / 2,
@@ -379,7 +404,7 @@ class TrialSource:
                 "puck_colour": puck_colour,
                 "n_pucks": config["pucks"],
                 "n_robots": config["robots"],
-                "robot_shape_m": robot_shape_m(config["platform"]),
+                "robot_shape_m": shape,
             }
             generation = f"csv:{_mtime_ns(self.dir / 'config.yaml')}"
         newest = max(
