@@ -684,13 +684,23 @@ class EmulatedArena:
 # --------------------------------------------------------------------------- the servers
 
 
+def _listen(bind: Any, host: str, port: int) -> Any:
+    """``bind()``, with an address in use (or any other refusal) said as ``host:port``."""
+    try:
+        return bind()
+    except OSError as e:
+        raise OSError(e.errno, e.strerror or str(e), f"{host}:{port}") from None
+
+
 class _RobotServer:
     """One emulated robot's TCP port: the protocol, and its faults."""
 
     def __init__(self, emulator: Emulator, index: int, port: int) -> None:
         self.emulator = emulator
         self.index = index
-        self.sock = socket.create_server((emulator.cfg.host, port))
+        self.sock = _listen(
+            lambda: socket.create_server((emulator.cfg.host, port)), emulator.cfg.host, port
+        )
         self.port = self.sock.getsockname()[1]
         self.resolution = (320, 240)
         self.requests = 0
@@ -822,7 +832,13 @@ class _OverheadServer(http.server.ThreadingHTTPServer):
 
     def __init__(self, emulator: Emulator, port: int) -> None:
         self.emulator = emulator
-        super().__init__((emulator.cfg.host, port), _OverheadHandler)
+        _listen(
+            lambda: super(_OverheadServer, self).__init__(
+                (emulator.cfg.host, port), _OverheadHandler
+            ),
+            emulator.cfg.host,
+            port,
+        )
 
 
 class Emulator:
