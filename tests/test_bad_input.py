@@ -1,7 +1,11 @@
 """Bad calibration input gets a clear error naming the file and the line or field."""
 
+import contextlib
+
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from tools.cli import main
 from visionmap import calibration as C
@@ -132,3 +136,18 @@ def test_bad_image_size_argument(tmp_path, capsys):
     with pytest.raises(SystemExit):
         main(["calibrate", str(write(tmp_path, GOOD)), "--image-size", "160by120", "-o", "x.npz"])
     assert "WIDTHxHEIGHT" in capsys.readouterr().err
+
+
+@settings(
+    max_examples=150, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+)
+@given(raw=st.binary(max_size=300) | st.text(alphabet="0123456789,.-xiyXrY\n #e", max_size=300))
+def test_random_click_files_give_only_calibration_errors(tmp_path, raw):
+    for name in ("fuzz.csv", "fuzz.yaml"):
+        p = tmp_path / name
+        if isinstance(raw, bytes):
+            p.write_bytes(raw)
+        else:
+            p.write_text(raw)
+        with contextlib.suppress(C.CalibrationInputError):
+            C.load_clicks(p, image_size=(160, 120))

@@ -132,19 +132,7 @@ def run_calibrate(
 
 def read_image(path: str | Path, *, image_size: tuple[int, int] | None = None) -> np.ndarray:
     """Read a BGR image; a missing, truncated or wrongly sized file raises naming the file."""
-    import cv2
-
-    p = Path(path)
-    img = cv2.imread(str(p), cv2.IMREAD_COLOR) if p.is_file() else None
-    if img is None:
-        raise C.CalibrationInputError(
-            f"{p}: cannot read the image (missing, truncated or not an image)"
-        )
-    if image_size is not None and img.shape[:2] != (image_size[1], image_size[0]):
-        raise C.CalibrationInputError(
-            f"{p}: image is {img.shape[1]}x{img.shape[0]}, expected {image_size[0]}x{image_size[1]}"
-        )
-    return img
+    return C.read_image(path, image_size=image_size)
 
 
 def image_size_arg(text: str) -> tuple[int, int]:

@@ -49,7 +49,9 @@ import csv
 import json
 import logging
 import math
+import re
 import zipfile
+import zlib
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
@@ -57,9 +59,10 @@ from pathlib import Path
 import numpy as np
 import yaml
 from scipy.optimize import least_squares
-from scipy.spatial import Delaunay, QhullError
+from scipy.spatial import Delaunay, QhullError, cKDTree
 
 from visionmap.camera import FisheyeCamera
+from visionmap.suggest import did_you_mean
 
 log = logging.getLogger(__name__)
 
@@ -76,29 +79,55 @@ class CalibrationInputError(ValueError):
 
 # --------------------------------------------------------------------------- input
 
+MAX_IMAGE_SIDE_PX = 16384
+"""The largest image width or height a calibration accepts."""
+MAX_IMAGE_PIXELS = 4096 * 4096
+"""The most pixels a calibration accepts: its tables take about 100 bytes a pixel
+while they are built, 1.7 GB at this size."""
+MAX_POINTS = 10_000
+"""The most clicked points a file may hold (a calibration grid has a few dozen)."""
+MAX_GROUND_M = 1000.0
+"""Ground points further than this from the robot (in x or y) are an error."""
+MAX_PIXEL_PX = 1e6
+"""Pixel coordinates beyond this (in u or v) are an error, even without an image size."""
 
-def _check_image_size(image_size: tuple[int, int]) -> tuple[int, int]:
+
+def _check_image_size(image_size: tuple[int, int], *, name: str = "image_size") -> tuple[int, int]:
     try:
-        w, h = (int(image_size[0]), int(image_size[1]))
-        ok = len(image_size) == 2 and w > 0 and h > 0
-    except (TypeError, ValueError, IndexError):
-        ok = False
-    if not ok:
-        raise ValueError(f"image_size must be (width, height) with both > 0, got {image_size!r}")
+        ok = len(image_size) == 2 and all(
+            isinstance(s, int | np.integer) and not isinstance(s, bool) for s in image_size
+        )
+        w, h = (int(image_size[0]), int(image_size[1])) if ok else (0, 0)
+    except TypeError:
+        ok, w, h = False, 0, 0
+    if not (ok and w > 0 and h > 0):
+        raise ValueError(f"{name} must be (width, height) with both > 0, got {image_size!r}")
+    if max(w, h) > MAX_IMAGE_SIDE_PX or w * h > MAX_IMAGE_PIXELS:
+        raise ValueError(
+            f"{name} {w}x{h} is too large: at most {MAX_IMAGE_SIDE_PX} px a side and "
+            f"{MAX_IMAGE_PIXELS / 1e6:.1f} megapixels"
+        )
     return w, h
 
 
 def parse_image_size(text: str) -> tuple[int, int]:
-    """Parse ``"160x120"`` into ``(160, 120)``."""
-    parts = text.lower().split("x")
-    try:
-        if len(parts) != 2:
-            raise ValueError
-        return _check_image_size((int(parts[0]), int(parts[1])))
-    except ValueError:
-        raise ValueError(
-            f"image size must look like WIDTHxHEIGHT, e.g. 160x120, got {text!r}"
-        ) from None
+    """Parse ``"160x120"`` into ``(160, 120)``.
+
+    Raises
+    ------
+    ValueError
+        For text that is not ``WIDTHxHEIGHT`` with positive integers, or a size
+        beyond ``MAX_IMAGE_SIDE_PX`` a side or ``MAX_IMAGE_PIXELS`` in all.
+
+    Examples
+    --------
+    >>> parse_image_size("320X240")
+    (320, 240)
+    """
+    parts = text.strip().lower().split("x")
+    if len(parts) != 2 or not all(p.strip().isdigit() for p in parts):
+        raise ValueError(f"image size must look like WIDTHxHEIGHT, e.g. 160x120, got {text!r}")
+    return _check_image_size((int(parts[0]), int(parts[1])), name="image size")
 
 
 def validate_clicks(
@@ -114,13 +143,17 @@ def validate_clicks(
     Raises
     ------
     CalibrationInputError
-        For shapes that differ, NaN or infinite values, fewer than 6 points,
-        duplicate pixels or ground points, collinear points, or pixels outside
-        the image.  The message names ``source`` and, where ``lines`` is given,
-        the offending line.
+        For shapes that differ, NaN or infinite values, fewer than 6 or more
+        than ``MAX_POINTS`` points, values beyond ``MAX_PIXEL_PX`` or
+        ``MAX_GROUND_M``, duplicate pixels or ground points, collinear points,
+        or pixels outside the image.  The message names ``source`` and, where
+        ``lines`` is given, the offending line.
     """
-    uv = np.asarray(pixels_uv, dtype=float)
-    xy = np.asarray(ground_xy_m, dtype=float)
+    try:
+        uv = np.asarray(pixels_uv, dtype=float)
+        xy = np.asarray(ground_xy_m, dtype=float)
+    except (TypeError, ValueError) as e:
+        raise CalibrationInputError(f"{source}: points must be numbers: {e}") from None
     if uv.ndim != 2 or uv.shape[1] != 2 or xy.shape != uv.shape:
         raise CalibrationInputError(
             f"{source}: pixels_uv and ground_xy_m must both be (N, 2), "
@@ -135,13 +168,25 @@ def validate_clicks(
         raise CalibrationInputError(
             f"{source}: too few points: need at least {MIN_POINTS}, got {n}"
         )
-    for arr, what in ((uv, "pixel"), (xy, "ground point")):
-        d = np.linalg.norm(arr[:, None, :] - arr[None, :, :], axis=2)
-        tol = 1e-9 if what == "pixel" else 1e-6
-        i, j = np.nonzero(np.triu(d <= tol, k=1))
-        if len(i):
+    if n > MAX_POINTS:
+        raise CalibrationInputError(f"{source}: too many points: at most {MAX_POINTS}, got {n}")
+    for arr, what, limit, unit in (
+        (uv, "pixel", MAX_PIXEL_PX, "px"),
+        (xy, "ground point", MAX_GROUND_M, "m"),
+    ):
+        far = np.flatnonzero(np.abs(arr).max(axis=1) > limit)
+        if len(far):
+            k = far[0]
             raise CalibrationInputError(
-                f"{source}: {where(j[0])}: duplicate {what} (same as {where(i[0])})"
+                f"{source}: {where(k)}: {what} ({arr[k, 0]:g}, {arr[k, 1]:g}) is beyond "
+                f"{limit:g} {unit}"
+            )
+    for arr, what, tol in ((uv, "pixel", 1e-9), (xy, "ground point", 1e-6)):
+        pairs = cKDTree(arr).query_pairs(tol, output_type="ndarray")
+        if len(pairs):
+            i, j = min(map(tuple, pairs.tolist()))
+            raise CalibrationInputError(
+                f"{source}: {where(j)}: duplicate {what} (same as {where(i)})"
             )
     for arr, what in ((uv, "pixels"), (xy, "ground points")):
         c = arr - arr.mean(axis=0)
@@ -162,16 +207,37 @@ def validate_clicks(
     return uv, xy
 
 
+def _read_text(path: Path) -> str:
+    """A file's text, UTF-8 (a byte-order mark is allowed); other bytes are an error."""
+    data = path.read_bytes()
+    try:
+        return data.decode("utf-8-sig")
+    except UnicodeDecodeError as e:
+        line = data[: e.start].count(b"\n") + 1
+        raise CalibrationInputError(
+            f"{path}: line {line}: not UTF-8 text (byte 0x{data[e.start]:02x} at offset {e.start})"
+        ) from None
+
+
+def _lines(text: str) -> list[str]:
+    # Only \n, \r\n and \r end a line, as editors count them (str.splitlines also
+    # splits at form feeds and other separators, which would shift line numbers).
+    return re.split(r"\r\n|\r|\n", text)
+
+
 def _load_clicks_csv(path: Path) -> tuple[np.ndarray, np.ndarray, list[int]]:
-    with open(path, newline="") as fh:
-        text = fh.read()
-    rows = list(csv.reader(text.splitlines()))
+    text = _read_text(path)
+    rows = [next(csv.reader([line]), []) for line in _lines(text)]
+    while rows and not rows[-1]:
+        rows.pop()
     if not rows:
         raise CalibrationInputError(f"{path}: line 1: empty file, expected the header xi,yi,Xr,Yr")
     header = [c.strip().lstrip("#").strip().lower() for c in rows[0]]
     if header != ["xi", "yi", "xr", "yr"]:
+        shown = ",".join(rows[0])
+        shown = shown if len(shown) <= 60 else shown[:57] + "..."
         raise CalibrationInputError(
-            f"{path}: line 1: wrong header {','.join(rows[0])!r}, expected xi,yi,Xr,Yr "
+            f"{path}: line 1: wrong header {shown!r}, expected xi,yi,Xr,Yr "
             "(pixel column, pixel row, ground x cm, ground y cm)"
         )
     uv, xy, lines = [], [], []
@@ -185,38 +251,106 @@ def _load_clicks_csv(path: Path) -> tuple[np.ndarray, np.ndarray, list[int]]:
         try:
             vals = [float(c) for c in row]
         except ValueError:
+            shown = ",".join(row)
+            shown = shown if len(shown) <= 60 else shown[:57] + "..."
             raise CalibrationInputError(
-                f"{path}: line {lineno}: not a number in {','.join(row)!r}"
+                f"{path}: line {lineno}: not a number in {shown!r}"
             ) from None
         uv.append(vals[:2])
         xy.append([vals[2] / 100.0, vals[3] / 100.0])  # cm -> m, at the edge
         lines.append(lineno)
+        if len(uv) > MAX_POINTS:
+            break  # validate_clicks says so
     return np.array(uv, float).reshape(-1, 2), np.array(xy, float).reshape(-1, 2), lines
 
 
 _YAML_GROUND_UNITS = {"m": 1.0, "cm": 0.01, "mm": 0.001}
+CLICKS_FORMAT = "cachecons-clicks/1"
 
 
-def _load_clicks_yaml(path: Path) -> tuple[np.ndarray, np.ndarray, list[int]]:
-    text = path.read_text()
+def _number_pair(value: object) -> tuple[float, float] | None:
+    """Two numbers from a YAML list, or None.
+
+    Numbers written ``1e3`` are strings to YAML 1.1, so strings that read as
+    numbers count; booleans do not.
+    """
+    if not isinstance(value, list) or len(value) != 2:
+        return None
+    out = []
+    for c in value:
+        if isinstance(c, bool) or not isinstance(c, int | float | str):
+            return None
+        try:
+            out.append(float(c))
+        except (ValueError, OverflowError):  # not a number, or an integer beyond float's range
+            return None
+    return out[0], out[1]
+
+
+def _yaml_mapping_keys(path: Path, node: yaml.Node) -> dict[str, yaml.Node]:
+    """The top-level keys of a YAML mapping node and their value nodes; a duplicate is an error."""
+    seen: dict[str, yaml.Node] = {}
+    lines: dict[str, int] = {}
+    for k, v in node.value:
+        if not isinstance(k, yaml.ScalarNode):
+            raise CalibrationInputError(
+                f"{path}: line {k.start_mark.line + 1}: keys must be plain names"
+            )
+        if k.value in seen:
+            raise CalibrationInputError(
+                f"{path}: line {k.start_mark.line + 1}: duplicate key {k.value!r} "
+                f"(first on line {lines[k.value]})"
+            )
+        seen[k.value] = v
+        lines[k.value] = k.start_mark.line + 1
+    return seen
+
+
+def _load_clicks_yaml(
+    path: Path, image_size: tuple[int, int] | None
+) -> tuple[np.ndarray, np.ndarray, list[int]]:
+    text = _read_text(path)
     try:
-        node = yaml.compose(text)
+        node = yaml.compose(text, Loader=yaml.SafeLoader)
         data = yaml.safe_load(text)
-    except yaml.YAMLError as e:
+    except (yaml.YAMLError, RecursionError) as e:
         raise CalibrationInputError(f"{path}: not valid YAML: {e}") from None
-    if not isinstance(data, dict):
+    if not isinstance(data, dict) or not isinstance(node, yaml.MappingNode):
         raise CalibrationInputError(f"{path}: expected a mapping with keys 'units' and 'points'")
+    nodes = _yaml_mapping_keys(path, node)
     allowed = {"format", "units", "image_size", "points", "description"}
     for k in data:
         if k not in allowed:
             raise CalibrationInputError(
-                f"{path}: unknown key {k!r}; allowed keys are {sorted(allowed)}"
+                f"{path}: unknown key {k!r}{did_you_mean(str(k), sorted(allowed))}; "
+                f"allowed keys are {sorted(allowed)}"
+            )
+    if "format" in data and data["format"] != CLICKS_FORMAT:
+        raise CalibrationInputError(
+            f"{path}: format: must be {CLICKS_FORMAT!r}, got {data['format']!r}"
+        )
+    if "image_size" in data:
+        size = _number_pair(data["image_size"])
+        if size is None or not all(math.isfinite(s) and s > 0 and s == int(s) for s in size):
+            raise CalibrationInputError(
+                f"{path}: image_size: must be [width, height] in pixels, got {data['image_size']!r}"
+            )
+        if image_size is not None and (int(size[0]), int(size[1])) != tuple(image_size):
+            raise CalibrationInputError(
+                f"{path}: image_size: the file is for {int(size[0])}x{int(size[1])}, "
+                f"but the image size is {image_size[0]}x{image_size[1]}"
             )
     units = data.get("units", {})
     if not isinstance(units, dict):
         raise CalibrationInputError(f"{path}: units: must be a mapping like {{ground: cm}}")
+    for k in units:
+        if k not in ("ground", "pixels"):
+            raise CalibrationInputError(
+                f"{path}: units.{k}: unknown key{did_you_mean(str(k), ['ground', 'pixels'])}; "
+                "allowed keys are ['ground', 'pixels']"
+            )
     gu = units.get("ground", "m")
-    if gu not in _YAML_GROUND_UNITS:
+    if not isinstance(gu, str) or gu not in _YAML_GROUND_UNITS:
         raise CalibrationInputError(
             f"{path}: units.ground: must be one of {list(_YAML_GROUND_UNITS)}, got {gu!r}"
         )
@@ -224,9 +358,13 @@ def _load_clicks_yaml(path: Path) -> tuple[np.ndarray, np.ndarray, list[int]]:
     if pu != "px":
         raise CalibrationInputError(f"{path}: units.pixels: must be 'px', got {pu!r}")
     pts = data.get("points")
-    if not isinstance(pts, list):
+    pts_node = nodes.get("points")
+    if not isinstance(pts, list) or not isinstance(pts_node, yaml.SequenceNode):
         raise CalibrationInputError(f"{path}: points: must be a list of {{uv: [u, v], xy: [x, y]}}")
-    pts_node = next(v for k, v in node.value if k.value == "points")  # type: ignore[union-attr]
+    if len(pts) > MAX_POINTS:
+        raise CalibrationInputError(
+            f"{path}: points: too many points: at most {MAX_POINTS}, got {len(pts)}"
+        )
     scale = _YAML_GROUND_UNITS[gu]
     uv, xy, lines = [], [], []
     for k, (p, pn) in enumerate(zip(pts, pts_node.value, strict=True)):
@@ -235,15 +373,13 @@ def _load_clicks_yaml(path: Path) -> tuple[np.ndarray, np.ndarray, list[int]]:
             raise CalibrationInputError(
                 f"{path}: line {lineno}: points[{k}] must have exactly the keys uv and xy"
             )
-        try:
-            u, v = (float(c) for c in p["uv"])
-            x, y = (float(c) for c in p["xy"])
-        except (TypeError, ValueError):
+        puv, pxy = _number_pair(p["uv"]), _number_pair(p["xy"])
+        if puv is None or pxy is None:
             raise CalibrationInputError(
                 f"{path}: line {lineno}: points[{k}]: uv and xy must be pairs of numbers"
-            ) from None
-        uv.append([u, v])
-        xy.append([x * scale, y * scale])
+            )
+        uv.append(list(puv))
+        xy.append([pxy[0] * scale, pxy[1] * scale])
         lines.append(lineno)
     return np.array(uv, float).reshape(-1, 2), np.array(xy, float).reshape(-1, 2), lines
 
@@ -256,14 +392,18 @@ def load_clicks(
     Two forms are read:
 
     * the original toolchain's CSV: header ``xi,yi,Xr,Yr``, then one row per
-      point: pixel column and row, ground x forward and y left in
+      point: pixel column and row (decimals allowed, as ``calibrate
+      --write-clicks`` writes them), ground x forward and y left in
       **centimetres** (robot frame);
     * our YAML form, with explicit units::
 
           format: cachecons-clicks/1
           units: {pixels: px, ground: cm}   # ground: m, cm or mm
+          image_size: [160, 120]            # optional; checked when given
           points:
             - {uv: [43, 62], xy: [35.56, 30.48]}
+
+    Files are UTF-8 text.
 
     Parameters
     ----------
@@ -280,20 +420,26 @@ def load_clicks(
     Raises
     ------
     CalibrationInputError
-        Naming the file and the line.
+        Naming the file and the line, for every malformed file.
     """
     p = Path(path)
     if not p.is_file():
-        raise CalibrationInputError(f"{p}: no such file")
+        what = "is a directory, not a clicks file" if p.is_dir() else "no such file"
+        raise CalibrationInputError(f"{p}: {what}")
+    if image_size is not None:
+        image_size = _check_image_size(image_size)
     if p.suffix.lower() in (".yaml", ".yml"):
-        uv, xy, lines = _load_clicks_yaml(p)
+        uv, xy, lines = _load_clicks_yaml(p, image_size)
     else:
         uv, xy, lines = _load_clicks_csv(p)
     return validate_clicks(uv, xy, image_size=image_size, source=str(p), lines=lines)
 
 
 def save_clicks_csv(path: str | Path, pixels_uv: np.ndarray, ground_xy_m: np.ndarray) -> None:
-    """Write clicked points in the original CSV form (ground in centimetres)."""
+    """Write clicked points in the original CSV form (ground in centimetres), atomically.
+
+    Pixels keep up to 6 significant digits (sub-pixel points stay sub-pixel).
+    """
     uv = np.asarray(pixels_uv, float)
     xy = np.asarray(ground_xy_m, float) * 100.0
     lines = ["xi,yi,Xr,Yr"]
@@ -302,8 +448,104 @@ def save_clicks_csv(path: str | Path, pixels_uv: np.ndarray, ground_xy_m: np.nda
     _atomic_write_text(Path(path), "\n".join(lines) + "\n")
 
 
+def _image_header_size(data: bytes) -> tuple[int, int] | None:
+    """``(width, height)`` from a PNG's or a baseline JPEG's header, or None if not found."""
+    if data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) >= 24 and data[12:16] == b"IHDR":
+        return int.from_bytes(data[16:20], "big"), int.from_bytes(data[20:24], "big")
+    if data[:2] == b"\xff\xd8":
+        i = 2
+        while i + 9 < len(data):
+            if data[i] != 0xFF:
+                return None
+            marker = data[i + 1]
+            if marker == 0xFF:  # fill byte
+                i += 1
+                continue
+            seg = int.from_bytes(data[i + 2 : i + 4], "big")
+            if 0xC0 <= marker <= 0xCF and marker not in (0xC4, 0xC8, 0xCC):
+                h = int.from_bytes(data[i + 5 : i + 7], "big")
+                w = int.from_bytes(data[i + 7 : i + 9], "big")
+                return w, h
+            i += 2 + seg
+    return None
+
+
+def read_image(
+    path: str | Path,
+    *,
+    image_size: tuple[int, int] | None = None,
+    what: str = "image",
+    unchanged: bool = False,
+) -> np.ndarray:
+    """Read an image file (PNG, JPEG or another format OpenCV reads).
+
+    A missing, truncated, undecodable or wrongly sized file is an error naming
+    the file; a PNG or JPEG whose header gives the wrong size is refused before
+    it is decoded.
+
+    Parameters
+    ----------
+    path : str or Path
+    image_size : (int, int), optional
+        The size the image must have.
+    what : str
+        What the image is, for messages ("image", "mask").
+    unchanged : bool
+        Keep the file's channels and depth (``cv2.IMREAD_UNCHANGED``); otherwise
+        the image is read as 8-bit BGR.
+
+    Returns
+    -------
+    (H, W, 3) uint8 BGR, or the file's own layout with ``unchanged``
+
+    Raises
+    ------
+    CalibrationInputError
+    """
+    import cv2
+
+    p = Path(path)
+    if image_size is not None:
+        image_size = _check_image_size(image_size)
+    if not p.is_file():
+        raise CalibrationInputError(
+            f"{p}: cannot read the {what}: " + ("is a directory" if p.is_dir() else "no such file")
+        )
+    data = p.read_bytes()
+    truncated = (data[:8] == b"\x89PNG\r\n\x1a\n" and b"IEND" not in data[8:]) or (
+        data[:2] == b"\xff\xd8" and data.rfind(b"\xff\xd9") < 2
+    )
+    if truncated:
+        raise CalibrationInputError(f"{p}: cannot read the {what}: the file is truncated")
+    head = _image_header_size(data)
+    if head is not None:
+        if image_size is not None and head != image_size:
+            raise CalibrationInputError(
+                f"{p}: {what} is {head[0]}x{head[1]}, but the image size is "
+                f"{image_size[0]}x{image_size[1]}"
+            )
+        if max(head) > MAX_IMAGE_SIDE_PX or head[0] * head[1] > MAX_IMAGE_PIXELS:
+            raise CalibrationInputError(
+                f"{p}: {what} is {head[0]}x{head[1]}: too large (at most "
+                f"{MAX_IMAGE_SIDE_PX} px a side and {MAX_IMAGE_PIXELS / 1e6:.1f} megapixels)"
+            )
+    img = cv2.imdecode(
+        np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED if unchanged else cv2.IMREAD_COLOR
+    )
+    if img is None or img.size == 0:
+        raise CalibrationInputError(
+            f"{p}: cannot read the {what} (truncated, or not an image OpenCV can decode)"
+        )
+    if image_size is not None and img.shape[:2] != (image_size[1], image_size[0]):
+        raise CalibrationInputError(
+            f"{p}: {what} is {img.shape[1]}x{img.shape[0]}, but the image size is "
+            f"{image_size[0]}x{image_size[1]}"
+        )
+    return img
+
+
 def load_mask(path: str | Path, *, image_size: tuple[int, int]) -> np.ndarray:
-    """Read a gripper mask PNG: a pixel is in the mask where it is non-zero.
+    """Read a gripper mask image: a pixel is in the mask where it is non-zero.
 
     For colour images the blue channel decides, as in the original toolchain.
 
@@ -316,21 +558,9 @@ def load_mask(path: str | Path, *, image_size: tuple[int, int]) -> np.ndarray:
     CalibrationInputError
         If the file cannot be read as an image or its size differs from ``image_size``.
     """
-    import cv2
-
-    w, h = _check_image_size(image_size)
-    p = Path(path)
-    img = cv2.imread(str(p), cv2.IMREAD_UNCHANGED) if p.is_file() else None
-    if img is None:
-        raise CalibrationInputError(
-            f"{p}: cannot read the mask image (missing, truncated or not an image)"
-        )
-    if img.shape[:2] != (h, w):
-        raise CalibrationInputError(
-            f"{p}: mask is {img.shape[1]}x{img.shape[0]}, but the image size is {w}x{h}"
-        )
+    img = read_image(path, image_size=image_size, what="mask", unchanged=True)
     chan = img if img.ndim == 2 else img[..., 0]
-    return chan > 0
+    return np.asarray(chan > 0)
 
 
 # --------------------------------------------------------------------------- fitting
@@ -911,35 +1141,129 @@ def fit(
     )
 
 
+_ARRAYS = {
+    # name: (dtype kinds accepted, what it is)
+    "lut": ("f", "float"),
+    "gripper_body": ("b", "bool"),
+    "gripper_hole": ("b", "bool"),
+    "clicks_uv": ("f", "float"),
+    "clicks_xy_m": ("f", "float"),
+    "inliers": ("b", "bool"),
+    "metadata": ("U", "a JSON string"),
+}
+_META_KEYS = {"format", "version", "image_size", "method", "max_range_m", "source", "camera"}
+_CAMERA_KEYS = {
+    "image_size",
+    "f_px",
+    "cx_px",
+    "cy_px",
+    "radial",
+    "tangential",
+    "aspect",
+    "rotvec",
+    "position_m",
+    "theta_max_rad",
+}
+
+
+def _real(value: object) -> bool:
+    return isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
+
+
+def _check_camera_dict(p: Path, d: object, size: tuple[int, int]) -> FisheyeCamera:
+    where = f"{p}: metadata.camera"
+    if not isinstance(d, dict):
+        raise CalibrationInputError(f"{where}: must be a mapping of the camera's parameters")
+    unknown = sorted(set(d) - _CAMERA_KEYS)
+    if unknown:
+        raise CalibrationInputError(f"{where}.{unknown[0]}: unknown key")
+    for k in ("f_px", "cx_px", "cy_px", "position_m"):
+        if k not in d:
+            raise CalibrationInputError(f"{where}.{k}: missing")
+    lengths = {"image_size": 2, "tangential": 2, "rotvec": 3, "position_m": 3}
+    for k, v in d.items():
+        if k in lengths:
+            ok = isinstance(v, list) and len(v) == lengths[k] and all(map(_real, v))
+            shape = f"a list of {lengths[k]} numbers"
+        elif k == "radial":
+            ok = isinstance(v, list) and len(v) <= 6 and all(map(_real, v))
+            shape = "a list of at most 6 numbers"
+        else:
+            ok = _real(v) or (k == "theta_max_rad" and v is None)
+            shape = "a number"
+        if not ok:
+            raise CalibrationInputError(f"{where}.{k}: must be {shape}, got {v!r}")
+    if "image_size" in d and tuple(d["image_size"]) != size:
+        raise CalibrationInputError(
+            f"{where}.image_size: {d['image_size']} differs from metadata.image_size {list(size)}"
+        )
+    if not d["f_px"] > 0:
+        raise CalibrationInputError(f"{where}.f_px: must be > 0, got {d['f_px']!r}")
+    theta = d.get("theta_max_rad")
+    if theta is not None and not 0 < theta < math.pi:
+        raise CalibrationInputError(f"{where}.theta_max_rad: must be in (0, pi), got {theta!r}")
+    try:
+        return FisheyeCamera.from_dict({"image_size": list(size), **d})
+    except (KeyError, TypeError, ValueError) as e:
+        raise CalibrationInputError(f"{where}: {e}") from None
+
+
+def _read_npz(p: Path) -> dict[str, np.ndarray]:
+    try:
+        with open(p, "rb") as fh:
+            z = np.load(fh, allow_pickle=False)
+            if not isinstance(z, np.lib.npyio.NpzFile):
+                raise CalibrationInputError(
+                    f"{p}: not a calibration file: a single array, not a .npz archive"
+                )
+            with z:
+                unknown = sorted(set(z.files) - set(_ARRAYS))
+                if unknown:
+                    raise CalibrationInputError(f"{p}: {unknown[0]}: unknown array")
+                return {k: z[k] for k in z.files}
+    except FileNotFoundError:
+        raise CalibrationInputError(f"{p}: no such file") from None
+    except IsADirectoryError:
+        raise CalibrationInputError(f"{p}: is a directory, not a calibration file") from None
+    except CalibrationInputError:
+        raise
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile, KeyError, zlib.error) as e:
+        # Pickled data (object arrays, or a pickle instead of an archive) is refused here.
+        raise CalibrationInputError(f"{p}: not a readable calibration file ({e})") from None
+
+
 def load(path: str | Path) -> Calibration:
     """Read a calibration written by :meth:`Calibration.save`.
+
+    Every array and metadata field is checked here, so that a malformed file
+    fails at load time, not later inside perception or a simulator.  Pickled
+    data is never loaded.
 
     Raises
     ------
     CalibrationInputError
-        If the file is missing, truncated, or not a cachecons calibration.
+        If the file is missing, truncated, or not a cachecons calibration; the
+        message names the file and the array or metadata field.
     """
     p = Path(path)
-    try:
-        with open(p, "rb") as fh, np.load(fh, allow_pickle=False) as z:
-            data = {k: z[k] for k in z.files}
-    except FileNotFoundError:
-        raise CalibrationInputError(f"{p}: no such file") from None
-    except (OSError, ValueError, EOFError, zipfile.BadZipFile, KeyError) as e:
-        raise CalibrationInputError(f"{p}: not a readable calibration file ({e})") from None
-    need = {
-        "lut",
-        "gripper_body",
-        "gripper_hole",
-        "clicks_uv",
-        "clicks_xy_m",
-        "inliers",
-        "metadata",
-    }
-    missing = need - set(data)
+    data = _read_npz(p)
+    missing = sorted(set(_ARRAYS) - set(data))
     if missing:
-        raise CalibrationInputError(f"{p}: missing arrays {sorted(missing)}")
-    meta = json.loads(str(data["metadata"]))
+        raise CalibrationInputError(f"{p}: missing arrays {missing}")
+    for k, (kinds, what) in _ARRAYS.items():
+        if data[k].dtype.kind not in kinds:
+            raise CalibrationInputError(f"{p}: {k}: must be {what}, got dtype {data[k].dtype}")
+    if data["metadata"].shape != ():
+        raise CalibrationInputError(f"{p}: metadata: must be one JSON string")
+    try:
+        meta = json.loads(str(data["metadata"]))
+    except (json.JSONDecodeError, RecursionError) as e:
+        raise CalibrationInputError(f"{p}: metadata: not valid JSON ({e})") from None
+    if not isinstance(meta, dict):
+        raise CalibrationInputError(f"{p}: metadata: must be a JSON object")
+    unknown = sorted(set(meta) - _META_KEYS)
+    if unknown:
+        raise CalibrationInputError(f"{p}: metadata.{unknown[0]}: unknown key")
     if meta.get("format") != "cachecons-calibration":
         raise CalibrationInputError(f"{p}: metadata.format is not 'cachecons-calibration'")
     if meta.get("version") != FORMAT_VERSION:
@@ -947,18 +1271,74 @@ def load(path: str | Path) -> Calibration:
             f"{p}: metadata.version {meta.get('version')!r} is not supported "
             f"(expected {FORMAT_VERSION})"
         )
-    size = (int(meta["image_size"][0]), int(meta["image_size"][1]))
-    cam = FisheyeCamera.from_dict(meta["camera"]) if meta.get("camera") else None
-    uv, xy = data["clicks_uv"].astype(float), data["clicks_xy_m"].astype(float)
-    tri = _Triangulation.build(uv, xy) if meta["method"] == "griddata" else None
-    lut = data["lut"].astype(np.float32)
-    if lut.shape != (size[1], size[0], 2):
+    for k in ("image_size", "method", "max_range_m"):
+        if k not in meta:
+            raise CalibrationInputError(f"{p}: metadata.{k}: missing")
+    raw_size = meta["image_size"]
+    if not (
+        isinstance(raw_size, list)
+        and len(raw_size) == 2
+        and all(isinstance(s, int) and not isinstance(s, bool) for s in raw_size)
+    ):
         raise CalibrationInputError(
-            f"{p}: lut has shape {lut.shape}, expected {(size[1], size[0], 2)}"
+            f"{p}: metadata.image_size: must be [width, height] in pixels, got {raw_size!r}"
         )
+    try:
+        size = _check_image_size((raw_size[0], raw_size[1]))
+    except ValueError as e:
+        raise CalibrationInputError(f"{p}: metadata.image_size: {e}") from None
+    w, h = size
+    method = meta["method"]
+    if method not in METHODS:
+        raise CalibrationInputError(
+            f"{p}: metadata.method: must be one of {list(METHODS)}, got {method!r}"
+            f"{did_you_mean(str(method), METHODS)}"
+        )
+    max_range = meta["max_range_m"]
+    if not (_real(max_range) and max_range > 0):
+        raise CalibrationInputError(
+            f"{p}: metadata.max_range_m: must be a number > 0, got {max_range!r}"
+        )
+    source = meta.get("source", "")
+    if not isinstance(source, str):
+        raise CalibrationInputError(f"{p}: metadata.source: must be a string, got {source!r}")
+    cam = None
+    if method == "model":
+        if meta.get("camera") is None:
+            raise CalibrationInputError(f"{p}: metadata.camera: missing (the model's camera)")
+        cam = _check_camera_dict(p, meta["camera"], size)
+    elif meta.get("camera") is not None:
+        raise CalibrationInputError(f"{p}: metadata.camera: must be null for method 'griddata'")
+    shapes = {"lut": (h, w, 2), "gripper_body": (h, w), "gripper_hole": (h, w)}
+    for k, shape in shapes.items():
+        if data[k].shape != shape:
+            raise CalibrationInputError(
+                f"{p}: {k} has shape {data[k].shape}, expected {shape} for a {w}x{h} image"
+            )
+    if np.isinf(data["lut"]).any():
+        raise CalibrationInputError(f"{p}: lut: holds infinite values (NaN marks unseen pixels)")
+    n = len(data["clicks_uv"])
+    for k, shape in (("clicks_uv", (n, 2)), ("clicks_xy_m", (n, 2)), ("inliers", (n,))):
+        if data[k].shape != shape:
+            raise CalibrationInputError(
+                f"{p}: {k} has shape {data[k].shape}, expected {shape} for {n} clicked points"
+            )
+    uv, xy = validate_clicks(
+        data["clicks_uv"].astype(float),
+        data["clicks_xy_m"].astype(float),
+        image_size=size,
+        source=f"{p}: clicks_uv, clicks_xy_m",
+    )
+    tri = None
+    if method == "griddata":
+        try:
+            tri = _Triangulation.build(uv, xy)
+        except CalibrationInputError as e:
+            raise CalibrationInputError(f"{p}: clicks_uv: {e}") from None
+    lut = data["lut"].astype(np.float32)
     return Calibration(
         image_size=size,
-        method=str(meta["method"]),
+        method=str(method),
         lut=lut,
         gripper_body=data["gripper_body"].astype(bool),
         gripper_hole=data["gripper_hole"].astype(bool),
@@ -966,8 +1346,8 @@ def load(path: str | Path) -> Calibration:
         clicks_xy_m=xy,
         inliers=data["inliers"].astype(bool),
         camera=cam,
-        max_range_m=float(meta["max_range_m"]),
-        source=str(meta.get("source", "")),
+        max_range_m=float(max_range),
+        source=source,
         _tri=tri,
     )
 

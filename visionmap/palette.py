@@ -18,6 +18,7 @@ radius and minimum blob area.  Radii and areas are given for the palette's
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
@@ -120,6 +121,15 @@ def _unknown(path: str, where: str, key: str, allowed: set[str]) -> PaletteError
     )
 
 
+def _ints(value: object, n: int) -> bool:
+    """Whether ``value`` is a list of ``n`` integers (booleans are not)."""
+    return (
+        isinstance(value, list)
+        and len(value) == n
+        and all(isinstance(x, int) and not isinstance(x, bool) for x in value)
+    )
+
+
 def _parse_class(path: str, where: str, d: object, label: int, name: str | None) -> ColourClass:
     if not isinstance(d, dict):
         raise PaletteError(f"{path}: {where}: must be a mapping with keys {sorted(_CLASS_KEYS)}")
@@ -134,14 +144,11 @@ def _parse_class(path: str, where: str, d: object, label: int, name: str | None)
         raise PaletteError(f"{path}: {where}.hsv: must be a list of [[h, s, v], [h, s, v]] ranges")
     out = []
     for i, r in enumerate(ranges):
-        try:
-            lo, hi = (tuple(int(x) for x in b) for b in r)
-            if len(lo) != 3 or len(hi) != 3:
-                raise ValueError
-        except (TypeError, ValueError):
+        if not (isinstance(r, list) and len(r) == 2 and all(_ints(b, 3) for b in r)):
             raise PaletteError(
                 f"{path}: {where}.hsv[{i}]: must be [[h, s, v], [h, s, v]] of integers, got {r!r}"
-            ) from None
+            )
+        lo, hi = (tuple(b) for b in r)
         for j, (a, b, top) in enumerate(zip(lo, hi, (179, 255, 255), strict=True)):
             if not (0 <= a <= b <= top):
                 raise PaletteError(
@@ -150,18 +157,20 @@ def _parse_class(path: str, where: str, d: object, label: int, name: str | None)
                 )
         out.append((lo, hi))
     erode = d.get("erode_px", 0)
-    if not isinstance(erode, int) or not 0 <= erode <= 5:
+    if not _ints([erode], 1) or not 0 <= erode <= 5:
         raise PaletteError(f"{path}: {where}.erode_px: must be an integer in 0..5, got {erode!r}")
     area = d.get("min_area_px", 0)
-    if not isinstance(area, int | float) or area < 0:
+    if (
+        not isinstance(area, int | float)
+        or isinstance(area, bool)
+        or not math.isfinite(area)
+        or area < 0
+    ):
         raise PaletteError(f"{path}: {where}.min_area_px: must be a number >= 0, got {area!r}")
-    disp = d.get("display_bgr", (128, 128, 128))
-    try:
-        disp_t = tuple(int(x) for x in disp)
-        if len(disp_t) != 3 or not all(0 <= x <= 255 for x in disp_t):
-            raise ValueError
-    except (TypeError, ValueError):
-        raise PaletteError(f"{path}: {where}.display_bgr: must be [b, g, r] in 0..255") from None
+    disp = d.get("display_bgr", [128, 128, 128])
+    if not _ints(disp, 3) or not all(0 <= x <= 255 for x in disp):
+        raise PaletteError(f"{path}: {where}.display_bgr: must be [b, g, r] in 0..255")
+    disp_t = tuple(disp)
     return ColourClass(nm, label, tuple(out), erode, float(area), disp_t)  # type: ignore[arg-type]
 
 
@@ -176,14 +185,14 @@ def palette_from_dict(d: object, *, source: str = "<dict>") -> Palette:
         if k not in d:
             raise PaletteError(f"{source}: {k}: missing")
     ref = d.get("reference_size", [160, 120])
-    try:
-        ref_t = (int(ref[0]), int(ref[1]))
-        if len(ref) != 2 or min(ref_t) <= 0:
-            raise ValueError
-    except (TypeError, ValueError, IndexError):
+    if not _ints(ref, 2) or min(ref) <= 0 or max(ref) > 16384:
         raise PaletteError(
-            f"{source}: reference_size: must be [width, height] > 0, got {ref!r}"
-        ) from None
+            f"{source}: reference_size: must be [width, height] > 0 in pixels, got {ref!r}"
+        )
+    ref_t = (ref[0], ref[1])
+    name = d.get("name", Path(source).stem)
+    if not isinstance(name, str):
+        raise PaletteError(f"{source}: name: must be a string, got {name!r}")
     pucks = d["pucks"]
     if not isinstance(pucks, list) or not 1 <= len(pucks) <= L.MAX_PUCK_COLOURS:
         raise PaletteError(f"{source}: pucks: must be a list of 1..{L.MAX_PUCK_COLOURS} colours")
@@ -194,7 +203,7 @@ def palette_from_dict(d: object, *, source: str = "<dict>") -> Palette:
     if len(set(names)) != len(names):
         raise PaletteError(f"{source}: pucks: colour names must be unique, got {names}")
     return Palette(
-        name=str(d.get("name", Path(source).stem)),
+        name=name,
         reference_size=ref_t,
         obstacle=_parse_class(source, "obstacle", d["obstacle"], L.OBSTACLE, "obstacle"),
         robot=_parse_class(source, "robot", d["robot"], L.ROBOT, "robot"),
@@ -212,12 +221,44 @@ def load_palette(path: str | Path) -> Palette:
     """
     p = Path(path)
     if not p.is_file():
-        raise PaletteError(f"{p}: no such file")
+        raise PaletteError(
+            f"{p}: " + ("is a directory, not a palette" if p.is_dir() else "no such file")
+        )
+    raw = p.read_bytes()
     try:
-        d = yaml.safe_load(p.read_text())
-    except yaml.YAMLError as e:
+        text = raw.decode("utf-8-sig")
+    except UnicodeDecodeError as e:
+        line = raw[: e.start].count(b"\n") + 1
+        raise PaletteError(
+            f"{p}: line {line}: not UTF-8 text (byte 0x{raw[e.start]:02x} at offset {e.start})"
+        ) from None
+    try:
+        d = yaml.load(text, Loader=_StrictLoader)  # a SafeLoader: no Python objects
+    except (yaml.YAMLError, RecursionError) as e:
         raise PaletteError(f"{p}: not valid YAML: {e}") from None
     return palette_from_dict(d, source=str(p))
+
+
+class _StrictLoader(yaml.SafeLoader):
+    """``yaml.SafeLoader`` that refuses a key given twice in one mapping."""
+
+    def construct_mapping(self, node: yaml.Node, deep: bool = False) -> dict:  # type: ignore[override]
+        first_line: dict[object, int] = {}
+        for key_node, _ in node.value:  # type: ignore[attr-defined]
+            key = self.construct_object(key_node, deep=deep)  # type: ignore[no-untyped-call]
+            line = key_node.start_mark.line + 1
+            try:
+                if key in first_line:
+                    raise yaml.constructor.ConstructorError(
+                        None,
+                        None,
+                        f"duplicate key {key!r} (lines {first_line[key]} and {line})",
+                        key_node.start_mark,
+                    )
+                first_line[key] = line
+            except TypeError:  # an unhashable key: SafeLoader says so below
+                break
+        return super().construct_mapping(node, deep=deep)  # type: ignore[no-untyped-call]
 
 
 def builtin_palette_path(name: str) -> Path:
