@@ -603,12 +603,13 @@ def resolve_trial_file(root: Path, raw: str) -> Path | None:
     Examples
     --------
     >>> import tempfile
-    >>> root = Path(tempfile.mkdtemp())
-    >>> _ = (root / "metrics.csv").write_text("step,pc\\n")
-    >>> resolve_trial_file(root, "metrics.csv") == (root / "metrics.csv").resolve()
-    True
-    >>> [resolve_trial_file(root, p) for p in ("../etc/passwd", "%2e%2e/x", "/etc/passwd")]
-    [None, None, None]
+    >>> with tempfile.TemporaryDirectory() as d:
+    ...     root = Path(d)
+    ...     _ = (root / "metrics.csv").write_text("step,pc\\n")
+    ...     inside = resolve_trial_file(root, "metrics.csv") == (root / "metrics.csv").resolve()
+    ...     outside = [resolve_trial_file(root, p) for p in ("../x", "%2e%2e/x", "/etc/passwd")]
+    >>> inside, outside
+    (True, [None, None, None])
     """
     rel = urllib.parse.unquote(raw, errors="strict")
     if not rel or "\x00" in rel or "\\" in rel or rel.startswith("/"):
