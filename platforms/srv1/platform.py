@@ -33,9 +33,11 @@ and so does an error inside a step, before it propagates; it is safe to
 call twice, and runs at interpreter exit if nobody called it.
 
 ``timings`` holds seconds by part (``overhead``, ``grab``, ``perceive``,
-``drive``, ``wait``, and per robot ``robot_<id>_grab``, ``robot_<id>_drive``
-and ``robot_<id>_down``); :meth:`SRV1Platform.link_stats` the round trips;
-the step rate and round trips are logged every ``log_every_s``.
+``drive``, ``wait``; ``grab``, ``perceive`` and ``drive`` summed over the
+robots, which work at once; and per robot ``robot_<id>_grab``,
+``robot_<id>_drive`` and ``robot_<id>_down``); :meth:`SRV1Platform.link_stats`
+the round trips (count, mean, most, failures); the step rate and round trips
+are logged every ``log_every_s``.
 """
 
 from __future__ import annotations
