@@ -176,7 +176,7 @@ def test_a_refused_resume_names_the_keys_that_differ(tmp_path, capsys):
         capsys, "trial", p, "--out", out, "--resume", "--seed", "3", "--steps", "80"
     )
     assert code == 2
-    assert "seed (0 in the trial, 3 now)" in err and "steps (60 in the trial, 80 now)" in err
+    assert "seed (0 before, 3 now)" in err and "steps (60 before, 80 now)" in err
 
 
 def _start(args, cwd):
@@ -345,3 +345,14 @@ def test_a_trial_with_a_calibration_file_of_ones_own(tmp_path, capsys):
     p = write_config(tmp_path, data | {"platform": {"params": {"calibration": "nope.npz"}}})
     code, _, err = run_cli(capsys, "trial", p, "--out", tmp_path / "out2")
     assert code == 2 and "nope.npz" in err and not (tmp_path / "out2").exists()
+
+
+def test_a_trial_of_an_older_version_resumes_with_newer_settings_at_their_defaults(tmp_path):
+    cfg = load_config(write_config(tmp_path))
+    out = tmp_path / "out"
+    with pytest.raises(KeyboardInterrupt):
+        run_trial(cfg, out, stop_after=20, progress=False)
+    saved = yaml.safe_load((out / "config.yaml").read_text())
+    del saved["config"]["outputs"]["trace_every"]  # as a version before the trace wrote it
+    (out / "config.yaml").write_text(yaml.safe_dump(saved, sort_keys=False))
+    assert run_trial(cfg, out, resume=True, progress=False).summary["status"] == "complete"

@@ -313,6 +313,49 @@ def config_from_dict(data: Any, *, source: str = "<config>") -> TrialConfig:
     return validate(TrialConfig(**kw))
 
 
+def flatten(data: Any, prefix: str = "") -> dict[str, Any]:
+    """A nested mapping as ``{dotted YAML path: value}`` (an empty mapping is kept as a value).
+
+    Examples
+    --------
+    >>> flatten({"pucks": {"count": 40}, "behaviour": {"params": {}}})
+    {'pucks.count': 40, 'behaviour.params': {}}
+    """
+    if isinstance(data, dict) and data:
+        out: dict[str, Any] = {}
+        for k, v in data.items():
+            out.update(flatten(v, f"{prefix}.{k}" if prefix else str(k)))
+        return out
+    return {prefix: data}
+
+
+def config_changes(old: dict[str, Any], new: dict[str, Any]) -> list[str]:
+    """What differs between two resolved configs (``TrialConfig.to_dict()``), one path each.
+
+    A setting that the old config does not have (it was written before the
+    setting existed) counts only if the new config sets it to other than its
+    default, so results of an older version can still be resumed.
+
+    Examples
+    --------
+    >>> old = TrialConfig().to_dict()
+    >>> config_changes(old, TrialConfig(seed=3).to_dict())
+    ['seed (0 before, 3 now)']
+    >>> del old["outputs"]["flush_every_s"]
+    >>> config_changes(old, TrialConfig().to_dict())
+    []
+    """
+    a, b = flatten(old), flatten(new)
+    defaults = flatten(TrialConfig().to_dict())
+    out = []
+    for path in sorted(set(a) | set(b)):
+        if path not in a and path in defaults and b.get(path) == defaults[path]:
+            continue
+        if a.get(path) != b.get(path):
+            out.append(f"{path} ({a.get(path)!r} before, {b.get(path)!r} now)")
+    return out
+
+
 class _UniqueKeyLoader(yaml.SafeLoader):
     """``yaml.SafeLoader`` that refuses a mapping with a repeated key (PyYAML keeps the last)."""
 

@@ -417,10 +417,15 @@ def _flatten(d: Any, prefix: str = "") -> dict[str, Any]:
     return {prefix: d}
 
 
+_DEFAULTS = _flatten(TrialConfig().to_dict())
+
+
 def sweep_changes(old: dict[str, Any], new: dict[str, Any]) -> list[str]:
     """What differs between two resolved sweeps (``Sweep.resolved()``), one line each.
 
     A grown ``trials`` is not a change: more seeds can be added to a sweep.
+    Nor is a setting that the stored sweep does not have (it was written by an
+    older version) when the new one leaves it at its default.
 
     Examples
     --------
@@ -448,6 +453,8 @@ def sweep_changes(old: dict[str, Any], new: dict[str, Any]) -> list[str]:
         for p in sorted(set(a) | set(b)):
             if p == "steps" and old.get("steps") != new.get("steps"):
                 continue  # said once above
+            if p not in a and p in _DEFAULTS and b.get(p) == _DEFAULTS[p]:
+                continue  # a setting newer than the stored sweep, at its default
             if a.get(p, "<unset>") != b.get(p, "<unset>"):
                 out.append(
                     f"condition {k!r}: {p}: {a.get(p, '<unset>')!r} -> {b.get(p, '<unset>')!r}"

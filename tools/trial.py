@@ -56,6 +56,7 @@ from tools.config import (
     ConfigError,
     DisturbanceConfig,
     TrialConfig,
+    config_changes,
     config_from_dict,
     load_config,
 )
@@ -435,7 +436,7 @@ def _read_for_resume(out: Path, cfg: TrialConfig) -> list[list[str]]:
             f"{out}/config.yaml: unreadable, so the trial cannot be resumed; "
             "use --overwrite to start it again"
         ) from None
-    differ = _differing_keys(old_cfg, cfg.to_dict())
+    differ = config_changes(old_cfg, cfg.to_dict())
     if differ:
         raise ConfigError(
             f"{out}: cannot resume: the config differs from the trial's in "
@@ -449,18 +450,6 @@ def _read_for_resume(out: Path, cfg: TrialConfig) -> list[list[str]]:
             return list(csv.reader(fh))[1:]
     except FileNotFoundError:
         return []  # killed before the first flush: start cleanly
-
-
-def _differing_keys(old: Any, new: Any, prefix: str = "") -> list[str]:
-    """The dotted paths where two config dicts differ, with both values."""
-    if isinstance(old, dict) and isinstance(new, dict):
-        out: list[str] = []
-        for k in sorted(set(old) | set(new), key=str):
-            out += _differing_keys(old.get(k), new.get(k), f"{prefix}{k}.")
-        return out
-    if old != new:
-        return [f"{prefix.rstrip('.')} ({old!r} in the trial, {new!r} now)"]
-    return []
 
 
 def _record(
