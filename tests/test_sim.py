@@ -18,11 +18,12 @@ logging.getLogger("platforms.pybullet_sim.physics").setLevel(logging.ERROR)
 @pytest.mark.parametrize("name", [n for n in PLATFORMS.names() if n != "srv1"])
 @pytest.mark.parametrize("camera", ["projected", "rendered"])
 def test_platform_conformance(name, camera):
-    check_platform(
-        lambda: make_platform(name, WorldSpec(n_robots=2, n_pucks=10, camera={"type": camera})),
-        steps=6,
-        name=name,
-    )
+    spec = WorldSpec(n_robots=2, n_pucks=10, camera={"type": camera})
+    try:
+        PLATFORMS.get(name).check_spec(spec, {})
+    except ValueError as e:  # e.g. the tests' plane has no rendered camera
+        pytest.skip(f"{name} does not offer this: {e}")
+    check_platform(lambda: make_platform(name, spec), steps=6, name=name)
 
 
 def test_importing_platforms_does_not_import_pybullet():
