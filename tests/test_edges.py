@@ -356,3 +356,21 @@ def test_a_trial_of_an_older_version_resumes_with_newer_settings_at_their_defaul
     del saved["config"]["outputs"]["trace_every"]  # as a version before the trace wrote it
     (out / "config.yaml").write_text(yaml.safe_dump(saved, sort_keys=False))
     assert run_trial(cfg, out, resume=True, progress=False).summary["status"] == "complete"
+
+
+def test_video_frames_skip_robots_that_are_not_localised():
+    import numpy as np
+
+    from tools.snapshot import draw_frame
+
+    img = draw_frame(
+        120,
+        puck_xy_m=np.array([[0.1, 0.1], [np.nan, np.nan]]),
+        puck_colour=np.array([0, 0]),
+        colour_rgb=[(1.0, 0.0, 0.0)],
+        robot_poses=np.array([[0.0, 0.0, 0.0], [np.nan, np.nan, np.nan]]),
+        carrying=[True, False],
+        half_width_m=0.935,
+        corner_radius_m=0.155,
+    )
+    assert img.shape == (120, 120, 3)

@@ -221,11 +221,15 @@ def draw_frame(
     for (x, y), k in zip(
         np.asarray(puck_xy_m).reshape(-1, 2).tolist(), np.asarray(puck_colour).tolist(), strict=True
     ):
+        if not (math.isfinite(x) and math.isfinite(y)):
+            continue
         r, g, b = (int(255 * v) for v in colour_rgb[k])
         cv2.circle(img, px(x, y), max(1, round(puck_radius_m * s)), (b, g, r), -1, cv2.LINE_AA)
     poses = np.asarray(robot_poses, float).reshape(-1, 3)
     carry = list(carrying) if carrying is not None else [False] * len(poses)
     for i, (x, y, th) in enumerate(poses.tolist()):
+        if not all(map(math.isfinite, (x, y, th))):
+            continue  # a robot the platform has not localised
         col = tuple(int(255 * v) for v in ROBOT_OUTLINE_RGB[i % len(ROBOT_OUTLINE_RGB)][::-1])
         cv2.circle(
             img, px(x - 0.04 * math.cos(th), y - 0.04 * math.sin(th)), round(0.08 * s), col, 2
