@@ -7,7 +7,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from visionmap.calibration import Calibration
+from visionmap.calibration import Calibration, write_file_atomic
 
 GRID_STEP_M = 0.1016
 
@@ -56,10 +56,10 @@ def draw_calibration_overlay(
         cv2.drawMarker(img, c, (0, 220, 0) if ok else (0, 0, 255), cv2.MARKER_CROSS, 3 * s, 1)
         if np.isfinite(pu):
             cv2.circle(img, (round((pu + 0.5) * s), round((pv + 0.5) * s)), s, (255, 80, 0), 1)
-    p = Path(out)
-    p.parent.mkdir(parents=True, exist_ok=True)
-    if not cv2.imwrite(str(p), img):
-        raise OSError(f"{p}: could not write the overlay image")
+    ok, png = cv2.imencode(".png", img)
+    if not ok:
+        raise ValueError(f"{out}: could not encode the overlay image")
+    write_file_atomic(Path(out), png.tobytes())
     return img
 
 

@@ -7,8 +7,11 @@ with visionmap's segmentation and blobs, and writes what a person would after
 clicking: a clicked-point CSV in the original format (``clicks_160x120.csv``,
 ground in cm).  It also finds the gripper masks from the renderer's
 segmentation (the pixels that see the robot itself, and those that see a puck
-in the pocket), fits the ``model`` calibration and saves everything under
-``calib_data/sim/``.  Both simulated cameras use that calibration.
+in the pocket), fits the ``model`` calibration and saves everything in the
+output directory (``-o``; by default ``calib_data/sim`` under the working
+directory), once the fit has passed ``visionmap.calibration.assess``.  Both
+simulated cameras use the copy of these files shipped in the package's
+``calib_data/sim/``, which this tool made.
 """
 
 from __future__ import annotations
@@ -63,6 +66,14 @@ def run_sim_calibrate(
     from platforms.pybullet_sim.physics import GRIPPER_CENTRE_XY_M, PhysicsWorld
     from platforms.pybullet_sim.sim import IMAGE_SIZE, SIM_CAMERA
 
+    lo, hi = FACE_PX_RANGE
+    if not (isinstance(face_px, int) and lo <= face_px <= hi):
+        raise ValueError(f"face_px must be an integer in {lo}..{hi}, got {face_px!r}")
+    lo, hi = CLICK_SCALE_RANGE
+    if not (isinstance(click_scale, int) and lo <= click_scale <= hi):
+        raise ValueError(f"click_scale must be an integer in {lo}..{hi}, got {click_scale!r}")
+    if not 0 < max_range_m <= 100:
+        raise ValueError(f"max_range_m must be in (0, 100] m, got {max_range_m!r}")
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     xy, col = _grid_world(GRIPPER_CENTRE_XY_M[0])
@@ -134,7 +145,10 @@ def run_sim_calibrate(
                 best_area[i] = area
     found = np.isfinite(uv[:, 0])
     if found.sum() < 20:
-        raise RuntimeError(f"sim-calibrate found only {int(found.sum())} of 28 grid pucks")
+        raise ValueError(
+            f"sim-calibrate found only {int(found.sum())} of 28 grid pucks in the rendered view "
+            f"(face_px {face_px}, click_scale {click_scale}); a larger --face-px shows more"
+        )
     uv_f, xy_f = uv[found], xy[found]
     tag = f"{IMAGE_SIZE[0]}x{IMAGE_SIZE[1]}"
     paths = {
@@ -144,15 +158,14 @@ def run_sim_calibrate(
         "gripper_hole": out / f"gripper_hole_{tag}.png",
         "calibration": out / f"calibration_{tag}.npz",
     }
-    cv2.imwrite(str(paths["image"]), image)
-    cv2.imwrite(str(paths["gripper_body"]), body.astype(np.uint8) * 255)
-    cv2.imwrite(str(paths["gripper_hole"]), hole.astype(np.uint8) * 255)
     lines = ["xi,yi,Xr,Yr"] + [
         f"{u:.3f},{v:.3f},{x * 100:.4f},{y * 100:.4f}"
         for (u, v), (x, y) in zip(uv_f, xy_f, strict=True)
     ]
-    paths["clicks"].write_text("\n".join(lines) + "\n")
-    uv2, xy2 = C.load_clicks(paths["clicks"], image_size=IMAGE_SIZE)
+    clicks_text = "\n".join(lines) + "\n"
+    # The fit reads the clicks as written (3 decimals), exactly as `cachecons calibrate`
+    # would read the file.
+    uv2, xy2 = C.load_clicks_text(clicks_text, source=str(paths["clicks"]), image_size=IMAGE_SIZE)
     cal = C.fit(
         uv2,
         xy2,
@@ -163,6 +176,18 @@ def run_sim_calibrate(
         max_range_m=max_range_m,
         source=f"cachecons sim-calibrate ({paths['clicks'].name})",
     )
+    quality = C.assess(cal)
+    if quality.problems:
+        raise ValueError(
+            "sim-calibrate: the fit cannot be a real camera: " + "; ".join(quality.problems)
+        )
+    for key, arr in (
+        ("image", image),
+        ("gripper_body", body.astype(np.uint8) * 255),
+        ("gripper_hole", hole.astype(np.uint8) * 255),
+    ):
+        C.write_file_atomic(paths[key], _png(arr, paths[key]))
+    C.write_file_atomic(paths["clicks"], clicks_text.encode())
     cal.save(paths["calibration"])
     loo = C.leave_one_out(uv2, xy2, IMAGE_SIZE, "model")
     # Against the truth: the puck-top plane seen through the simulator's true camera.
@@ -177,23 +202,59 @@ def run_sim_calibrate(
     return SimCalibrationReport(cal, paths, loo, err, int(found.sum()))
 
 
+def _png(arr: np.ndarray, path: Path) -> bytes:
+    ok, data = cv2.imencode(".png", arr)
+    if not ok:
+        raise ValueError(f"{path}: could not encode the image")
+    return bytes(data.tobytes())
+
+
+DEFAULT_OUT = Path("calib_data") / "sim"
+"""Where ``sim-calibrate`` writes without ``-o``: relative to the working directory."""
+FACE_PX_RANGE = (32, 1024)
+CLICK_SCALE_RANGE = (1, 8)
+
+
 def add_parser(sub: argparse._SubParsersAction) -> None:
+    from tools.calibrate import bounded
+
     p = sub.add_parser(
         "sim-calibrate",
         help="calibrate the simulated camera from a rendered view of the puck grid",
+        description="Render the 4x7 puck grid in front of a simulated robot, find the pucks, "
+        "and write the grid image, the clicked points, the gripper masks and the fitted "
+        "calibration into DIR.  The simulator itself reads the copy shipped in the package's "
+        "calib_data/sim; a new one is used only where a config or the library is given its path.",
     )
-    p.add_argument("-o", "--out", default=None, metavar="DIR", help="default: calib_data/sim")
-    p.add_argument("--face-px", type=int, default=128, help="cube-face resolution of the render")
     p.add_argument(
-        "--click-scale", type=int, default=4, help="find the pucks in a view this much larger"
+        "-o",
+        "--out",
+        default=DEFAULT_OUT,
+        type=Path,
+        metavar="DIR",
+        help="output directory, relative to the working directory (default: %(default)s)",
+    )
+    p.add_argument(
+        "--face-px",
+        type=bounded(int, *FACE_PX_RANGE),
+        default=128,
+        metavar="N",
+        help=f"cube-face resolution of the render, {FACE_PX_RANGE[0]}..{FACE_PX_RANGE[1]} "
+        "(default %(default)s)",
+    )
+    p.add_argument(
+        "--click-scale",
+        type=bounded(int, *CLICK_SCALE_RANGE),
+        default=4,
+        metavar="K",
+        help=f"find the pucks in a view K times larger, {CLICK_SCALE_RANGE[0]}.."
+        f"{CLICK_SCALE_RANGE[1]} (default %(default)s)",
     )
     p.set_defaults(func=_main)
 
 
 def _main(args: argparse.Namespace) -> int:
-    import calib_data
-
-    out = args.out or Path(calib_data.__file__).parent / "sim"
+    out = args.out
     rep = run_sim_calibrate(out, face_px=args.face_px, click_scale=args.click_scale)
     e = rep.loo_m * 100
     print(f"found {rep.found} of 28 grid pucks in the rendered view")

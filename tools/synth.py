@@ -41,9 +41,28 @@ def _ring_masks(cam: S.FisheyeCamera) -> tuple[np.ndarray, np.ndarray]:
     return body, hole
 
 
+MAX_PIXELS = 1280 * 960
+"""The largest view ``synth-grid`` renders: its ray tracer takes about 1 kB of memory
+and 15 us per pixel (330 MB and 7 s at 640x480)."""
+
+
+def check_synth_size(image_size: tuple[int, int]) -> tuple[int, int]:
+    """``image_size`` if the ray tracer can render it; a ValueError naming it otherwise."""
+    w, h = C._check_image_size(image_size)
+    if w * h > MAX_PIXELS:
+        raise ValueError(
+            f"image_size {w}x{h} is too large for synth-grid: at most {MAX_PIXELS} pixels "
+            "(1280x960)"
+        )
+    return w, h
+
+
 def make_synthetic_grid(image_size: tuple[int, int], out_dir: str | Path) -> dict[str, Path]:
-    """Render the synthetic grid view and write image, clicks and masks; return the paths."""
-    w, h = image_size
+    """Render the synthetic grid view and write image, clicks and masks; return the paths.
+
+    Each file is written through a temporary renamed into place.
+    """
+    w, h = check_synth_size(image_size)
     cam = S.reference_camera((w, h))
     grid = S.calibration_grid_m()
     # Colours alternate along rows and columns; the near middle puck (in the gripper) is green.
@@ -68,8 +87,10 @@ def make_synthetic_grid(image_size: tuple[int, int], out_dir: str | Path) -> dic
         ("gripper_body", body.astype(np.uint8) * 255),
         ("gripper_hole", hole.astype(np.uint8) * 255),
     ):
-        if not cv2.imwrite(str(paths[key]), arr):
-            raise OSError(f"{paths[key]}: could not write")
+        ok, png = cv2.imencode(".png", arr)
+        if not ok:
+            raise ValueError(f"{paths[key]}: could not encode the image")
+        C.write_file_atomic(paths[key], png.tobytes())
     C.save_clicks_csv(paths["clicks"], uv, xy)
     return paths
 
@@ -79,9 +100,23 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "synth-grid",
         help="render a synthetic calibration-grid view and write its clicked points and masks",
     )
-    p.add_argument("--image-size", type=image_size_arg, default=(160, 120), metavar="WxH")
+    p.add_argument(
+        "--image-size",
+        type=_synth_size_arg,
+        default=(160, 120),
+        metavar="WxH",
+        help=f"at most {MAX_PIXELS} pixels, e.g. 1280x960 (default 160x120)",
+    )
     p.add_argument("-o", "--out", required=True, metavar="DIR")
     p.set_defaults(func=_main)
+
+
+def _synth_size_arg(text: str) -> tuple[int, int]:
+    size = image_size_arg(text)
+    try:
+        return check_synth_size(size)
+    except ValueError as e:
+        raise argparse.ArgumentTypeError(str(e)) from None
 
 
 def _main(args: argparse.Namespace) -> int:
