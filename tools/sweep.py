@@ -77,7 +77,7 @@ from typing import Any
 
 import yaml
 
-from tools.config import ConfigError, TrialConfig, config_from_dict, load_config
+from tools.config import ConfigError, TrialConfig, config_changes, config_from_dict, load_config
 from tools.sweep_worker import THREAD_ENV, init_worker, running_trial
 from visionmap.suggest import did_you_mean
 
@@ -432,6 +432,10 @@ def sweep_changes(old: dict[str, Any], new: dict[str, Any]) -> list[str]:
     >>> a = {"steps": 100, "trials": 2, "conditions": [{"label": "x", "config": {"k": 1}}]}
     >>> sweep_changes(a, {**a, "steps": 200, "trials": 3})
     ['steps: 100 -> 200']
+    >>> cfg = {"k": 1, "outputs": {"trace_every": 10}}
+    >>> newer = {**a, "conditions": [{"label": "x", "config": cfg}]}
+    >>> sweep_changes(a, newer)  # a setting added since, at its default
+    []
     """
     out = []
     if new.get("trials", 0) < old.get("trials", 0):
@@ -798,10 +802,11 @@ def _check_trial_config(d: Path, cfg: TrialConfig) -> None:
         got = (yaml.safe_load((d / "config.yaml").read_text()) or {}).get("config")
     except (OSError, yaml.YAMLError):
         got = None
-    if got != _plain(cfg.to_dict()):
+    changes = config_changes(got, _plain(cfg.to_dict())) if isinstance(got, dict) else ["all"]
+    if changes:
         raise ConfigError(
-            f"{d}: a finished trial whose config.yaml is not its condition's config; "
-            "move it away to run it again"
+            f"{d}: a finished trial whose config.yaml is not its condition's config "
+            f"({'; '.join(changes)}); move it away to run it again"
         )
 
 
