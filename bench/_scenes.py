@@ -7,6 +7,7 @@ import numpy as np
 from visionmap import calibration as C
 from visionmap import labels as L
 from visionmap import synthetic as S
+from visionmap.geometry import PUCK_DOT_RADIUS_M
 
 
 def sim_like_calibration(size=(160, 120), max_range_m=0.6) -> C.Calibration:
@@ -48,7 +49,9 @@ def random_scenes(cal: C.Calibration, n_colours: int, n: int, seed: int = 0) -> 
             xy = _spaced(rng, k, (0.05, wall_x), (-0.3, 0.3))
             col = rng.integers(0, n_colours, k)
             for (x, y), c in zip(xy, col, strict=True):
-                lab[ok & (np.hypot(g[:, 0] - x, g[:, 1] - y) < 0.021)] = L.puck_label(int(c))
+                lab[ok & (np.hypot(g[:, 0] - x, g[:, 1] - y) < PUCK_DOT_RADIUS_M)] = L.puck_label(
+                    int(c)
+                )
             if rng.random() < 0.5:
                 rx, ry = rng.uniform(0.15, 0.35), rng.uniform(-0.25, 0.25)
                 box = ok & (np.abs(g[:, 0] - rx) < 0.06) & (np.abs(g[:, 1] - ry) < 0.05)

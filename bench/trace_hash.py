@@ -19,6 +19,7 @@ import numpy as np
 
 from behaviours import BehaviourContext, make_behaviour
 from platforms.pybullet_sim import PyBulletSim
+from visionmap.geometry import ARENA_WIDTH_M
 
 
 def _local_map_bytes(lm) -> bytes:
@@ -40,7 +41,9 @@ def trace_digest(camera: str, behaviour: str, steps: int, seed: int = 0) -> str:
             make_behaviour(
                 behaviour,
                 {},
-                context=BehaviourContext(colours=colours, arena_width_m=1.87, robot_index=i),
+                context=BehaviourContext(
+                    colours=colours, arena_width_m=ARENA_WIDTH_M, robot_index=i
+                ),
             )
             for i in range(sim.n_robots)
         ]

@@ -23,9 +23,6 @@ GRID_Y_M = (0.3048, 0.2032, 0.1016, 0.0, -0.1016, -0.2032, -0.3048)
 ROBOT_POINTS_M = ((0.0254, 0.03175), (0.0254, -0.03175))
 """The two clicked points on the robot in the original files."""
 
-DISC_RADIUS_M = PUCK_DOT_RADIUS_M
-"""Radius of the coloured disc on a puck's top (``geometry.PUCK_DOT_RADIUS_M``)."""
-
 
 def reference_camera(
     image_size: tuple[int, int] = (160, 120),
@@ -161,7 +158,7 @@ def render_pucks(
         hy = c[1] + t_top * d[:, 1] - py
         r2 = hx * hx + hy * hy
         top = ok & (t_top > 0) & (r2 <= PUCK_RADIUS_M**2) & (t_top < t_best)
-        img[top] = np.where((r2[top] <= DISC_RADIUS_M**2)[:, None], col, puck_bgr)
+        img[top] = np.where((r2[top] <= PUCK_DOT_RADIUS_M**2)[:, None], col, puck_bgr)
         t_best[top] = t_top[top]
         # Side wall of the cylinder.
         ox, oy = c[0] - px, c[1] - py
