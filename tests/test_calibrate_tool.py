@@ -268,10 +268,23 @@ def test_sim_calibrate_cli_in_a_fresh_directory(tmp_path, monkeypatch, capsys):
         "calibration_160x120.npz",
         "clicks_160x120.csv",
         "grid_160x120.png",
+        "grid_layout.yaml",
         "gripper_body_160x120.png",
         "gripper_hole_160x120.png",
     ]
     assert "calibration: calib_data/sim/calibration_160x120.npz" in capsys.readouterr().out
+    # The grid it rendered calibrates again without its clicks, from its layout.
+    sim = "calib_data/sim/"
+    argv = [
+        "calibrate",
+        "--find-grid",
+        sim + "grid_160x120.png",
+        "--grid",
+        sim + "grid_layout.yaml",
+    ]
+    argv += ["--palette", "sim", "--image-size", "160x120", "--no-loo", "-o", "found.npz"]
+    assert main(argv) == 0
+    assert "grid: 28 of 28 pucks found" in capsys.readouterr().out
 
 
 def test_output_path_errors_leave_nothing(tmp_path, capsys, synthetic_dir):

@@ -1,4 +1,5 @@
-"""``cachecons calibrate``: fit a calibration from a clicked-point file, with no GUI.
+"""``cachecons calibrate``: fit a calibration from a clicked-point file, with no GUI,
+or from the robot's own image of the calibration grid (``--find-grid``), with no clicks.
 
 The fit's quality is measured (``visionmap.calibration.assess``: residuals, the
 ground error of the points, the valid region and the floor area it sees, and
@@ -19,6 +20,15 @@ from pathlib import Path
 import numpy as np
 
 from visionmap import calibration as C
+from visionmap.gridfind import (
+    PAPER_GRID,
+    GridFinding,
+    GridLayout,
+    find_grid,
+    load_grid_layout,
+)
+from visionmap.palette import Palette, PaletteError, builtin_palette_path, load_palette
+from visionmap.suggest import did_you_mean
 
 log = logging.getLogger(__name__)
 
@@ -29,9 +39,12 @@ MAX_RANGE_LIMITS_M = (0.01, 100.0)
 class CalibrationRefused(C.CalibrationInputError):
     """The fit cannot be a real camera; nothing was written.  ``report`` holds what was measured."""
 
-    def __init__(self, message: str, report: CalibrationReport) -> None:
+    def __init__(
+        self, message: str, report: CalibrationReport, finding: GridFinding | None = None
+    ) -> None:
         super().__init__(message)
         self.report = report
+        self.finding = finding
 
 
 @dataclass(frozen=True)
@@ -63,7 +76,7 @@ class CalibrationReport:
         cal = self.calibration
         lines = [
             f"calibration: {cal.method}, {cal.image_size[0]}x{cal.image_size[1]}, "
-            f"{len(cal.clicks_uv)} clicked points, {int(cal.inliers.sum())} used, "
+            f"{len(cal.clicks_uv)} points, {int(cal.inliers.sum())} used, "
             f"{cal.n_valid} pixels see the floor",
             *self.quality.summary_lines()[1:],
         ]
@@ -167,6 +180,97 @@ def run_calibrate(
     )
 
 
+@dataclass(frozen=True)
+class FoundGridReport:
+    """What ``run_find_grid`` found, and the calibration fitted to it."""
+
+    finding: GridFinding
+    calibration: CalibrationReport
+
+
+def resolve_palette(name_or_path: str | Path) -> Palette:
+    """A palette by built-in name (``srv1``, ``sim``) or from a YAML file."""
+    p = Path(name_or_path)
+    if p.suffix.lower() in (".yaml", ".yml") or p.exists():
+        return load_palette(p)
+    try:
+        return load_palette(builtin_palette_path(str(name_or_path)))
+    except ValueError:
+        raise PaletteError(
+            f"{name_or_path}: neither a palette file nor a built-in palette "
+            f"(built in: srv1, sim){did_you_mean(str(name_or_path), ['srv1', 'sim'])}"
+        ) from None
+
+
+def run_find_grid(
+    grid_image: str | Path,
+    *,
+    image_size: tuple[int, int],
+    out: str | Path,
+    layout: str | Path | GridLayout | None = None,
+    palette: str | Path | Palette = "srv1",
+    write_clicks: str | Path | None = None,
+    method: str = "model",
+    gripper_body: str | Path | None = None,
+    gripper_hole: str | Path | None = None,
+    image: str | Path | None = None,
+    overlay: str | Path | None = None,
+    phase2: str | Path | None = None,
+    max_range_m: float = C.DEFAULT_MAX_RANGE_M,
+    loo: bool = True,
+    force: bool = False,
+) -> FoundGridReport:
+    """Find the grid's pucks in ``grid_image``, then fit, assess and save as from clicks.
+
+    ``write_clicks`` receives the points found, in the clicks CSV form (pixels to
+    3 decimals), before the fit, so that it is there to correct even when the
+    fit is refused.  The overlay is drawn on ``image``, or on the grid image.
+
+    Raises
+    ------
+    CalibrationInputError, PaletteError, GridLayoutError
+        For a bad image, palette or layout file, naming it.
+    GridNotFoundError
+        When too few pucks are found with confidence.
+    CalibrationRefused
+        When the fit cannot be a real camera (unless ``force``).
+    """
+    image_size = C._check_image_size(image_size)
+    check_max_range(max_range_m)
+    if isinstance(layout, GridLayout):
+        lay = layout
+    elif layout is None:
+        lay = PAPER_GRID
+    else:
+        lay = load_grid_layout(layout)
+    pal = palette if isinstance(palette, Palette) else resolve_palette(palette)
+    img = C.read_image(grid_image, image_size=image_size)
+    body = C.load_mask(gripper_body, image_size=image_size) if gripper_body else None
+    finding = find_grid(img, palette=pal, layout=lay, gripper_body=body)
+    if write_clicks is not None:
+        C.save_clicks_csv(write_clicks, finding.pixels_uv, finding.ground_xy_m, pixel_decimals=3)
+    rep = _fit_and_save(
+        finding.pixels_uv,
+        finding.ground_xy_m,
+        source=f"{grid_image} (grid found)",
+        image_size=image_size,
+        out=out,
+        method=method,
+        gripper_body=None,
+        gripper_hole=gripper_hole,
+        image=image,
+        overlay=overlay,
+        phase2=phase2,
+        max_range_m=max_range_m,
+        loo=loo,
+        force=force,
+        image_bgr=img,
+        body_mask=body,
+        finding=finding,
+    )
+    return FoundGridReport(finding, rep)
+
+
 def _fit_and_save(
     uv: np.ndarray,
     xy: np.ndarray,
@@ -185,7 +289,7 @@ def _fit_and_save(
     force: bool,
     image_bgr: np.ndarray | None = None,
     body_mask: np.ndarray | None = None,
-    before_refusal: Callable[[], None] | None = None,
+    finding: GridFinding | None = None,
 ) -> CalibrationReport:
     if method not in C.METHODS:
         raise ValueError(f"method must be one of {C.METHODS}, got {method!r}")
@@ -210,13 +314,12 @@ def _fit_and_save(
     )
     quality = C.assess(cal)
     if quality.problems and not force:
-        if before_refusal is not None:
-            before_refusal()
         raise CalibrationRefused(
             f"{source}: the {method} fit cannot be a real camera: "
             + "; ".join(quality.problems)
             + f"; nothing written (--force writes {out} anyway)",
             CalibrationReport(cal, quality, {}),
+            finding,
         )
     loo_m: dict[str, np.ndarray] = {}
     if loo:
@@ -274,20 +377,50 @@ def bounded(kind: type, lo: float, hi: float) -> Callable[[str], float]:
 def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "calibrate",
-        help="fit a pixel-to-ground calibration from a clicked-point file",
+        help="fit a pixel-to-ground calibration from clicked points, or from the grid's image",
         description="Fit a calibration from clicked points (CSV xi,yi,Xr,Yr in cm, or our YAML), "
-        "print its quality (residuals, ground error, valid region, leave-one-out table) and "
-        "save a .npz.  A fit that cannot be a real camera is refused with its reasons and "
-        "nothing is written, unless --force.",
+        "or find the calibration grid's pucks in the robot's own image (--find-grid) and fit "
+        "to them; print the fit's quality (residuals, ground error, valid region, "
+        "leave-one-out table) and save a .npz.  A fit that cannot be a real camera is refused "
+        "with its reasons and nothing is written, unless --force.",
     )
-    p.add_argument("clicks", help="clicked-point file (.csv or .yaml)")
+    p.add_argument("clicks", nargs="?", help="clicked-point file (.csv or .yaml)")
+    p.add_argument(
+        "--find-grid",
+        metavar="GRID_IMAGE",
+        help="instead of clicks: find the grid's pucks in this image of it (sub-pixel), pair "
+        "them with the layout and fit; places not found with confidence are listed",
+    )
+    p.add_argument(
+        "--grid",
+        metavar="LAYOUT.yaml",
+        help="--find-grid: the grid's layout (default: the paper's 4x7 grid, rows 5.08-35.56 "
+        "cm ahead, columns every 10.16 cm from 30.48 cm left to right)",
+    )
+    p.add_argument(
+        "--palette",
+        default="srv1",
+        metavar="NAME|YAML",
+        help="--find-grid: the pucks' colours, a built-in palette (srv1, sim) or a file "
+        "(default %(default)s)",
+    )
+    p.add_argument(
+        "--write-clicks",
+        metavar="CLICKS.csv",
+        help="--find-grid: also write the points found as a clicks file (xi,yi,Xr,Yr; pixels "
+        "with decimals), to check, correct and fit again; written even if the fit is refused",
+    )
     p.add_argument("--image-size", required=True, type=image_size_arg, metavar="WxH")
     p.add_argument("--method", choices=C.METHODS, default="model")
     p.add_argument("--gripper-body", metavar="PNG", help="mask of pixels the gripper hides")
     p.add_argument(
         "--gripper-hole", metavar="PNG", help="mask of pixels where a carried puck shows"
     )
-    p.add_argument("--image", metavar="JPG", help="the camera's view of the grid, for --overlay")
+    p.add_argument(
+        "--image",
+        metavar="JPG",
+        help="the camera's view of the grid, for --overlay (default with --find-grid: its image)",
+    )
     p.add_argument("--overlay", metavar="OUT.png", help="draw points, grid and valid region")
     p.add_argument("--phase2", metavar="OUT.csv", help="also export the original dense table")
     lo, hi = MAX_RANGE_LIMITS_M
@@ -318,6 +451,52 @@ def _print_report(rep: CalibrationReport) -> None:
 
 
 def _main(args: argparse.Namespace) -> int:
+    if (args.clicks is None) == (args.find_grid is None):
+        raise C.CalibrationInputError(
+            "give either a clicks file or --find-grid GRID_IMAGE"
+            if args.clicks is None
+            else "give either a clicks file or --find-grid GRID_IMAGE, not both"
+        )
+    if args.find_grid is None:
+        for flag, value in (("--grid", args.grid), ("--write-clicks", args.write_clicks)):
+            if value is not None:
+                raise C.CalibrationInputError(f"{flag} needs --find-grid")
+        return _main_clicks(args)
+    try:
+        found = run_find_grid(
+            args.find_grid,
+            image_size=args.image_size,
+            out=args.out,
+            layout=args.grid,
+            palette=args.palette,
+            write_clicks=args.write_clicks,
+            method=args.method,
+            gripper_body=args.gripper_body,
+            gripper_hole=args.gripper_hole,
+            image=args.image,
+            overlay=args.overlay,
+            phase2=args.phase2,
+            max_range_m=args.max_range,
+            loo=not args.no_loo,
+            force=args.force,
+        )
+    except CalibrationRefused as e:
+        if e.finding is not None:
+            for line in e.finding.report_lines():
+                print(line)
+        if args.write_clicks:
+            print(f"points found: {args.write_clicks}")
+        _print_report(e.report)
+        raise
+    for line in found.finding.report_lines():
+        print(line)
+    if args.write_clicks:
+        print(f"points found: {args.write_clicks}")
+    _finish(args, found.calibration)
+    return 0
+
+
+def _main_clicks(args: argparse.Namespace) -> int:
     try:
         rep = run_calibrate(
             args.clicks,
@@ -336,6 +515,11 @@ def _main(args: argparse.Namespace) -> int:
     except CalibrationRefused as e:
         _print_report(e.report)
         raise
+    _finish(args, rep)
+    return 0
+
+
+def _finish(args: argparse.Namespace, rep: CalibrationReport) -> None:
     _print_report(rep)
     if rep.forced:
         print(f"saved {args.out} although the fit cannot be a real camera (--force)")
@@ -345,4 +529,3 @@ def _main(args: argparse.Namespace) -> int:
         print(f"overlay {args.overlay}")
     if args.phase2:
         print(f"phase2 table {args.phase2}")
-    return 0

@@ -7,7 +7,8 @@ with visionmap's segmentation and blobs, and writes what a person would after
 clicking: a clicked-point CSV in the original format (``clicks_160x120.csv``,
 ground in cm).  It also finds the gripper masks from the renderer's
 segmentation (the pixels that see the robot itself, and those that see a puck
-in the pocket), fits the ``model`` calibration and saves everything in the
+in the pocket), fits the ``model`` calibration and saves everything, with the grid's
+layout (``grid_layout.yaml``, for ``calibrate --find-grid --grid``), in the
 output directory (``-o``; by default ``calib_data/sim`` under the working
 directory), once the fit has passed ``visionmap.calibration.assess``.  Both
 simulated cameras use the copy of these files shipped in the package's
@@ -26,6 +27,7 @@ import numpy as np
 
 from visionmap import calibration as C
 from visionmap import synthetic as S
+from visionmap.gridfind import GridLayout
 from visionmap.palette import builtin_palette_path, load_palette
 from visionmap.perceive import segment
 
@@ -157,6 +159,7 @@ def run_sim_calibrate(
         "gripper_body": out / f"gripper_body_{tag}.png",
         "gripper_hole": out / f"gripper_hole_{tag}.png",
         "calibration": out / f"calibration_{tag}.npz",
+        "grid_layout": out / "grid_layout.yaml",
     }
     lines = ["xi,yi,Xr,Yr"] + [
         f"{u:.3f},{v:.3f},{x * 100:.4f},{y * 100:.4f}"
@@ -188,6 +191,14 @@ def run_sim_calibrate(
     ):
         C.write_file_atomic(paths[key], _png(arr, paths[key]))
     C.write_file_atomic(paths["clicks"], clicks_text.encode())
+    layout = GridLayout(tuple(float(x) for x in xy[::7, 0]), tuple(float(y) for y in xy[:7, 1]))
+    C.write_file_atomic(
+        paths["grid_layout"],
+        layout.to_yaml(
+            description="the grid sim-calibrate lays out: the paper's, with the nearest row "
+            "on the simulated gripper's centre"
+        ).encode(),
+    )
     cal.save(paths["calibration"])
     loo = C.leave_one_out(uv2, xy2, IMAGE_SIZE, "model")
     # Against the truth: the puck-top plane seen through the simulator's true camera.

@@ -454,16 +454,26 @@ def load_clicks_text(
     return validate_clicks(uv, xy, image_size=image_size, source=source, lines=lines)
 
 
-def save_clicks_csv(path: str | Path, pixels_uv: np.ndarray, ground_xy_m: np.ndarray) -> None:
+def save_clicks_csv(
+    path: str | Path,
+    pixels_uv: np.ndarray,
+    ground_xy_m: np.ndarray,
+    *,
+    pixel_decimals: int | None = None,
+) -> None:
     """Write clicked points in the original CSV form (ground in centimetres), atomically.
 
-    Pixels keep up to 6 significant digits (sub-pixel points stay sub-pixel).
+    Pixels keep up to 6 significant digits, or exactly ``pixel_decimals``
+    decimals; :func:`load_clicks` reads either.
     """
     uv = np.asarray(pixels_uv, float)
     xy = np.asarray(ground_xy_m, float) * 100.0
     lines = ["xi,yi,Xr,Yr"]
     for (u, v), (x, y) in zip(uv, xy, strict=True):
-        lines.append(f"{u:g},{v:g},{x:.6g},{y:.6g}")
+        if pixel_decimals is None:
+            lines.append(f"{u:g},{v:g},{x:.6g},{y:.6g}")
+        else:
+            lines.append(f"{u:.{pixel_decimals}f},{v:.{pixel_decimals}f},{x:.6g},{y:.6g}")
     _atomic_write_text(Path(path), "\n".join(lines) + "\n")
 
 
