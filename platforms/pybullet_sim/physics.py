@@ -182,6 +182,8 @@ __all__ = [
 
 SOLVER_RESIDUAL = 1e-7
 """Default early-exit threshold of the constraint solver, (m/s)^2 (see PhysicsWorld)."""
+_NO_FAULTS = FaultCounts()
+"""What a check that finds nothing returns (frozen, so one instance serves every step)."""
 
 
 # --------------------------------------------------------------------------- #
@@ -648,7 +650,7 @@ class PhysicsWorld:
             arena=self._arena,
             diagonal_inf=self._diagonal_inf,
         ):
-            return FaultCounts()
+            return _NO_FAULTS
         self._read_state(exact=True)
         found, holds = correct_faults(
             self._client,
