@@ -94,7 +94,7 @@ def test_fit_to_found_points_matches_the_true_floor():
     near = both & (np.hypot(g[:, 0], g[:, 1]) < 0.4)
     err = np.linalg.norm(lut[near] - g[near], axis=1)
     assert near.sum() > 4000
-    assert np.median(err) < 0.002  # the committed clicks (whole pixels) give 3.3 mm
+    assert np.median(err) < 0.001  # the committed clicks (whole pixels) give 1.0 mm
 
 
 # --------------------------------------------------------------------------- what it cannot find
@@ -325,6 +325,10 @@ def test_find_grid_on_a_truncated_image(tmp_path, capsys, ext):
         (
             ["--find-grid", SYNTH_IMAGE, "--image-size", "160x120", "--grid", "none.yaml"],
             "none.yaml: no such file",
+        ),
+        (
+            ["--find-grid", SYNTH_IMAGE, "--image-size", "160x120", "--palette", "mine.yaml"],
+            "mine.yaml: no such file",
         ),
         (["--image-size", "160x120"], "give either a clicks file or --find-grid GRID_IMAGE"),
         (
