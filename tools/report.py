@@ -750,6 +750,7 @@ def fig_snapshots(
                     cells_dir / f"{_slug(c.label)}_seed{t.seed:03d}_step{s:07d}.png",
                     **scene,
                     dpi=60,
+                    legend=False,  # one legend for the whole grid, below
                 )
                 ax.imshow(plt.imread(cell))
                 for sp in ax.spines.values():
@@ -759,7 +760,16 @@ def fig_snapshots(
                 if j == 0:
                     ax.set_ylabel(f"{c.label}\nseed {t.seed}", fontsize=8)
         fig.suptitle(f"Overhead snapshots, {_colour_title(k)}")
-        fig.tight_layout()
+        fig.text(
+            0.5,
+            0.005,
+            "discs: pucks in their colours; outlines: robots (edge colour tells them apart); "
+            "black dot: a carried puck; squares: cache points (fill: puck colour, edge: robot)",
+            ha="center",
+            va="bottom",
+            fontsize=7,
+        )
+        fig.tight_layout(rect=(0, 0.02, 1, 1))
         name = "fig_snapshots.png" if len(panels) == 1 else f"fig_snapshots_{k}colours.png"
         fig.savefig(out_dir / name, dpi=100)
         plt.close(fig)
