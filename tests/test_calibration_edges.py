@@ -466,3 +466,25 @@ def test_cli_truncated_image_for_overlay(tmp_path, capsys, synthetic_dir):
         == f"cachecons calibrate: error: {bad}: cannot read the image: the file is truncated"
     )
     assert sorted(q.name for q in tmp_path.iterdir()) == ["cut.jpg", "ok.jpg", "ok.png"]
+
+
+# --------------------------------------------------------------------------- phase2 tables
+
+
+@pytest.mark.parametrize(
+    ("data", "pattern"),
+    [
+        (b"u,v,x,y\n1,2,3,4\n", r"line 1: wrong header"),
+        (b"xi,yi,Xr,Yr\n1,2,3\n4,5,6,7\n", r"not a table of xi,yi,Xr,Yr numbers"),
+        (b"xi,yi,Xr,Yr\n1,2,3,abc\n", r"not a table of xi,yi,Xr,Yr numbers"),
+        (b"xi,yi,Xr,Yr\n1.5,2,3,4\n", r"pixels must be whole numbers"),
+        (b"xi,yi,Xr,Yr\n1,2,3,4\n\xff\n", r"line 3: not UTF-8 text"),
+    ],
+)
+def test_malformed_phase2_tables(tmp_path, data, pattern):
+    p = tmp_path / "p2.csv"
+    p.write_bytes(data)
+    with pytest.raises(C.CalibrationInputError, match=r"p2\.csv: " + pattern):
+        C.load_phase2(p)
+    with pytest.raises(C.CalibrationInputError, match=r"no such file"):
+        C.load_phase2(tmp_path / "none.csv")

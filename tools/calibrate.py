@@ -159,7 +159,7 @@ def run_calibrate(
     that cannot be a real camera (``visionmap.calibration.assess``) raises
     ``CalibrationRefused``, with nothing written, unless ``force``.
     """
-    image_size = C._check_image_size(image_size)
+    image_size = C.check_image_size(image_size)
     check_max_range(max_range_m)
     uv, xy = C.load_clicks(clicks, image_size=image_size)
     return _fit_and_save(
@@ -235,7 +235,7 @@ def run_find_grid(
     CalibrationRefused
         When the fit cannot be a real camera (unless ``force``).
     """
-    image_size = C._check_image_size(image_size)
+    image_size = C.check_image_size(image_size)
     check_max_range(max_range_m)
     if isinstance(layout, GridLayout):
         lay = layout

@@ -234,8 +234,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         help="calibrate the simulated camera from a rendered view of the puck grid",
         description="Render the 4x7 puck grid in front of a simulated robot, find the pucks, "
         "and write the grid image, the clicked points, the gripper masks and the fitted "
-        "calibration into DIR.  The simulator itself reads the copy shipped in the package's "
-        "calib_data/sim; a new one is used only where a config or the library is given its path.",
+        "calibration into DIR.  The simulator reads the copy shipped in the package's "
+        "calib_data/sim; a trial uses another where its config names it "
+        "(platform: {params: {calibration: PATH}}).",
     )
     p.add_argument(
         "-o",

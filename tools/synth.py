@@ -48,7 +48,7 @@ and 15 us per pixel (330 MB and 7 s at 640x480)."""
 
 def check_synth_size(image_size: tuple[int, int]) -> tuple[int, int]:
     """``image_size`` if the ray tracer can render it; a ValueError naming it otherwise."""
-    w, h = C._check_image_size(image_size)
+    w, h = C.check_image_size(image_size)
     if w * h > MAX_PIXELS:
         raise ValueError(
             f"image_size {w}x{h} is too large for synth-grid: at most {MAX_PIXELS} pixels "

@@ -46,6 +46,7 @@ True
 from __future__ import annotations
 
 import csv
+import io
 import json
 import logging
 import math
@@ -93,6 +94,19 @@ MAX_GROUND_M = 1000.0
 """Ground points further than this from the robot (in x or y) are an error."""
 MAX_PIXEL_PX = 1e6
 """Pixel coordinates beyond this (in u or v) are an error, even without an image size."""
+
+
+def check_image_size(image_size: tuple[int, int], *, name: str = "image_size") -> tuple[int, int]:
+    """``(width, height)`` as ints if it is a size a calibration accepts.
+
+    Raises
+    ------
+    ValueError
+        Naming ``name``, for anything but two positive integers, or a size beyond
+        ``MAX_IMAGE_SIDE_PX`` a side or ``MAX_IMAGE_PIXELS`` in all (refused before
+        any table is allocated).
+    """
+    return _check_image_size(image_size, name=name)
 
 
 def _check_image_size(image_size: tuple[int, int], *, name: str = "image_size") -> tuple[int, int]:
@@ -1664,13 +1678,32 @@ def load(path: str | Path) -> Calibration:
 
 
 def load_phase2(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
-    """Read an original dense ``phase2`` table: ``(pixels (N, 2) int, ground (N, 2) m)``."""
+    """Read an original dense ``phase2`` table: ``(pixels (N, 2) int, ground (N, 2) m)``.
+
+    Raises
+    ------
+    CalibrationInputError
+        For a missing file, text that is not UTF-8, a wrong header, or a row that is
+        not four numbers with whole-pixel coordinates; naming the file (and the row).
+    """
     p = Path(path)
-    with open(p) as fh:
-        header = fh.readline().strip().lower()
-    if header.lstrip("#").strip() != "xi,yi,xr,yr":
+    if not p.is_file():
+        what = "is a directory, not a phase2 table" if p.is_dir() else "no such file"
+        raise CalibrationInputError(f"{p}: {what}")
+    text = _read_text(p)
+    header, _, body = text.partition("\n")
+    if header.strip().lower().lstrip("#").strip() != "xi,yi,xr,yr":
         raise CalibrationInputError(f"{p}: line 1: wrong header, expected xi,yi,Xr,Yr")
-    a = np.loadtxt(p, delimiter=",", skiprows=1, ndmin=2)
+    try:
+        a = np.loadtxt(io.StringIO(body), delimiter=",", ndmin=2)
+    except ValueError as e:
+        raise CalibrationInputError(f"{p}: not a table of xi,yi,Xr,Yr numbers ({e})") from None
+    if a.size == 0:
+        a = a.reshape(0, 4)
+    if a.shape[1] != 4:
+        raise CalibrationInputError(f"{p}: expected 4 values per row, got {a.shape[1]}")
+    if not np.isfinite(a).all() or not np.array_equal(a[:, :2], np.round(a[:, :2])):
+        raise CalibrationInputError(f"{p}: pixels must be whole numbers and values finite")
     return a[:, :2].astype(int), a[:, 2:] / 100.0
 
 
@@ -1713,6 +1746,9 @@ def leave_one_out(
             ).camera
             pred = cam.floor_points(uv[i : i + 1])
         else:
-            pred = _Triangulation.build(uv[keep], xy[keep]).forward(uv[i : i + 1])
+            try:
+                pred = _Triangulation.build(uv[keep], xy[keep]).forward(uv[i : i + 1])
+            except CalibrationInputError:  # the others alone are collinear
+                continue
         err[i] = float(np.linalg.norm(pred[0] - xy[i]))
     return err

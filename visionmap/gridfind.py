@@ -689,7 +689,7 @@ def find_grid(
     if img.ndim != 3 or img.shape[2] != 3 or img.dtype != np.uint8:
         raise ValueError(f"image_bgr must be (H, W, 3) uint8, got {img.shape} {img.dtype}")
     h, w = img.shape[:2]
-    size = C._check_image_size((w, h))
+    size = C.check_image_size((w, h))
     visible = np.ones((h, w))
     if gripper_body is not None:
         body = np.asarray(gripper_body, bool)
