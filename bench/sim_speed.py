@@ -16,9 +16,11 @@ The "trial loop" rows are the whole ``run_trial`` loop of ``configs/standard.yam
 ``--steps`` (3000), which are mostly the sorting itself (clusters form by
 step 600-800, and scattered pucks make more blobs to perceive), and over
 ``--trial-steps`` (20,000, the length of the acceptance trials), which is
-mostly what a trial does once sorted.  Targets (issues 3 and 4): projected
->= 1000 steps/s wandering and >= 700 for the CACHECONS trial loop; rendered
->= 70.  The authors' Java simulator does about 70 steps/s on this machine.
+mostly what a trial does once sorted.  Speed is judged as a ratio, side by
+side: against the authors' Java simulator, whose simulation loop runs about
+142 steps/s for one trial on this kind of machine (REFERENCE section 9; the
+"x orig" column divides by it), and against an earlier build of this code
+(``bench/ab_speed.py BASELINE_DIR`` runs this bench in both, alternating).
 
 Each row is run ``--repeats`` times (the same seed, so the same work) and
 shows the fastest run, as timeit does, with the median beside it: the machines
@@ -41,7 +43,8 @@ from behaviours.movement import wander_angle
 from behaviours.vfh import VFHPlus, obstacle_label_set
 from platforms.pybullet_sim import PyBulletSim
 
-ORIGINAL_STEPS_PER_S = 70.0
+ORIGINAL_STEPS_PER_S = 142.0
+"""The original simulator's loop, one trial alone (REFERENCE section 9)."""
 
 
 class Wander:
@@ -176,7 +179,6 @@ def main() -> None:
             f"{m['rest']:8.3f}"
             f"         | {sum(x['faults'] for x in runs)}"
         )
-    print("targets: projected >= 1000 (wander) and >= 700 (trial loop); rendered >= 70 steps/s")
 
 
 if __name__ == "__main__":
