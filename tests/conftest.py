@@ -6,6 +6,11 @@ import os
 from pathlib import Path
 
 import pytest
+from hypothesis import HealthCheck, settings
+
+# CI hosts are shared and often loaded: generating examples slowly is no failure.
+settings.register_profile("cachecons", suppress_health_check=[HealthCheck.too_slow])
+settings.load_profile("cachecons")
 
 REPO = Path(__file__).resolve().parents[1]
 CALIB_DATA = REPO / "calib_data"

@@ -139,7 +139,9 @@ def test_bad_image_size_argument(tmp_path, capsys):
 
 
 @settings(
-    max_examples=150, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+    max_examples=150,
+    deadline=None,
+    suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow],
 )
 @given(raw=st.binary(max_size=300) | st.text(alphabet="0123456789,.-xiyXrY\n #e", max_size=300))
 def test_random_click_files_give_only_calibration_errors(tmp_path, raw):

@@ -179,6 +179,13 @@ def test_a_refused_resume_names_the_keys_that_differ(tmp_path, capsys):
     assert "seed (0 before, 3 now)" in err and "steps (60 before, 80 now)" in err
 
 
+def _default_sigint() -> None:
+    # A job started in the background by a non-interactive shell (a CI runner,
+    # nohup ... &) ignores SIGINT, and so would the child: Ctrl-C as a terminal
+    # delivers it needs the default disposition back.
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def _start(args, cwd):
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     return subprocess.Popen(
@@ -188,6 +195,7 @@ def _start(args, cwd):
         stderr=subprocess.PIPE,
         text=True,
         env=env,
+        preexec_fn=_default_sigint,
     )
 
 
@@ -259,12 +267,11 @@ def test_sigkill_during_setup_then_resume(tmp_path):
 
 
 # ----------------------------------------------------------------------------- fuzz
-FIXTURE_OK = [HealthCheck.function_scoped_fixture]  # tmp_path is reused: each example overwrites
+# tmp_path is reused (each example overwrites its file); a loaded CI host may be slow.
+FIXTURE_OK = [HealthCheck.function_scoped_fixture, HealthCheck.too_slow]
 
 
-@settings(
-    max_examples=150, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
-)
+@settings(max_examples=150, deadline=None, suppress_health_check=FIXTURE_OK)
 @given(raw=st.binary(max_size=300))
 def test_random_bytes_give_only_config_errors(tmp_path, raw):
     p = tmp_path / "fuzz.yaml"
@@ -302,9 +309,7 @@ yaml_values = st.recursive(
 )
 
 
-@settings(
-    max_examples=200, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
-)
+@settings(max_examples=200, deadline=None, suppress_health_check=FIXTURE_OK)
 @given(data=yaml_values)
 def test_random_yaml_gives_only_config_errors(tmp_path, data):
     p = tmp_path / "fuzz.yaml"
