@@ -589,6 +589,7 @@ class EmulatedArena:
         self._pending: list[_Run | None] = [None] * len(cfg.robots)
         self._visuals_stale = True
         self.advances = 0
+        self.closed = False
         half = ARENA_WIDTH_M * cfg.arena_scale / 2
         self.camera = overhead_camera(cfg.overhead, half)
         self.overhead = OverheadRenderer(
@@ -605,7 +606,12 @@ class EmulatedArena:
 
     def close(self) -> None:
         with self.lock:
+            self.closed = True
             self.world.close()
+
+    def _check_open(self) -> None:
+        if self.closed:
+            raise ConnectionAbortedError("the emulator has stopped")
 
     def drive(self, robot: int, left: int, right: int, duration_s: float) -> None:
         """Robot ``robot``'s next run (it replaces a pending one)."""
@@ -650,6 +656,7 @@ class EmulatedArena:
         from platforms.pybullet_sim.sim import SIM_CAMERA
 
         with self.lock:
+            self._check_open()
             self._advance()
             if self._visuals_stale:
                 self.world.sync_visuals()
@@ -665,6 +672,7 @@ class EmulatedArena:
     def overhead_image(self) -> np.ndarray:
         """The overhead camera's view after the pending runs."""
         with self.lock:
+            self._check_open()
             self._advance()
             xy = self.world.puck_positions_m()
             colour = self.world.puck_colours
@@ -674,6 +682,7 @@ class EmulatedArena:
     def state(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(puck_xy_m, puck_colour, robot_poses)`` now (pending runs not yet run)."""
         with self.lock:
+            self._check_open()
             return (
                 self.world.puck_positions_m(),
                 self.world.puck_colours.copy(),
@@ -711,6 +720,7 @@ class _RobotServer:
             target=self._accept, name=f"srv1-emulator robot {index}", daemon=True
         )
         self._conns: list[socket.socket] = []
+        self._serving: list[threading.Thread] = []
 
     def _accept(self) -> None:
         self.sock.settimeout(0.1)
@@ -723,14 +733,20 @@ class _RobotServer:
                 break
             conn.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
             self._conns.append(conn)
-            threading.Thread(target=self._serve, args=(conn,), daemon=True).start()
+            serving = threading.Thread(target=self._serve, args=(conn,), daemon=True)
+            self._serving.append(serving)
+            serving.start()
 
     def close(self) -> None:
+        """Close the port and its connections, and wait for their threads to end, so that
+        none is still inside pybullet when the world closes (that aborted the process)."""
         self.sock.close()
         for c in self._conns:
             with contextlib.suppress(OSError):
                 c.shutdown(socket.SHUT_RDWR)
             c.close()
+        for serving in self._serving:
+            serving.join(10.0)
 
     def _read(self, conn: socket.socket, n: int) -> bytes | None:
         out = b""
