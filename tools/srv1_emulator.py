@@ -71,6 +71,7 @@ import struct
 import threading
 import time
 from collections.abc import Mapping
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -572,18 +573,26 @@ class EmulatedArena:
 
         self.cfg = cfg
         self.control_step_s = CONTROL_STEP_S
-        self.world = PhysicsWorld(
+        # pybullet is not thread-safe: every call into it runs on this one thread
+        # (the robots' connections are served on threads of their own).
+        self._pybullet = ThreadPoolExecutor(1, thread_name_prefix="srv1-emulator pybullet")
+        self.world = self._pybullet.submit(
+            PhysicsWorld,
             n_robots=len(cfg.robots),
             n_pucks=cfg.n_pucks,
             n_colours=cfg.n_colours,
             arena_scale=cfg.arena_scale,
             seed=cfg.seed,
-        )
+        ).result()
         ids = self.world.body_ids()
         # The floor is white like the renderer's background: leave it out of every render.
-        p.changeVisualShape(
-            ids.floor, -1, rgbaColor=[1.0, 1.0, 1.0, 0.0], physicsClientId=self.world.client_id
-        )
+        self._pybullet.submit(
+            p.changeVisualShape,
+            ids.floor,
+            -1,
+            rgbaColor=[1.0, 1.0, 1.0, 0.0],
+            physicsClientId=self.world.client_id,
+        ).result()
         self.lock = threading.RLock()
         self._cameras: dict[tuple[int, int], Any] = {}
         self._pending: list[_Run | None] = [None] * len(cfg.robots)
@@ -606,8 +615,10 @@ class EmulatedArena:
 
     def close(self) -> None:
         with self.lock:
-            self.closed = True
-            self.world.close()
+            if not self.closed:
+                self.closed = True
+                self._pybullet.submit(self.world.close).result()
+                self._pybullet.shutdown()
 
     def _check_open(self) -> None:
         if self.closed:
@@ -655,8 +666,7 @@ class EmulatedArena:
         from platforms.pybullet_sim.cameras import RenderedCamera
         from platforms.pybullet_sim.sim import SIM_CAMERA
 
-        with self.lock:
-            self._check_open()
+        def render() -> np.ndarray:
             self._advance()
             if self._visuals_stale:
                 self.world.sync_visuals()
@@ -669,25 +679,39 @@ class EmulatedArena:
                 )
             return cam.render(self.world.robot_pose_rows()[robot])
 
-    def overhead_image(self) -> np.ndarray:
-        """The overhead camera's view after the pending runs."""
         with self.lock:
             self._check_open()
+            return self._pybullet.submit(render).result()
+
+    def overhead_image(self) -> np.ndarray:
+        """The overhead camera's view after the pending runs."""
+
+        def read() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
             self._advance()
-            xy = self.world.puck_positions_m()
-            colour = self.world.puck_colours
-            poses = self.world.robot_poses()
+            return (
+                self.world.puck_positions_m(),
+                self.world.puck_colours,
+                self.world.robot_poses(),
+            )
+
+        with self.lock:
+            self._check_open()
+            xy, colour, poses = self._pybullet.submit(read).result()
         return self.overhead.render(xy, colour, poses)
 
     def state(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(puck_xy_m, puck_colour, robot_poses)`` now (pending runs not yet run)."""
-        with self.lock:
-            self._check_open()
+
+        def read() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
             return (
                 self.world.puck_positions_m(),
                 self.world.puck_colours.copy(),
                 self.world.robot_poses(),
             )
+
+        with self.lock:
+            self._check_open()
+            return self._pybullet.submit(read).result()
 
 
 # --------------------------------------------------------------------------- the servers
