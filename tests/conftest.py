@@ -3,10 +3,18 @@
 from __future__ import annotations
 
 import os
-from pathlib import Path
 
-import pytest
-from hypothesis import HealthCheck, settings
+# One BLAS thread per process, set before numpy loads, as the sweep's workers
+# do: the tests run many threads of their own (the srv1 platform's pool, the
+# emulator's connections), and OpenBLAS's own thread pool on top of them
+# aborted a clean-clone run inside a small matrix product.
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
+from pathlib import Path  # noqa: E402
+
+import pytest  # noqa: E402
+from hypothesis import HealthCheck, settings  # noqa: E402
 
 # CI hosts are shared and often loaded: generating examples slowly is no failure.
 settings.register_profile("cachecons", suppress_health_check=[HealthCheck.too_slow])
