@@ -465,53 +465,49 @@ def _main(args: argparse.Namespace) -> int:
     try:
         found = run_find_grid(
             args.find_grid,
-            image_size=args.image_size,
-            out=args.out,
             layout=args.grid,
             palette=args.palette,
             write_clicks=args.write_clicks,
-            method=args.method,
-            gripper_body=args.gripper_body,
-            gripper_hole=args.gripper_hole,
-            image=args.image,
-            overlay=args.overlay,
-            phase2=args.phase2,
-            max_range_m=args.max_range,
-            loo=not args.no_loo,
-            force=args.force,
+            **_fit_options(args),
         )
     except CalibrationRefused as e:
-        if e.finding is not None:
-            for line in e.finding.report_lines():
-                print(line)
-        if args.write_clicks:
-            print(f"points found: {args.write_clicks}")
+        _print_finding(e.finding, args.write_clicks)
         _print_report(e.report)
         raise
-    for line in found.finding.report_lines():
-        print(line)
-    if args.write_clicks:
-        print(f"points found: {args.write_clicks}")
+    _print_finding(found.finding, args.write_clicks)
     _finish(args, found.calibration)
     return 0
 
 
+def _fit_options(args: argparse.Namespace) -> dict:
+    """The options that a fit from clicks and a fit from a found grid share."""
+    return {
+        "image_size": args.image_size,
+        "out": args.out,
+        "method": args.method,
+        "gripper_body": args.gripper_body,
+        "gripper_hole": args.gripper_hole,
+        "image": args.image,
+        "overlay": args.overlay,
+        "phase2": args.phase2,
+        "max_range_m": args.max_range,
+        "loo": not args.no_loo,
+        "force": args.force,
+    }
+
+
+def _print_finding(finding, write_clicks) -> None:
+    """What ``--find-grid`` found, and where its points were written."""
+    if finding is not None:
+        for line in finding.report_lines():
+            print(line)
+    if write_clicks:
+        print(f"points found: {write_clicks}")
+
+
 def _main_clicks(args: argparse.Namespace) -> int:
     try:
-        rep = run_calibrate(
-            args.clicks,
-            image_size=args.image_size,
-            out=args.out,
-            method=args.method,
-            gripper_body=args.gripper_body,
-            gripper_hole=args.gripper_hole,
-            image=args.image,
-            overlay=args.overlay,
-            phase2=args.phase2,
-            max_range_m=args.max_range,
-            loo=not args.no_loo,
-            force=args.force,
-        )
+        rep = run_calibrate(args.clicks, **_fit_options(args))
     except CalibrationRefused as e:
         _print_report(e.report)
         raise
