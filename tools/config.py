@@ -208,7 +208,11 @@ def _typed(path: str, value: Any, want: str) -> Any:
     raise ConfigError(f"{path}: must be {want}, got {value!r}")
 
 
-def _section(path: str, cls: type, data: Any) -> Any:
+def parse_section(path: str, cls: type, data: Any) -> Any:
+    """One config section (``None``: its defaults) as the frozen dataclass ``cls``.
+
+    Unknown keys get a "did you mean", wrong types name ``path.key``; the ranges
+    are for the caller to check."""
     if data is None:
         return cls()
     if not isinstance(data, dict):
@@ -307,7 +311,7 @@ def config_from_dict(data: Any, *, source: str = "<config>") -> TrialConfig:
         if k not in top:
             raise _unknown("", str(k), list(top))
         if k in _SECTIONS:
-            kw[k] = _section(k, _SECTIONS[k], v)
+            kw[k] = parse_section(k, _SECTIONS[k], v)
         else:
             kw[k] = _typed(k, v, str(top[k].type))
     return validate(TrialConfig(**kw))

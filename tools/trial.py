@@ -126,7 +126,19 @@ def make_platform_for(cfg: TrialConfig) -> Platform:
         raise ConfigError(str(e)) from None
 
 
-def _check_capabilities(cfg: TrialConfig, platform: Platform) -> None:
+def trial_generators(
+    seed: int, n_robots: int
+) -> tuple[list[np.random.Generator], np.random.Generator]:
+    """The random generators of a trial with ``seed``: one per robot's behaviour, and
+    one for the disturbances (all spawned from ``SeedSequence(seed)``).
+
+    The learning environments and ``tools.rl.behaviour_policy`` use the same, so that
+    an episode can reproduce a trial exactly."""
+    children = np.random.SeedSequence(seed).spawn(n_robots + 1)
+    return [np.random.default_rng(s) for s in children[:-1]], np.random.default_rng(children[-1])
+
+
+def check_capabilities(cfg: TrialConfig, platform: Platform) -> None:
     """Refuse a config that asks for what the platform cannot do."""
     d = cfg.disturbances
     if (d.shift_every or d.shuffle_every) and not isinstance(platform, Disturbances):
@@ -136,7 +148,7 @@ def _check_capabilities(cfg: TrialConfig, platform: Platform) -> None:
         )
 
 
-def _disturb(
+def disturb(
     platform: Disturbances, d: DisturbanceConfig, step: int, rng: np.random.Generator
 ) -> None:
     """The disturbances due before step ``step`` (never at step 0, unlike the original)."""
@@ -146,7 +158,7 @@ def _disturb(
         platform.reinsert_pucks(rng)
 
 
-def _fault_counts(platform: Platform) -> dict[str, int]:
+def fault_counts(platform: Platform) -> dict[str, int]:
     """The platform's invariant fault counts, or none where it does not count them."""
     return platform.fault_counts() if isinstance(platform, FaultCounting) else {}
 
@@ -276,10 +288,7 @@ def _run_trial(
     out = Path(out_dir)
     done_before = _check_out_dir(out, cfg, resume=resume, overwrite=overwrite)
     colours = cfg.colour_names()
-    seq = np.random.SeedSequence(cfg.seed)
-    children = seq.spawn(cfg.robots.count + 1)
-    rngs = [np.random.default_rng(s) for s in children[:-1]]
-    dist_rng = np.random.default_rng(children[-1])
+    rngs, dist_rng = trial_generators(cfg.seed, cfg.robots.count)
     arena_w = ARENA_WIDTH_M * cfg.arena.scale
     behaviours = [
         make_behaviour(
@@ -292,7 +301,7 @@ def _run_trial(
     t_start = time.perf_counter()
     sim = make_platform_for(cfg)
     try:
-        _check_capabilities(cfg, sim)
+        check_capabilities(cfg, sim)
         if overwrite:
             _remove_trial_files(out)
         out.mkdir(parents=True, exist_ok=True)
@@ -312,7 +321,7 @@ def _run_trial(
     status = "running"
     step = 0
     obs: list = []  # the robots' last observations (the trace takes carried colours from them)
-    rec = _Recorder(out, colours, list(_fault_counts(sim)))
+    rec = _Recorder(out, colours, list(fault_counts(sim)))
     t_loop = time.perf_counter()  # set again once the progress bar and video are made
     bar = None
     try:
@@ -354,7 +363,7 @@ def _run_trial(
             if stop_after is not None and step >= stop_after:
                 raise KeyboardInterrupt
             if step > 0 and isinstance(sim, Disturbances):
-                _disturb(sim, cfg.disturbances, step, dist_rng)
+                disturb(sim, cfg.disturbances, step, dist_rng)
             obs = sim.observe_all()
             for i, b in enumerate(behaviours):
                 sim.act(i, b.step(obs[i], rngs[i]))
@@ -463,7 +472,7 @@ def _record(
     var = cache_point_variance(cps) if len(reports) else np.full(n_c, np.nan)
     mean_var = float(np.nanmean(var)) if np.isfinite(var).any() else float("nan")
     row: list[Any] = [step, f"{pc:.4f}", *largest.tolist(), *[_fmt(v) for v in var], _fmt(mean_var)]
-    row += _fault_counts(sim).values()
+    row += fault_counts(sim).values()
     rec.metrics.append([str(x) for x in row])
     for i, (pose, carrying, r) in enumerate(zip(ws.robot_poses, ws.carrying, reports, strict=True)):
         rr: list[Any] = [
@@ -514,7 +523,7 @@ def _summary(
         "wall_time_s": round(wall, 3),
         "setup_s": round(wall - loop, 3),
         "steps_per_s": round(step / loop, 2) if loop > 0 else None,
-        "faults": _fault_counts(sim),
+        "faults": fault_counts(sim),
         "timings_s": {k: round(v, 3) for k, v in sim.timings.items()},
         "seed": cfg.seed,
         "version": package_version(),
@@ -664,4 +673,14 @@ def _main(args: argparse.Namespace) -> int:
     return 0
 
 
-__all__ = ["TrialResult", "config_from_dict", "load_config", "run_trial"]
+__all__ = [
+    "TrialResult",
+    "check_capabilities",
+    "config_from_dict",
+    "disturb",
+    "fault_counts",
+    "load_config",
+    "make_platform_for",
+    "run_trial",
+    "trial_generators",
+]
