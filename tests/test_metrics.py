@@ -11,6 +11,7 @@ from tools.metrics import (
     time_weighted_completion,
 )
 from tools.snapshot import draw_frame, draw_snapshot
+from visionmap.clusters import LINK_DISTANCE_M
 
 
 def test_percentage_completion_uses_the_largest_cluster_per_colour():
@@ -69,3 +70,46 @@ def test_snapshot_and_frame(tmp_path):
     # A red puck and a green cache square are drawn.
     assert ((img[..., 2] > 200) & (img[..., 1] < 80)).sum() > 5
     assert ((img[..., 1] > 200) & (img[..., 2] < 80)).sum() > 5
+
+
+def reference_largest(xy, colour, n_colours, link_m):
+    """Slow and plain: grow each cluster by breadth-first search over every pair."""
+    n = len(xy)
+    seen = [False] * n
+    largest = [0] * n_colours
+    for start in range(n):
+        if seen[start]:
+            continue
+        seen[start], queue, size = True, [start], 0
+        while queue:
+            i = queue.pop()
+            size += 1
+            for j in range(n):
+                near = np.hypot(*(xy[i] - xy[j])) < link_m
+                if not seen[j] and colour[j] == colour[i] and near:
+                    seen[j] = True
+                    queue.append(j)
+        largest[colour[start]] = max(largest[colour[start]], size)
+    return largest
+
+
+@pytest.mark.parametrize("n", [0, 1, 5, 24, 25, 60])
+def test_largest_cluster_sizes_match_the_clusters_and_a_slow_reference(n):
+    from visionmap.clusters import find_clusters, largest_cluster_sizes
+
+    rng = np.random.default_rng(n)
+    for _ in range(30):
+        n_c = int(rng.integers(1, 4))
+        # clumps, so that clusters of every size occur, and pucks near the link distance
+        centres = rng.uniform(-0.5, 0.5, (3, 2))
+        xy = centres[rng.integers(0, 3, n)] + rng.normal(0, 0.06, (n, 2))
+        colour = rng.integers(0, n_c, n)
+        got = largest_cluster_sizes(xy, colour, n_colours=n_c)
+        want = [0] * n_c
+        for c in find_clusters(xy, colour, colours=[str(k) for k in range(n_c)]):
+            want[c.colour_index] = max(want[c.colour_index], c.size)
+        assert got.tolist() == want
+        # The reference's hypot can differ from the squared distance in the last bit.
+        gaps = np.hypot(*(xy[:, None] - xy[None]).T)
+        if n and not np.any(np.abs(gaps - LINK_DISTANCE_M) < 1e-12):
+            assert got.tolist() == reference_largest(xy, colour, n_c, LINK_DISTANCE_M)

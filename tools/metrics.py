@@ -10,7 +10,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from visionmap.clusters import LINK_DISTANCE_M, find_clusters
+from visionmap.clusters import LINK_DISTANCE_M, find_clusters, largest_cluster_sizes
 from visionmap.types import Cluster
 
 
@@ -59,9 +59,9 @@ def percentage_completion(
     n = len(xy)
     if n == 0:
         return 0.0, np.zeros(n_colours, int)
-    names = [str(k) for k in range(n_colours)]
-    cl = global_clusters(xy, puck_colour, colours=names, link_distance_m=link_distance_m)
-    largest = largest_per_colour(cl, n_colours)
+    largest = largest_cluster_sizes(
+        xy, puck_colour, n_colours=n_colours, link_distance_m=link_distance_m
+    )
     return 100.0 * float(largest.sum()) / n, largest
 
 

@@ -91,15 +91,79 @@ def find_clusters(
     if n == 0:
         return ()
     grip = [False] * n if gripper is None else np.asarray(gripper, bool).tolist()
-    cl = ci.tolist()
     xs, ys = xy[:, 0].tolist(), xy[:, 1].tolist()
-    r2 = link_distance_m * link_distance_m
+    cl = ci.tolist()
+    edges = _edges(xy, ci, link_distance_m * link_distance_m)
+    return _assemble(edges, xs, ys, cl, grip, colours)
+
+
+def largest_cluster_sizes(
+    xy_m: np.ndarray,
+    colour_index: np.ndarray,
+    *,
+    n_colours: int,
+    link_distance_m: float = LINK_DISTANCE_M,
+) -> np.ndarray:
+    """Size of the largest cluster of each colour, ``(n_colours,) int`` (0 for none).
+
+    The same as the largest ``size`` per colour of :func:`find_clusters` (the same
+    edges, so the same components), without building the clusters: the global
+    map's metrics need only the sizes, and a learning environment measures them
+    every step.
+
+    Examples
+    --------
+    >>> xy = np.array([[0.0, 0.0], [0.09, 0.0], [0.5, 0.5], [0.9, 0.9]])
+    >>> largest_cluster_sizes(xy, np.array([0, 0, 1, 1]), n_colours=3).tolist()
+    [2, 1, 0]
+    """
+    xy = np.asarray(xy_m, dtype=float).reshape(-1, 2)
+    ci = np.asarray(colour_index, dtype=int).reshape(-1)
+    if len(ci) != len(xy):
+        raise ValueError(
+            f"colour_index must have one entry per puck, got {len(ci)} for {len(xy)} pucks"
+        )
+    if not link_distance_m > 0:
+        raise ValueError(f"link_distance_m must be > 0, got {link_distance_m}")
+    out = np.zeros(n_colours, int)
+    if len(xy) == 0:
+        return out
+    comp, _ = _components(len(xy), _edges(xy, ci, link_distance_m * link_distance_m))
+    sizes = np.bincount(comp, minlength=len(xy))
+    roots = np.flatnonzero(sizes)
+    np.maximum.at(out, ci[roots], sizes[roots])
+    return out
+
+
+def _edges(xy: np.ndarray, ci: np.ndarray, link2: float) -> list[tuple[int, int]]:
+    """The puck graph's edges ``(i, j)``, ``i < j``: same-colour pucks nearer than ``sqrt(link2)``.
+
+    A few pucks (a robot's view) are cheaper in plain Python, many (the global
+    map) in numpy; each way computes the squared distance as it always has, so
+    the edges of a scene never change."""
+    n = len(xy)
     if n <= 24:
-        return clusters_of(xs, ys, cl, grip, colours, r2)
+        return _list_edges(xy[:, 0].tolist(), xy[:, 1].tolist(), ci.tolist(), link2)
     d = xy[:, None, :] - xy[None, :, :]
-    adj = (np.einsum("ijk,ijk->ij", d, d) < r2) & (ci[:, None] == ci[None, :])
+    adj = (np.einsum("ijk,ijk->ij", d, d) < link2) & (ci[:, None] == ci[None, :])
     ii, jj = np.nonzero(np.triu(adj, 1))
-    return _assemble(list(zip(ii.tolist(), jj.tolist(), strict=True)), xs, ys, cl, grip, colours)
+    return list(zip(ii.tolist(), jj.tolist(), strict=True))
+
+
+def _list_edges(
+    xs: list[float], ys: list[float], colour_index: list[int], link2: float
+) -> list[tuple[int, int]]:
+    """:func:`_edges` for plain lists, with ``(x_i - x_j)^2 + (y_i - y_j)^2`` in that order."""
+    n = len(xs)
+    edges = []
+    for i in range(n):
+        x, y, c = xs[i], ys[i], colour_index[i]
+        for j in range(i + 1, n):
+            if colour_index[j] == c:
+                dx, dy = x - xs[j], y - ys[j]
+                if dx * dx + dy * dy < link2:
+                    edges.append((i, j))
+    return edges
 
 
 def clusters_of(
@@ -113,16 +177,9 @@ def clusters_of(
     """:func:`find_clusters` for pucks given as plain lists (a robot's few pucks, where
     plain Python beats numpy): an edge wherever two pucks of one colour are closer
     than ``sqrt(link2)``, with ``(x_i - x_j)^2 + (y_i - y_j)^2`` in that order."""
-    n = len(xs)
-    edges = []
-    for i in range(n):
-        x, y, c = xs[i], ys[i], colour_index[i]
-        for j in range(i + 1, n):
-            if colour_index[j] == c:
-                dx, dy = x - xs[j], y - ys[j]
-                if dx * dx + dy * dy < link2:
-                    edges.append((i, j))
-    return _assemble(edges, xs, ys, colour_index, gripper, colours)
+    return _assemble(
+        _list_edges(xs, ys, colour_index, link2), xs, ys, colour_index, gripper, colours
+    )
 
 
 def _assemble(
