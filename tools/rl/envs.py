@@ -36,7 +36,7 @@ from tools.rl.config import EnvConfig, env_config
 from tools.rl.observations import (
     encode_carrying,
     encode_image,
-    encode_map,
+    encode_maps,
     encode_pose,
     robot_space,
     stacked_space,
@@ -77,18 +77,19 @@ class _Robots:
             raise ValueError(f"seed: must be an integer >= 0, got {seed!r}")
         return int(seed)
 
-    def encode(self, obs: Observation) -> dict[str, np.ndarray]:
-        """One robot's observation as the fields of :attr:`robot_space`."""
+    def encode(self, observations: list[Observation]) -> dict[str, np.ndarray]:
+        """Every robot's observation as the fields of :attr:`robot_space`, with a robot axis."""
         shapes = self.robot_space.spaces
         first = (
-            {"image": encode_image(obs, shapes["image"].shape)}
+            {"image": np.stack([encode_image(o, shapes["image"].shape) for o in observations])}
             if "image" in shapes
-            else {"map": encode_map(obs, self.cfg.map, len(self.colours))}
+            else {"map": encode_maps(observations, self.cfg.map, len(self.colours))}
         )
+        half_width = self.world.platform.arena_half_width_m
         return {
             **first,
-            "carrying": encode_carrying(obs, self.colours),
-            "pose": encode_pose(obs, self.world.platform.arena_half_width_m),
+            "carrying": np.stack([encode_carrying(o, self.colours) for o in observations]),
+            "pose": np.stack([encode_pose(o, half_width) for o in observations]),
         }
 
     def render(self) -> np.ndarray:
@@ -160,8 +161,7 @@ class SortingEnv(gymnasium.Env):
         return self._stack(out.observations), out.reward, False, out.truncated, out.info
 
     def _stack(self, obs: list[Observation]) -> dict[str, np.ndarray]:
-        per_robot = [self._robots.encode(o) for o in obs]
-        return {key: np.stack([p[key] for p in per_robot]) for key in per_robot[0]}
+        return self._robots.encode(obs)
 
     def render(self) -> np.ndarray | None:
         return self._robots.render() if self.render_mode == "rgb_array" else None
@@ -259,7 +259,8 @@ class SortingParallelEnv(ParallelEnv):
         return obs, rewards, terminations, truncations, infos
 
     def _per_agent(self, obs: list[Observation]) -> dict[str, dict[str, np.ndarray]]:
-        return {a: self._robots.encode(o) for a, o in zip(self.possible_agents, obs, strict=True)}
+        batch = self._robots.encode(obs)
+        return {a: {k: v[i] for k, v in batch.items()} for i, a in enumerate(self.possible_agents)}
 
     def _infos(self, obs: list[Observation], info: dict[str, Any]) -> dict[str, dict[str, Any]]:
         return {

@@ -31,6 +31,8 @@ robot, the observation is a ``Dict`` of ``Box`` es:
 
 from __future__ import annotations
 
+import math
+from collections.abc import Sequence
 from functools import lru_cache
 
 import numpy as np
@@ -39,7 +41,6 @@ from gymnasium import spaces
 from behaviours.contract import Observation
 from tools.rl.config import MapConfig
 from visionmap import labels as L
-from visionmap.types import OccupancyGrid
 
 
 def map_channels(n_colours: int) -> tuple[str, ...]:
@@ -88,53 +89,72 @@ def stacked_space(space: spaces.Dict, n_robots: int) -> spaces.Dict:
     return spaces.Dict(out)
 
 
-def encode_map(obs: Observation, grid: MapConfig, n_colours: int) -> np.ndarray:
-    """The ``map`` field of one robot's observation: ``(2 + n_colours, rows, cols) float32``.
+def encode_maps(observations: Sequence[Observation], grid: MapConfig, n_colours: int) -> np.ndarray:
+    """The ``map`` field of every robot's observation: ``(R, 2 + n_colours, rows, cols) float32``.
 
-    A platform that does not perceive (no ``local_map``) gives an empty map."""
+    One call for all robots (each numpy call then serves every robot).  A robot
+    whose platform does not perceive (no ``local_map``) gets an empty map."""
     rows, cols = grid.shape
-    out = np.zeros((2 + n_colours, rows, cols), np.float32)
-    lm = obs.local_map
-    if lm is None:
-        return out
-    cell, inside = _cell_index(_grid_geometry(lm.grid), grid)
-    labels = lm.grid.labels.ravel()[inside]
     n_cells = rows * cols
-    obstacle = np.bincount(
-        cell, weights=(labels == L.OBSTACLE) | (labels == L.ROBOT), minlength=n_cells
-    )
-    seen = np.bincount(cell, weights=labels != L.UNSEEN, minlength=n_cells)
-    count = np.bincount(cell, minlength=n_cells)
-    np.divide(obstacle, count, out=obstacle, where=count > 0)
-    np.divide(seen, count, out=seen, where=count > 0)
-    out[0] = obstacle.reshape(rows, cols)
-    out[1] = seen.reshape(rows, cols)
-    for p in lm.pucks:
-        if p.in_gripper:
+    out = np.zeros((len(observations), 2 + n_colours, rows, cols), np.float32)
+    for geometry, robots in _by_geometry(observations).items():
+        cell, inside, inverse_count = _cell_index(geometry, grid)
+        labels = np.stack([observations[r].local_map.grid.labels.ravel()[inside] for r in robots])
+        slots = cell + n_cells * np.arange(len(robots))[:, None]
+        for channel, table in ((0, _OBSTACLE), (1, _SEEN)):
+            share = np.bincount(
+                slots.ravel(), weights=table[labels].ravel(), minlength=len(robots) * n_cells
+            )
+            out[robots, channel] = (share.reshape(len(robots), n_cells) * inverse_count).reshape(
+                len(robots), rows, cols
+            )
+    for r, obs in enumerate(observations):
+        if obs.local_map is None:
             continue
-        x, y = p.xy_m
-        j = int(np.floor(x / grid.cell_m))
-        i = int(np.floor((grid.side_m - y) / grid.cell_m))
-        if 0 <= i < rows and 0 <= j < cols:
-            out[2 + p.colour_index, i, j] = 1.0
+        for p in obs.local_map.pucks:
+            if p.in_gripper:
+                continue
+            x, y = p.xy_m
+            j = math.floor(x / grid.cell_m)
+            i = math.floor((grid.side_m - y) / grid.cell_m)
+            if 0 <= i < rows and 0 <= j < cols:
+                out[r, 2 + p.colour_index, i, j] = 1.0
     return out
 
 
-def _grid_geometry(g: OccupancyGrid) -> tuple[int, int, float, float, float]:
-    return (*g.shape, g.cell_m, g.x_min_m, g.y_max_m)
+_OBSTACLE = np.zeros(256)
+_OBSTACLE[[L.OBSTACLE, L.ROBOT]] = 1.0
+_OBSTACLE.flags.writeable = False
+_SEEN = np.ones(256)
+_SEEN[L.UNSEEN] = 0.0
+_SEEN.flags.writeable = False
+
+
+def _by_geometry(
+    observations: Sequence[Observation],
+) -> dict[tuple[int, int, float, float, float], list[int]]:
+    """The robots that perceive, grouped by their occupancy grid's geometry."""
+    groups: dict[tuple[int, int, float, float, float], list[int]] = {}
+    for r, obs in enumerate(observations):
+        if obs.local_map is not None:
+            g = obs.local_map.grid
+            groups.setdefault((*g.shape, g.cell_m, g.x_min_m, g.y_max_m), []).append(r)
+    return groups
 
 
 @lru_cache(maxsize=16)
 def _cell_index(
     geometry: tuple[int, int, float, float, float], grid: MapConfig
-) -> tuple[np.ndarray, np.ndarray]:
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Which observation cell each occupancy-grid cell falls in.
 
-    Returns ``(cell, inside)``: ``inside`` is a boolean mask over the flattened
-    occupancy grid (the cells whose centre falls inside the observation grid),
-    and ``cell`` the flat observation-cell index of each of those.  The
-    occupancy grid's geometry is the platform's and does not change during an
-    episode, so this is computed once per geometry."""
+    Returns ``(cell, inside, inverse_count)``: ``inside`` is a boolean mask over
+    the flattened occupancy grid (the cells whose centre falls inside the
+    observation grid), ``cell`` the flat observation-cell index of each of
+    those, and ``inverse_count`` one over the number of occupancy-grid cells in
+    each observation cell (0 where none).  The occupancy grid's geometry is the
+    platform's and does not change during an episode, so this is computed once
+    per geometry."""
     g_rows, g_cols, g_cell, x_min, y_max = geometry
     rows, cols = grid.shape
     x = x_min + np.arange(g_cols) * g_cell
@@ -144,7 +164,11 @@ def _cell_index(
     ii, jj = np.meshgrid(i, j, indexing="ij")
     inside = (ii >= 0) & (ii < rows) & (jj >= 0) & (jj < cols)
     cell = (ii * cols + jj)[inside]
-    return cell, inside.ravel()
+    count = np.bincount(cell, minlength=rows * cols).astype(float)
+    inverse_count = np.divide(1.0, count, out=np.zeros_like(count), where=count > 0)
+    for a in (cell, inside, inverse_count):
+        a.flags.writeable = False
+    return cell, inside.ravel(), inverse_count
 
 
 def encode_carrying(obs: Observation, colours: tuple[str, ...]) -> np.ndarray:
@@ -161,8 +185,8 @@ def encode_pose(obs: Observation, half_width_m: float) -> np.ndarray:
     if obs.pose_m_rad is None:
         return np.zeros(5, np.float32)
     x, y, theta = obs.pose_m_rad
-    xy = np.clip(np.array([x, y]) / half_width_m, -1.0, 1.0)
-    return np.array([xy[0], xy[1], np.cos(theta), np.sin(theta), 1.0], np.float32)
+    x, y = (min(max(v / half_width_m, -1.0), 1.0) for v in (x, y))
+    return np.array([x, y, math.cos(theta), math.sin(theta), 1.0], np.float32)
 
 
 def encode_image(obs: Observation, shape: tuple[int, ...]) -> np.ndarray:
@@ -176,7 +200,7 @@ def encode_image(obs: Observation, shape: tuple[int, ...]) -> np.ndarray:
 __all__ = [
     "encode_carrying",
     "encode_image",
-    "encode_map",
+    "encode_maps",
     "encode_pose",
     "map_channels",
     "robot_space",
