@@ -32,6 +32,7 @@ from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
 from behaviours.contract import Observation
+from tools.config import ConfigError
 from tools.rl.config import EnvConfig, env_config
 from tools.rl.observations import (
     encode_carrying,
@@ -60,7 +61,7 @@ class _Robots:
             first = self.world.platform.observe_all()[0].image
             if first is None or first.dtype != np.uint8:
                 self.world.close()
-                raise ValueError(
+                raise ConfigError(
                     f"obs_type: image: platform {self.cfg.trial.platform.name!r} gives no "
                     "uint8 camera image"
                 )
