@@ -13,7 +13,10 @@ each timed over its steps only (not the platform's setup):
   cheap policy pays per step).
 
 It prints steps/s for each (the best of ``--repeats``: the host is shared and
-noisy) and ``env+policy / trial``; the target is at least 0.8.
+noisy) and ``env+policy / trial``; the target is at least 0.8.  OpenCV runs
+single-threaded in all three, as ``run_trial`` makes it for its trials (on a
+loaded host, OpenCV's thread pool can borrow a core that a trial would not
+get, which would favour the environment).
 
     python bench/env_speed.py [--steps 2000] [--repeats 3] [--camera projected]
 """
@@ -26,6 +29,7 @@ import tempfile
 import time
 from pathlib import Path
 
+import cv2
 import numpy as np
 
 REPO = Path(__file__).resolve().parents[1]
@@ -74,6 +78,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--camera", choices=("projected", "rendered"), default="projected")
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args(argv)
+    cv2.setNumThreads(1)
     world = {"camera": {"type": args.camera}}
     best = {"trial": 0.0, "env+policy": 0.0, "env": 0.0}
     for k in range(args.repeats):
