@@ -322,6 +322,9 @@ def _run_trial(
     step = 0
     obs: list = []  # the robots' last observations (the trace takes carried colours from them)
     rec = _Recorder(out, colours, list(fault_counts(sim)))
+    # Checked once: isinstance against a runtime-checkable Protocol looks up each of
+    # its members, about 8 us, which would be about 1 % of a step.
+    disturbable = isinstance(sim, Disturbances)
     t_loop = time.perf_counter()  # set again once the progress bar and video are made
     bar = None
     try:
@@ -362,7 +365,7 @@ def _run_trial(
                 break
             if stop_after is not None and step >= stop_after:
                 raise KeyboardInterrupt
-            if step > 0 and isinstance(sim, Disturbances):
+            if step > 0 and disturbable:
                 disturb(sim, cfg.disturbances, step, dist_rng)
             obs = sim.observe_all()
             for i, b in enumerate(behaviours):

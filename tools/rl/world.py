@@ -25,13 +25,12 @@ from typing import Any
 import numpy as np
 
 from behaviours.contract import Command, Observation
-from platforms import Disturbances, Platform
+from platforms import Disturbances, FaultCounting, Platform
 from tools.metrics import percentage_completion
 from tools.rl.config import EnvConfig
 from tools.trial import (
     check_capabilities,
     disturb,
-    fault_counts,
     make_platform_for,
     trial_generators,
 )
@@ -103,6 +102,9 @@ class SortingWorld:
         except BaseException:
             self.platform.close()
             raise
+        # Capabilities, checked once (isinstance against a Protocol costs about 8 us).
+        self._disturbable = isinstance(self.platform, Disturbances)
+        self._counts_faults = isinstance(self.platform, FaultCounting)
         self.colours: tuple[str, ...] = tuple(self.platform.colours)
         self.n_robots = self.platform.n_robots
         self.seed = cfg.trial.seed
@@ -139,7 +141,7 @@ class SortingWorld:
         self._measure()
         reward = self._reward(self._value - before)
         truncated = self.step_count >= self.cfg.max_steps
-        if not truncated and isinstance(self.platform, Disturbances):
+        if not truncated and self._disturbable:
             disturb(self.platform, self.cfg.trial.disturbances, self.step_count, self._dist_rng)
         self.observations = self.platform.observe_all()
         return StepOutcome(self.observations, reward, truncated, self.info())
@@ -150,7 +152,7 @@ class SortingWorld:
             "step": self.step_count,
             "seed": self.seed,
             "pc": self.pc,
-            "faults": fault_counts(self.platform),
+            "faults": self.platform.fault_counts() if self._counts_faults else {},
         }
 
     def _measure(self) -> None:
