@@ -79,14 +79,7 @@ def find_clusters(
     >>> [c.size for c in find_clusters(xy, np.array([0, 0, 0]), colours=["red"])]
     [2, 1]
     """
-    xy = np.asarray(xy_m, dtype=float).reshape(-1, 2)
-    ci = np.asarray(colour_index, dtype=int).reshape(-1)
-    if len(ci) != len(xy):
-        raise ValueError(
-            f"colour_index must have one entry per puck, got {len(ci)} for {len(xy)} pucks"
-        )
-    if not link_distance_m > 0:
-        raise ValueError(f"link_distance_m must be > 0, got {link_distance_m}")
+    xy, ci = _checked_pucks(xy_m, colour_index, link_distance_m)
     n = len(xy)
     if n == 0:
         return ()
@@ -117,14 +110,7 @@ def largest_cluster_sizes(
     >>> largest_cluster_sizes(xy, np.array([0, 0, 1, 1]), n_colours=3).tolist()
     [2, 1, 0]
     """
-    xy = np.asarray(xy_m, dtype=float).reshape(-1, 2)
-    ci = np.asarray(colour_index, dtype=int).reshape(-1)
-    if len(ci) != len(xy):
-        raise ValueError(
-            f"colour_index must have one entry per puck, got {len(ci)} for {len(xy)} pucks"
-        )
-    if not link_distance_m > 0:
-        raise ValueError(f"link_distance_m must be > 0, got {link_distance_m}")
+    xy, ci = _checked_pucks(xy_m, colour_index, link_distance_m)
     out = np.zeros(n_colours, int)
     if len(xy) == 0:
         return out
@@ -133,6 +119,21 @@ def largest_cluster_sizes(
     roots = np.flatnonzero(sizes)
     np.maximum.at(out, ci[roots], sizes[roots])
     return out
+
+
+def _checked_pucks(
+    xy_m: np.ndarray, colour_index: np.ndarray, link_distance_m: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """``(xy (N, 2) float, colour (N,) int)``, or ``ValueError`` naming what is wrong."""
+    xy = np.asarray(xy_m, dtype=float).reshape(-1, 2)
+    ci = np.asarray(colour_index, dtype=int).reshape(-1)
+    if len(ci) != len(xy):
+        raise ValueError(
+            f"colour_index must have one entry per puck, got {len(ci)} for {len(xy)} pucks"
+        )
+    if not link_distance_m > 0:
+        raise ValueError(f"link_distance_m must be > 0, got {link_distance_m}")
+    return xy, ci
 
 
 def _edges(xy: np.ndarray, ci: np.ndarray, link2: float) -> list[tuple[int, int]]:

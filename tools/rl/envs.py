@@ -51,7 +51,11 @@ RENDER_SIZE_PX = 480
 class _Robots:
     """The part both environments share: the world, the spaces and the encoding."""
 
-    def __init__(self, config: Mapping[str, Any]) -> None:
+    def __init__(self, config: Mapping[str, Any], render_mode: str | None) -> None:
+        if render_mode is not None and render_mode not in RENDER_MODES:
+            raise ValueError(
+                f"render_mode: must be one of {RENDER_MODES} or None, got {render_mode!r}"
+            )
         self.cfg: EnvConfig = env_config(config)
         self.world = SortingWorld(self.cfg)
         self.n_robots = self.world.n_robots
@@ -101,7 +105,29 @@ class _Robots:
         return draw_frame(RENDER_SIZE_PX, text=text, **self.world.world_scene())[..., ::-1].copy()
 
 
-class SortingEnv(gymnasium.Env):
+class _EnvParts:
+    """What both environment classes read from their :class:`_Robots`."""
+
+    _robots: _Robots
+    render_mode: str | None
+
+    @property
+    def world(self) -> SortingWorld:
+        return self._robots.world
+
+    @property
+    def config(self) -> EnvConfig:
+        """The parsed configuration."""
+        return self._robots.cfg
+
+    def render(self) -> np.ndarray | None:
+        return self._robots.render() if self.render_mode == "rgb_array" else None
+
+    def close(self) -> None:
+        self.world.close()
+
+
+class SortingEnv(_EnvParts, gymnasium.Env):
     """Sorting as one Gymnasium environment: every robot, one shared policy.
 
     Parameters
@@ -121,25 +147,12 @@ class SortingEnv(gymnasium.Env):
     metadata: ClassVar[dict[str, Any]] = {"render_modes": list(RENDER_MODES), "render_fps": 4}
 
     def __init__(self, render_mode: str | None = None, **config: Any) -> None:
-        if render_mode is not None and render_mode not in RENDER_MODES:
-            raise ValueError(
-                f"render_mode: must be one of {RENDER_MODES} or None, got {render_mode!r}"
-            )
-        self._robots = _Robots(config)
+        self._robots = _Robots(config, render_mode)
         self.render_mode = render_mode
         n = self._robots.n_robots
         self.observation_space = stacked_space(self._robots.robot_space, n)
         self.action_space = spaces.Box(-1.0, 1.0, (n, 2), np.float64)
         self._seeded = False
-
-    @property
-    def world(self) -> SortingWorld:
-        return self._robots.world
-
-    @property
-    def config(self) -> EnvConfig:
-        """The parsed configuration."""
-        return self._robots.cfg
 
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
@@ -164,14 +177,8 @@ class SortingEnv(gymnasium.Env):
     def _stack(self, obs: list[Observation]) -> dict[str, np.ndarray]:
         return self._robots.encode(obs)
 
-    def render(self) -> np.ndarray | None:
-        return self._robots.render() if self.render_mode == "rgb_array" else None
 
-    def close(self) -> None:
-        self.world.close()
-
-
-class SortingParallelEnv(ParallelEnv):
+class SortingParallelEnv(_EnvParts, ParallelEnv):
     """Sorting as a PettingZoo ``ParallelEnv``: one agent per robot.
 
     Parameters
@@ -194,25 +201,12 @@ class SortingParallelEnv(ParallelEnv):
     }
 
     def __init__(self, render_mode: str | None = None, **config: Any) -> None:
-        if render_mode is not None and render_mode not in RENDER_MODES:
-            raise ValueError(
-                f"render_mode: must be one of {RENDER_MODES} or None, got {render_mode!r}"
-            )
-        self._robots = _Robots(config)
+        self._robots = _Robots(config, render_mode)
         self.render_mode = render_mode
         self.possible_agents = [f"robot_{i}" for i in range(self._robots.n_robots)]
         self.agents: list[str] = []
         self._action_space = spaces.Box(-1.0, 1.0, (2,), np.float64)
         self._rng: np.random.Generator | None = None
-
-    @property
-    def world(self) -> SortingWorld:
-        return self._robots.world
-
-    @property
-    def config(self) -> EnvConfig:
-        """The parsed configuration."""
-        return self._robots.cfg
 
     def observation_space(self, agent: str) -> spaces.Dict:
         self._check_agent(agent)
@@ -271,12 +265,6 @@ class SortingParallelEnv(ParallelEnv):
     def _check_agent(self, agent: str) -> None:
         if agent not in self.possible_agents:
             raise KeyError(f"unknown agent {agent!r} (agents: {', '.join(self.possible_agents)})")
-
-    def render(self) -> np.ndarray | None:
-        return self._robots.render() if self.render_mode == "rgb_array" else None
-
-    def close(self) -> None:
-        self.world.close()
 
 
 __all__ = ["SortingEnv", "SortingParallelEnv"]
