@@ -10,7 +10,13 @@ homography costs for tags at the robots' height.
 
 from __future__ import annotations
 
+import gc
 import math
+import re
+import shutil
+import subprocess
+import sys
+from pathlib import Path
 
 import cv2
 import numpy as np
@@ -33,6 +39,7 @@ from visionmap.palette import builtin_palette_path, load_palette
 TAG_SIZE_M = 0.08
 TAG_HEIGHT_M = 0.10
 ARENA_HALF_M = 0.935
+REPO = Path(__file__).resolve().parents[1]
 
 
 def camera(tilt_deg: float = 10.0) -> PinholeCamera:
@@ -314,3 +321,90 @@ def test_pucks_are_found_by_colour_from_above():
         want, got = xy[colour == k], found[cols == k]
         d = np.hypot(*(want[:, None] - got[None]).transpose(2, 0, 1))
         assert np.all(d.min(axis=1) < 0.005), d.min(axis=1)
+
+
+# --------------------------------------------------------------------------- detector lifetime
+
+
+class _CallLog:
+    """Forwards attribute access to a ctypes library and records the C functions called."""
+
+    def __init__(self, lib, calls: list[str]) -> None:
+        self._lib, self._calls = lib, calls
+
+    def __getattr__(self, name: str):
+        fn = getattr(self._lib, name)
+        calls = self._calls
+
+        class Recorded:
+            def __setattr__(self, attr, value):  # restype, argtypes
+                setattr(fn, attr, value)
+
+            def __call__(self, *args):
+                calls.append(name)
+                return fn(*args)
+
+        return Recorded()
+
+
+def test_our_detector_detaches_its_families_before_they_are_freed():
+    """The real C calls, in order: the detector lets go of the families before they die."""
+    from platforms.srv1.apriltag_detector import TagDetector
+
+    det = TagDetector(families="tag36h11", nthreads=1)
+    calls: list[str] = []
+    det.libc = _CallLog(det.libc, calls)
+    del det
+    gc.collect()
+    assert calls == [
+        "apriltag_detector_clear_families",
+        "tag36h11_destroy",
+        "apriltag_detector_destroy",
+    ]
+
+
+_BUILD_AND_DROP = """
+import gc, sys
+from pupil_apriltags import Detector
+from platforms.srv1.apriltag_detector import TagDetector
+cls = {"plain": Detector, "ours": TagDetector}[sys.argv[1]]
+for _ in range(2):
+    d = cls(families="tag36h11", nthreads=1)
+    del d
+    gc.collect()
+"""
+
+
+def _apriltag_errors(kind: str) -> list[str]:
+    """Memcheck's errors inside libapriltag when ``kind`` detectors are built and dropped."""
+    res = subprocess.run(
+        [
+            "valgrind",
+            "--tool=memcheck",
+            "--num-callers=6",
+            sys.executable,
+            "-c",
+            _BUILD_AND_DROP,
+            kind,
+        ],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        timeout=900,
+    )
+    assert res.returncode == 0, res.stderr[-2000:]
+    blocks = re.split(r"==\d+== \n", res.stderr)
+    return [b for b in blocks if re.search(r"Invalid (read|write|free)", b) and "libapriltag" in b]
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(shutil.which("valgrind") is None, reason="needs valgrind")
+def test_memcheck_finds_no_use_after_free_in_our_detector_but_does_in_the_plain_one():
+    """pupil-apriltags' own destructor writes to freed memory (pupil-labs/apriltags#65).
+
+    The plain half is the control: it shows that memcheck sees the bug this
+    test is about.  If it fails, a release fixed it, and ``TagDetector`` can go.
+    """
+    assert _apriltag_errors("ours") == []
+    plain = _apriltag_errors("plain")
+    assert any("Invalid write" in b and "quick_decode_uninit" in b for b in plain), plain

@@ -367,9 +367,9 @@ class TagTracker:
         self.tag_ids = None if tag_ids is None else frozenset(int(t) for t in tag_ids)
         self.tag_size_m = tag_size_m
         self.min_margin = float(min_margin)
-        from pupil_apriltags import Detector
+        from platforms.srv1.apriltag_detector import TagDetector
 
-        self._detector = Detector(
+        self._detector = TagDetector(
             families=TAG_FAMILY,
             nthreads=1,
             quad_decimate=float(quad_decimate),
