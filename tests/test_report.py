@@ -18,6 +18,7 @@ from tools.report import (
     compute_stats,
     groups_of,
     load_results,
+    trial_length_note,
 )
 from tools.sweep import load_sweep, run_sweep
 
@@ -300,3 +301,12 @@ def test_degenerate_data_is_skipped_with_its_reason_not_given_a_bogus_f():
         "repeated-measures ANOVA STC",
         "the STC values leave no residual variance (F is undefined)",
     ) in res.skipped
+
+
+def test_trials_shorter_than_the_papers_are_said_plainly(tiny_sweep, tmp_path):
+    assert trial_length_note({100_000}) is None
+    assert trial_length_note({20_000}).startswith("Trials of 20,000 steps, not the paper's 100,000")
+    assert "20,000 and 50,000 steps" in trial_length_note({50_000, 20_000, 100_000})
+    rep = tmp_path / "rep"
+    assert main(["report", str(tiny_sweep), "--out", str(rep), "--snapshot-steps", "0"]) == 0
+    assert "- **Trials of 400 steps, not the paper's 100,000" in (rep / "report.md").read_text()

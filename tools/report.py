@@ -86,6 +86,8 @@ NORMALTEST_MIN_N = 8
 """scipy's ``normaltest`` (its skewness test) needs at least 8 observations."""
 SNAPSHOT_STEPS = (0, 2000, 10000)
 """Default snapshot steps (the trial's last step is added), kept where recorded."""
+PAPER_TRIAL_STEPS = 100_000
+"""The length of every trial in the paper (section 4)."""
 SPECIAL_PAIRS = (
     ("PROBSEEK", "CACHECONS"),
     ("CACHECONS", "CACHECONS_INFORMED"),
@@ -867,6 +869,19 @@ def make_report(
     return ReportResult(out_dir=out, stats=stats, figures=tuple(p for _, p in figs))
 
 
+def trial_length_note(planned_steps: set[Any]) -> str | None:
+    """A warning when the trials are not as long as the paper's, else None."""
+    other = sorted(s for s in planned_steps if isinstance(s, int) and s != PAPER_TRIAL_STEPS)
+    if not other:
+        return None
+    lengths = " and ".join(f"{s:,}" for s in other)
+    return (
+        f"Trials of {lengths} steps, not the paper's {PAPER_TRIAL_STEPS:,}: STC compares "
+        "with the paper's where no trial is censored, but TWC and final PC are those of "
+        "the shorter trials."
+    )
+
+
 def _markdown(
     dirs: Sequence[str | Path],
     conds: Sequence[ConditionData],
@@ -879,13 +894,17 @@ def _markdown(
     from tools.trial import package_version
 
     lines = ["# Sweep report", ""]
+    planned_steps = set()
     for d in map(Path, dirs):
         sw = yaml.safe_load((d / "sweep.yaml").read_text()) or {}
+        planned_steps.add(sw.get("steps"))
         lines.append(
             f"- `{d}`: {sw.get('description') or Path(str(sw.get('source', d))).name}; "
             f"{len(sw.get('conditions', []))} conditions, {sw.get('trials')} trials of "
             f"{sw.get('steps')} steps planned (sweep version {sw.get('version', '?')})"
         )
+    if note := trial_length_note(planned_steps):
+        lines.append(f"- **{note}**")
     lines.append(f"- report made by cachecons {package_version()}")
     if command:
         lines.append(f"- command: `{command}`")
