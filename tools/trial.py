@@ -138,14 +138,23 @@ def trial_generators(
     return [np.random.default_rng(s) for s in children[:-1]], np.random.default_rng(children[-1])
 
 
-def check_capabilities(cfg: TrialConfig, platform: Platform) -> None:
-    """Refuse a config that asks for what the platform cannot do."""
+def check_capabilities(cfg: TrialConfig, platform: Platform) -> Disturbances | None:
+    """Refuse a config that asks for what the platform cannot do.
+
+    Returns the platform, as the :class:`Disturbances` to pass to :func:`disturb`,
+    when the config disturbs it, else None.  Loops test that, once resolved,
+    instead of ``isinstance`` against the Protocol, which looks up each of its
+    members (about 8 us, about 1 % of a step).
+    """
     d = cfg.disturbances
-    if (d.shift_every or d.shuffle_every) and not isinstance(platform, Disturbances):
+    if not (d.shift_every or d.shuffle_every):
+        return None
+    if not isinstance(platform, Disturbances):
         raise ConfigError(
             f"disturbances: platform {cfg.platform.name!r} cannot move pucks "
             "(no shift_pucks/reinsert_pucks); set shift_every and shuffle_every to 0"
         )
+    return platform
 
 
 def disturb(
@@ -301,7 +310,7 @@ def _run_trial(
     t_start = time.perf_counter()
     sim = make_platform_for(cfg)
     try:
-        check_capabilities(cfg, sim)
+        disturbed = check_capabilities(cfg, sim)
         if overwrite:
             _remove_trial_files(out)
         out.mkdir(parents=True, exist_ok=True)
@@ -322,9 +331,6 @@ def _run_trial(
     step = 0
     obs: list = []  # the robots' last observations (the trace takes carried colours from them)
     rec = _Recorder(out, colours, list(fault_counts(sim)))
-    # Checked once: isinstance against a runtime-checkable Protocol looks up each of
-    # its members, about 8 us, which would be about 1 % of a step.
-    disturbable = isinstance(sim, Disturbances)
     t_loop = time.perf_counter()  # set again once the progress bar and video are made
     bar = None
     try:
@@ -365,8 +371,8 @@ def _run_trial(
                 break
             if stop_after is not None and step >= stop_after:
                 raise KeyboardInterrupt
-            if step > 0 and disturbable:
-                disturb(sim, cfg.disturbances, step, dist_rng)
+            if step > 0 and disturbed is not None:
+                disturb(disturbed, cfg.disturbances, step, dist_rng)
             obs = sim.observe_all()
             for i, b in enumerate(behaviours):
                 sim.act(i, b.step(obs[i], rngs[i]))

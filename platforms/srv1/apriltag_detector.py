@@ -10,8 +10,9 @@ somewhere else, often in the next ``Detector`` constructor
 families from the detector first (``apriltag_detector_clear_families``, part
 of the library's public API) makes the upstream order harmless: the decode
 tables are freed while the families are alive, and the detector's list is
-empty when it is destroyed.  ``tests/test_srv1_tracker.py`` checks it with
-glibc's ``MALLOC_PERTURB_``, which makes the plain detector crash.
+empty when it is destroyed.  ``tests/test_srv1_tracker.py`` checks the order
+of the C calls, and runs valgrind's memcheck on this detector and on the
+plain one.
 
 This module imports pupil-apriltags; import it where a detector is built.
 """

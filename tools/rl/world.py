@@ -18,14 +18,14 @@ and the reward, never into an observation.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 from behaviours.contract import Command, Observation
-from platforms import Disturbances, FaultCounting, Platform
+from platforms import FaultCounting, Platform
 from tools.metrics import percentage_completion
 from tools.rl.config import EnvConfig
 from tools.trial import (
@@ -98,13 +98,15 @@ class SortingWorld:
         self.cfg = cfg
         self.platform: Platform = make_platform_for(cfg.trial)
         try:
-            check_capabilities(cfg.trial, self.platform)
+            self._disturbed = check_capabilities(cfg.trial, self.platform)
         except BaseException:
             self.platform.close()
             raise
-        # Capabilities, checked once (isinstance against a Protocol costs about 8 us).
-        self._disturbable = isinstance(self.platform, Disturbances)
-        self._counts_faults = isinstance(self.platform, FaultCounting)
+        # Checked once, as check_capabilities does for disturbances: isinstance
+        # against a Protocol costs about 8 us, and info() runs every step.
+        self._fault_counts: Callable[[], dict[str, int]] = (
+            self.platform.fault_counts if isinstance(self.platform, FaultCounting) else dict
+        )
         self.colours: tuple[str, ...] = tuple(self.platform.colours)
         self.n_robots = self.platform.n_robots
         self.seed = cfg.trial.seed
@@ -141,8 +143,8 @@ class SortingWorld:
         self._measure()
         reward = self._reward(self._value - before)
         truncated = self.step_count >= self.cfg.max_steps
-        if not truncated and self._disturbable:
-            disturb(self.platform, self.cfg.trial.disturbances, self.step_count, self._dist_rng)
+        if not truncated and self._disturbed is not None:
+            disturb(self._disturbed, self.cfg.trial.disturbances, self.step_count, self._dist_rng)
         self.observations = self.platform.observe_all()
         return StepOutcome(self.observations, reward, truncated, self.info())
 
@@ -152,7 +154,7 @@ class SortingWorld:
             "step": self.step_count,
             "seed": self.seed,
             "pc": self.pc,
-            "faults": self.platform.fault_counts() if self._counts_faults else {},
+            "faults": self._fault_counts(),
         }
 
     def _measure(self) -> None:
