@@ -385,14 +385,16 @@ class ProjectedCamera:
             rows.append((-s * inv, -c * inv, (o - y) * inv - 0.5))
         m = np.array(cols + rows, np.float32).reshape(2 * nr, 3)
         q = m @ self._pts_h  # (2R, n)
+        # One map row per robot: cv2.remap takes maps of fewer than 32,767 columns
+        # (SHRT_MAX), and a single row of R * n pixels passes that from 7 robots.
         got = cv2.remap(
             self.raster,
-            q[:nr].reshape(1, -1),
-            q[nr:].reshape(1, -1),
+            q[:nr],
+            q[nr:],
             cv2.INTER_NEAREST,
             borderMode=cv2.BORDER_CONSTANT,
             borderValue=L.OBSTACLE,
-        ).reshape(nr, -1)
+        )
         if len(self._own_pix):
             got[:, self._own_pix] = L.FLOOR
         return got
