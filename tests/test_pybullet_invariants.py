@@ -175,10 +175,9 @@ def _apply(world: PhysicsWorld, event) -> None:
     p.resetBasePositionAndOrientation(body, [x, y, z], orientation, physicsClientId=cid)
 
 
-@pytest.fixture(scope="module")
-def scene_world():
+def _scene(n_robots: int, n_pucks: int, seed: int):
     """A world and the state of its bodies at rest, without faults, to start each scene from."""
-    with PhysicsWorld(n_robots=4, n_pucks=24, seed=3, visuals=False) as world:
+    with PhysicsWorld(n_robots=n_robots, n_pucks=n_pucks, seed=seed, visuals=False) as world:
         cid = world.client_id
         ids = world.body_ids()
         start = [
@@ -190,12 +189,19 @@ def scene_world():
         yield world, start, rest_z
 
 
-@settings(
-    max_examples=600, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
-)
-@given(events=st.lists(_EVENT, min_size=0, max_size=3))
-def test_the_cheap_fault_test_misses_nothing_the_exact_checks_find(scene_world, events):
-    world, start, rest_z = scene_world
+@pytest.fixture(scope="module")
+def scene_world():
+    yield from _scene(4, 24, 3)
+
+
+@pytest.fixture(scope="module")
+def crowded_world():
+    """64 robots in the standard arena, as the authors ran them."""
+    yield from _scene(64, 40, 1)
+
+
+def _check_scene(scene, events) -> None:
+    world, start, rest_z = scene
     cid = world.client_id
     for body, (position, orientation) in start:
         p.resetBasePositionAndOrientation(body, position, orientation, physicsClientId=cid)
@@ -220,6 +226,23 @@ def test_the_cheap_fault_test_misses_nothing_the_exact_checks_find(scene_world, 
         assert not certain
     else:
         assert certain or borderline, (found, world.height_holds - holds)
+
+
+@settings(
+    max_examples=600, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+)
+@given(events=st.lists(_EVENT, min_size=0, max_size=3))
+def test_the_cheap_fault_test_misses_nothing_the_exact_checks_find(scene_world, events):
+    _check_scene(scene_world, events)
+
+
+@settings(
+    max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+)
+@given(events=st.lists(_EVENT, min_size=0, max_size=3))
+def test_the_cheap_fault_test_misses_nothing_in_a_crowded_arena(crowded_world, events):
+    """The same with 64 robots: escaped robots are re-placed among the crowd."""
+    _check_scene(crowded_world, events)
 
 
 def test_a_robot_tilted_below_the_limit_with_its_gripper_just_beyond_the_wall_is_found():

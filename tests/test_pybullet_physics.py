@@ -241,7 +241,11 @@ def test_a_world_without_visuals_has_only_its_physical_bodies():
         ({"n_robots": 2.5}, "n_robots must be an integer"),
         ({"seed": -3}, "seed must be >= 0"),
         ({"n_pucks": 1000}, r"n_pucks=1000 is too many to place: at most \d+ pucks fit"),
-        ({"n_robots": 64}, r"n_robots=64 is too many to place .* at most \d+ robots fit"),
+        (
+            {"n_robots": 96},
+            r"n_robots=96 is too many to place .* at most \d+ robots fit; "
+            r"the smallest arena that fits is arena_scale=1.\d+",
+        ),
         ({"physics_steps_per_control_step": 0}, "physics_steps_per_control_step must be in"),
         ({"solver_iterations": 0}, "solver_iterations must be in"),
         ({"contact_erp": 1.5}, "contact_erp must be in"),

@@ -53,9 +53,25 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def pin_numerical_threads() -> None:
+    """Size the BLAS and OpenMP thread pools to one thread, unless the user chose.
+
+    It must run before numpy loads.  The simulator's matrix products are small
+    (the projected camera's is ``(2R, 3) @ (3, 5763)``), and with 64 robots
+    OpenBLAS splits it over the cores: waking its threads costs more than the
+    product, and its waiting threads slow the rest of the step on a 2-core
+    machine (``docs/design/speed.md``).  Sweep workers run pinned the same way.
+    """
+    from tools.sweep_worker import THREAD_ENV
+
+    for name in THREAD_ENV:
+        os.environ.setdefault(name, "1")
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     command = "cachecons"
     try:
+        pin_numerical_threads()
         parser = build_parser()
         args = parser.parse_args(argv)
         command = f"cachecons {args.command}"

@@ -13,7 +13,12 @@ validity:
   relaxed to non-overlapping outlines, instead of keeping an overlapping
   last try;
 - all placement distances get a :data:`PLACEMENT_MARGIN_M` margin, so that
-  nothing starts in contact.
+  nothing starts in contact;
+- more robots than one-by-one placement can be relied on to fit (the
+  authors ran 64 in the standard arena) are drawn anywhere, as the original
+  draws them once its spacing tries run out, and then pushed apart until
+  none overlaps (:mod:`platforms.pybullet_sim.separation`), instead of being
+  left overlapping for the physics to push apart.
 
 Candidates are drawn uniformly from the arena's bounding square in batches
 and the first that fits is taken, so a seed gives the same placement every
@@ -36,8 +41,14 @@ from platforms.pybullet_sim.robot import (
     FOOTPRINT_AREA_M2,
     FOOTPRINT_PERIMETER_M,
     OUTLINE_VERTICES,
+    polygon_area,
     robot_clearance,
     rotate,
+)
+from platforms.pybullet_sim.separation import (
+    CONVEX_OUTLINE,
+    outline_penetrations,
+    separate_robots,
 )
 from visionmap.geometry import PUCK_RADIUS_M
 
@@ -74,6 +85,11 @@ MAX_PLACEMENT_TRIES = 200_000
 """Candidate positions drawn for one body before placement gives up."""
 PACKING_FRACTION = 0.35
 """Largest share of the free area that random placement is asked to fill."""
+CROWDED_FRACTION = 0.5
+"""Largest share of the arena's area that crowded robots' convex outlines may
+cover (64 robots in the standard arena cover 42 %)."""
+MAX_ARENA_SCALE = 16.0
+"""The largest arena scale that placement suggests (the config's limit)."""
 
 
 def pucks_per_colour(n_pucks: int, n_colours: int) -> tuple[int, ...]:
@@ -118,19 +134,50 @@ def _puck_capacity(arena: Arena, n_robots: int, area_share: float) -> int:
     area = area_share * arena.shrunk_area_m2(inset)
     grow = PUCK_RADIUS_M + PLACEMENT_MARGIN_M
     robot_area = FOOTPRINT_AREA_M2 + FOOTPRINT_PERIMETER_M * grow + math.pi * grow**2
-    area -= n_robots * robot_area
+    blocked = n_robots * robot_area
+    if n_robots > _robot_capacity(arena) and area > 0.0:
+        # Crowded robots' grown outlines overlap each other: count the share of
+        # the area that independent shapes of this total area would cover.
+        blocked = area * (1.0 - math.exp(-blocked / area))
+    area -= blocked
     per_puck = math.pi * (PUCK_RADIUS_M + PLACEMENT_MARGIN_M / 2.0) ** 2
     return max(int(PACKING_FRACTION * area / per_puck), 0)
 
 
 def _robot_capacity(arena: Arena) -> int:
-    """Conservative number of robots that random placement fits in the arena."""
+    """Conservative number of robots that one-by-one random placement fits in the arena."""
     inset = BOUND_RADIUS_M + PLACEMENT_MARGIN_M
     if arena.half_width_m <= inset:
         return 0
     area = arena.shrunk_area_m2(inset)
     per_robot = math.pi * (BOUND_RADIUS_M + PLACEMENT_MARGIN_M / 2.0) ** 2
     return int(PACKING_FRACTION * area / per_robot)
+
+
+def _crowded_robot_capacity(arena: Arena) -> int:
+    """Number of robots that crowded placement (drawn, then pushed apart) fits."""
+    if arena.half_width_m <= ROBOT_WALL_CLEARANCE_M + BOUND_RADIUS_M:
+        return _robot_capacity(arena)
+    fit = int(CROWDED_FRACTION * arena.shrunk_area_m2(0.0) / polygon_area(CONVEX_OUTLINE))
+    return max(fit, _robot_capacity(arena))
+
+
+def smallest_fitting_scale(fits, scale: float) -> float | None:
+    """The smallest arena scale above ``scale``, in steps of 0.05, for which
+    ``fits(Arena.scaled(s))`` holds, up to :data:`MAX_ARENA_SCALE` (None beyond)."""
+    s = math.floor(scale * 20.0) / 20.0
+    while s < MAX_ARENA_SCALE:
+        s = round(s + 0.05, 2)
+        if fits(Arena.scaled(s)):
+            return s
+    return None
+
+
+def _scale_hint(fits, scale: float) -> str:
+    got = smallest_fitting_scale(fits, scale)
+    if got is None:
+        return f"no arena up to arena_scale={MAX_ARENA_SCALE:g} fits them"
+    return f"the smallest arena that fits is arena_scale={got:g}"
 
 
 def check_capacity(
@@ -157,11 +204,12 @@ def check_capacity(
         The arena's scale, for the messages.
     """
     if n_robots > 0:
-        fit = _robot_capacity(arena)
+        fit = _crowded_robot_capacity(arena)
         if n_robots > fit:
+            hint = _scale_hint(lambda a: _crowded_robot_capacity(a) >= n_robots, arena_scale)
             raise ValueError(
                 f"n_robots={n_robots} is too many to place in an arena of "
-                f"arena_scale={arena_scale:g}: at most {fit} robots fit"
+                f"arena_scale={arena_scale:g}: at most {fit} robots fit; {hint}"
             )
     n_pucks = sum(colour_counts)
     if n_pucks == 0:
@@ -172,17 +220,22 @@ def check_capacity(
         fit = _puck_capacity(arena, n_robots, 0.5)
         if max(left, right) > fit:
             side = "x < 0 (colour 0)" if left >= right else "x > 0 (colours 1 and up)"
+            hint = _scale_hint(
+                lambda a: _puck_capacity(a, n_robots, 0.5) >= max(left, right), arena_scale
+            )
             raise ValueError(
                 f"n_pucks={n_pucks} is too many to place with "
                 f"modified_puck_placement: {max(left, right)} pucks go in {side}, where at "
-                f"most {fit} fit with arena_scale={arena_scale:g} and n_robots={n_robots}"
+                f"most {fit} fit with arena_scale={arena_scale:g} and n_robots={n_robots}; "
+                f"{hint}"
             )
     else:
         fit = _puck_capacity(arena, n_robots, 1.0)
         if n_pucks > fit:
+            hint = _scale_hint(lambda a: _puck_capacity(a, n_robots, 1.0) >= n_pucks, arena_scale)
             raise ValueError(
                 f"n_pucks={n_pucks} is too many to place: at most {fit} pucks fit "
-                f"in an arena of arena_scale={arena_scale:g} with n_robots={n_robots}"
+                f"in an arena of arena_scale={arena_scale:g} with n_robots={n_robots}; {hint}"
             )
 
 
@@ -219,6 +272,19 @@ def _robot_spots_ok(
     return ok
 
 
+def _outline_spots_ok(arena: Arena, cand: np.ndarray, placed: np.ndarray) -> np.ndarray:
+    """True for candidate poses clear of the wall whose convex outlines keep
+    :data:`PLACEMENT_MARGIN_M` from those of the robots ``placed``."""
+    ok = (arena.sdf(cand[:, :2]) <= -ROBOT_WALL_CLEARANCE_M) & robot_outline_inside(arena, cand)
+    if not (ok.any() and placed.shape[0]):
+        return ok
+    both = np.vstack([cand, placed])
+    m = len(cand)
+    pairs = np.stack(np.meshgrid(np.arange(m), m + np.arange(len(placed)), indexing="ij"), -1)
+    depth, _ = outline_penetrations(both, pairs.reshape(-1, 2))
+    return ok & (depth.reshape(m, -1) <= -PLACEMENT_MARGIN_M).all(axis=1)
+
+
 def _puck_spots_ok(
     arena: Arena, cand: np.ndarray, pucks: np.ndarray, robot_poses: np.ndarray
 ) -> np.ndarray:
@@ -239,9 +305,12 @@ def place_robots(
 ) -> np.ndarray:
     """Camera poses ``(n_robots, 3)`` of robots placed one after another at random.
 
-    Raises ValueError naming ``n_robots`` (and ``arena_scale``) if some robot
-    finds no place.
+    More robots than one-by-one placement can be relied on to fit are placed
+    crowded (:func:`_place_crowded`).  Raises ValueError naming ``n_robots``
+    (and ``arena_scale``) if some robot finds no place.
     """
+    if n_robots > _robot_capacity(arena):
+        return _place_crowded(rng, arena, n_robots, arena_scale=arena_scale)
     placed = np.zeros((0, 3))
     batch = 64
     for k in range(n_robots):
@@ -274,6 +343,37 @@ def place_robots(
                 ROBOT_SPACING_TRIES,
             )
         placed = np.vstack([placed, chosen])
+    return placed
+
+
+def _place_crowded(
+    rng: np.random.Generator, arena: Arena, n_robots: int, *, arena_scale: float
+) -> np.ndarray:
+    """Camera poses ``(n_robots, 3)``: origins and headings drawn uniformly, each
+    inside the wall as the original requires, but not apart from each other; then
+    pushed apart until no two outlines overlap
+    (:func:`platforms.pybullet_sim.separation.separate_robots`)."""
+    drawn = np.zeros((0, 3))
+    for _ in range(MAX_PLACEMENT_TRIES // 256):
+        cand = np.column_stack(
+            [_uniform_points(rng, arena, 256), rng.uniform(0.0, 2.0 * math.pi, 256)]
+        )
+        ok = (arena.sdf(cand[:, :2]) <= -ROBOT_WALL_CLEARANCE_M) & robot_outline_inside(arena, cand)
+        drawn = np.vstack([drawn, cand[ok]])
+        if len(drawn) >= n_robots:
+            break
+    placed = separate_robots(
+        drawn[:n_robots],
+        arena,
+        margin_m=PLACEMENT_MARGIN_M,
+        origin_clearance_m=ROBOT_WALL_CLEARANCE_M,
+    )
+    if len(drawn) < n_robots or placed is None:
+        raise ValueError(
+            f"could not push n_robots={n_robots} apart in an arena of "
+            f"arena_scale={arena_scale:g}; use fewer robots or a larger arena"
+        )
+    logger.info("%d robots drawn without spacing and pushed apart", n_robots)
     return placed
 
 
@@ -362,6 +462,10 @@ def free_robot_pose(
     for _ in range(MAX_PLACEMENT_TRIES // batch):
         cand = np.column_stack([_uniform_points(rng, arena, batch), np.full(batch, poses[k, 2])])
         ok = _robot_spots_ok(arena, cand, others, spaced=False)
+        if not ok.any():
+            # A crowded arena has few spots clear of every bounding circle: test the
+            # outlines themselves.
+            ok = _outline_spots_ok(arena, cand, others)
         for c in np.flatnonzero(ok).tolist():
             clear = robot_clearance(pucks, cand[c][None]).min() if len(pucks) else np.inf
             if clear >= PUCK_RADIUS_M + PLACEMENT_MARGIN_M:
