@@ -332,3 +332,86 @@ def test_the_cli_emulator_and_its_configs(tmp_path):
             assert len(res.pc) == 4 and res.pc[0] > 0
         finally:
             proc.terminate()
+
+
+EIGHT = SMALL | {
+    "arena": {"scale": 1.0},  # 8 robots need more room than SMALL's half-size arena
+    "robots": [{"port": 0, "tag": t} for t in (3, 5, 8, 13, 21, 34, 55, 89)],
+    "overhead": {"image_size": [512, 512]},  # tags of about 20 px: quad_decimate 2 misses some
+}
+"""8 robots whose tags are not their indices, in the standard arena seen by a small camera."""
+
+
+def test_eight_robots_each_get_their_commands_are_seen_and_move(caplog):
+    cfg = emulator_config_from_dict(EIGHT)
+    spec = WorldSpec(n_robots=8, n_pucks=10, n_colours=1, arena_scale=1.0)
+    with (
+        Emulator(cfg) as emu,
+        caplog.at_level(logging.WARNING, "platforms.srv1.platform"),
+        EmulatedSRV1(emu, spec) as p,
+    ):
+        assert emu.quad_decimate() == 1.0 and emu.tag_side_px() < 30
+        assert p.config.overhead.tags.quad_decimate == 1.0
+        assert len(set(emu.ports)) == 8
+        start = p.world_state().robot_poses
+        _, _, truth = emu.arena.state()
+        assert np.isfinite(start).all()  # the overhead camera found all 8 tags
+        assert np.abs(start[:, :2] - truth[:, :2]).max() < 0.01
+        # Robot i turns by (i - 3.5) / 10: each its own command.
+        for _ in range(3):
+            obs = p.observe_all()
+            assert len(obs) == 8 and all(o.local_map is not None for o in obs)
+            assert all(o.pose_m_rad is not None for o in obs)
+            for i in range(8):
+                p.act(i, Command(1.0, (i - 3.5) / 10))
+            p.step()
+        end = p.world_state().robot_poses
+        _, _, truth = emu.arena.state()
+        assert [r.last_drive[2] for r in emu.robots] == [21] * 8
+        left_minus_right = [r.last_drive[0] - r.last_drive[1] for r in emu.robots]
+        assert left_minus_right == sorted(left_minus_right, reverse=True)  # turning left with i
+        assert len(set(left_minus_right)) == 8
+        moved_m = np.hypot(*(end[:, :2] - start[:, :2]).T)
+        assert (moved_m > 0.04).all(), moved_m
+        turned = np.remainder(end[:, 2] - start[:, 2] + np.pi, 2 * np.pi) - np.pi
+        assert (np.sign(turned) == np.sign(np.arange(8) - 3.5)).all(), turned
+        assert np.abs(end[:, :2] - truth[:, :2]).max() < 0.01
+        assert all(s["drives"] == 3 and s["up"] == 1.0 for s in p.link_stats().values())
+    assert "overhead.tags" not in caplog.text and "is down" not in caplog.text
+
+
+def test_eight_robots_run_a_trial(tmp_path):
+    with Emulator(emulator_config_from_dict(EIGHT)) as emu:
+        res = run_trial(config_from_dict(trial_config(emu, 6) | {"seed": 0}), tmp_path / "t")
+        assert all(r.requests > 8 for r in emu.robots)  # 6 steps of grabs and drives each
+    s = res.summary
+    assert s["status"] == "complete" and s["steps_done"] == 6
+    assert all(s["timings_s"][f"robot_{i}_down"] == 0 for i in range(8))
+    with open(tmp_path / "t" / "robots.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    assert {(int(r["step"]), int(r["robot"])) for r in rows} == {
+        (k, i) for k in (0, 6) for i in range(8)
+    }
+    assert all(math.isfinite(float(r["x_m"])) for r in rows)
+    assert len({(r["x_m"], r["y_m"]) for r in rows if r["step"] == "0"}) == 8
+
+
+def test_robots_that_do_not_fit_the_emulators_arena_are_refused_naming_the_setting():
+    cfg = emulator_config_from_dict(SMALL | {"robots": [{"port": 0} for _ in range(200)]})
+    with pytest.raises(ValueError, match=r"^robots: n_robots=200 is too many"):
+        Emulator(cfg)
+
+
+def test_tags_too_small_for_the_trackers_decimation_are_warned_about(caplog):
+    with Emulator(emulator_config_from_dict(EIGHT)) as emu:
+        params = emu.platform_config()
+        params["overhead"]["tags"]["quad_decimate"] = 2.0  # what the emulator did not choose
+        spec = WorldSpec(n_robots=8, n_pucks=10, n_colours=1, arena_scale=1.0)
+        with (
+            caplog.at_level(logging.WARNING, "platforms.srv1.platform"),
+            SRV1Platform(parse_config(params), spec) as p,
+        ):
+            poses = p.world_state().robot_poses
+    assert re.search(r"a tag is 1\d\.\d px across .* 9\.\d px at quad_decimate 2", caplog.text)
+    assert "set overhead.tags.quad_decimate to 1.2" in caplog.text
+    assert not np.isfinite(poses).all()  # and so it is: some robots are not found

@@ -1,6 +1,6 @@
 """The srv1 emulator's end-to-end tests, run in a pytest process of their own.
 
-They pass alone (14 tests, about 20 s), but run late in the whole suite, in
+They pass alone (18 tests, about 20 s), but run late in the whole suite, in
 the one long-lived test process, the interpreter aborted inside a small numpy
 matrix product while an emulator was being built (twice in a row in a
 clean-clone CI run; the cause, suspected to be native thread state that the

@@ -55,7 +55,8 @@ The config (YAML, ``format: cachecons-srv1-emulator/1``)::
 
 ``cachecons srv1-emulator CONFIG --write-platform-config OUT.yaml`` writes the
 srv1 platform config that drives it (the robots' ports and tags, the overhead
-URL, the homographies beside it).
+URL, the homographies beside it, and the tag tracker's ``quad_decimate``: 1
+where the tags are too small in the overhead image for the default 2).
 """
 
 from __future__ import annotations
@@ -82,7 +83,8 @@ import yaml
 
 from platforms.srv1.client import FRAME_RESOLUTIONS, RESOLUTION_COMMANDS
 from platforms.srv1.drive import DriveMapping, command_for_velocities
-from platforms.srv1.tracker import PinholeCamera, save_homography
+from platforms.srv1.platform import smallest_tag_side_px
+from platforms.srv1.tracker import MIN_DECIMATED_TAG_PX, PinholeCamera, save_homography
 from visionmap.geometry import (
     ARENA_CORNER_RADIUS_M,
     ARENA_WIDTH_M,
@@ -562,6 +564,27 @@ class _Run:
     duration_s: float  # 0: until replaced
 
 
+_WORLD_ARGUMENTS = {
+    "n_robots": "robots",
+    "n_pucks": "pucks.count",
+    "n_colours": "pucks.colours",
+    "arena_scale": "arena.scale",
+}
+"""The physics world's arguments, by the emulator config's settings they come from."""
+
+
+def _with_config_path(message: str) -> str:
+    """A physics world's refusal, prefixed with the emulator setting it names first.
+
+    Examples
+    --------
+    >>> _with_config_path("n_robots=8 is too many to place in an arena of arena_scale=0.5")
+    'robots: n_robots=8 is too many to place in an arena of arena_scale=0.5'
+    """
+    named = [(message.find(arg), path) for arg, path in _WORLD_ARGUMENTS.items() if arg in message]
+    return f"{min(named)[1]}: {message}" if named else message
+
+
 class EmulatedArena:
     """The pybullet world behind the emulated robots, advanced per command (module docstring)."""
 
@@ -576,14 +599,21 @@ class EmulatedArena:
         # pybullet is not thread-safe: every call into it runs on this one thread
         # (the robots' connections are served on threads of their own).
         self._pybullet = ThreadPoolExecutor(1, thread_name_prefix="srv1-emulator pybullet")
-        self.world = self._pybullet.submit(
-            PhysicsWorld,
-            n_robots=len(cfg.robots),
-            n_pucks=cfg.n_pucks,
-            n_colours=cfg.n_colours,
-            arena_scale=cfg.arena_scale,
-            seed=cfg.seed,
-        ).result()
+        try:
+            self.world = self._pybullet.submit(
+                PhysicsWorld,
+                n_robots=len(cfg.robots),
+                n_pucks=cfg.n_pucks,
+                n_colours=cfg.n_colours,
+                arena_scale=cfg.arena_scale,
+                seed=cfg.seed,
+            ).result()
+        except ValueError as e:  # what does not fit: name the emulator config's settings
+            self._pybullet.shutdown()
+            raise ValueError(_with_config_path(str(e))) from None
+        except BaseException:
+            self._pybullet.shutdown()
+            raise
         ids = self.world.body_ids()
         # The floor is white like the renderer's background: leave it out of every render.
         self._pybullet.submit(
@@ -962,6 +992,21 @@ class Emulator:
         cam = self.arena.camera
         return cam.image_to_plane(self.cfg.overhead.tag_height_m), cam.image_to_plane(PUCK_HEIGHT_M)
 
+    def tag_side_px(self) -> float:
+        """The side, in overhead pixels, of a tag where the tags look smallest in the arena."""
+        return smallest_tag_side_px(
+            self.homographies()[0],
+            self.cfg.overhead.tag_size_m,
+            half_width_m=ARENA_WIDTH_M * self.cfg.arena_scale / 2,
+            corner_radius_m=ARENA_CORNER_RADIUS_M * self.cfg.arena_scale,
+        )
+
+    def quad_decimate(self) -> float:
+        """The tracker's ``quad_decimate`` for this overhead camera: 2 (the default, faster)
+        where every tag is big enough for it, else 1 (a bigger arena in the same image, as
+        more robots need, makes the tags smaller: at 2 some would not be found)."""
+        return 2.0 if self.tag_side_px() >= 2.0 * MIN_DECIMATED_TAG_PX else 1.0
+
     def platform_config(
         self,
         *,
@@ -1002,6 +1047,7 @@ class Emulator:
                     "homography": tags_h.tolist(),
                     "hold_s": 1.0,
                     "size_m": self.cfg.overhead.tag_size_m,
+                    "quad_decimate": self.quad_decimate(),
                 },
                 "pucks": {"homography": pucks_h.tolist(), "palette": "sim"},
             },

@@ -13,11 +13,18 @@ A trace is a ``trace/`` folder in the trial directory:
     positions as float32.
 
 Each record holds the world at that step before the robots act, as
-``metrics.csv`` does.  Chunks are written atomically (a temporary file
-renamed into place) when they fill, at least every ``outputs.flush_every_s``
-while one fills, and when the trial ends, so a reader sees whole chunks only;
-the files hold no times, so a resumed trial (replayed from step 0) writes the
-same bytes as an uninterrupted one.  A trial starts its trace afresh: it
+``metrics.csv`` does.  Its pucks fill the slots of ``meta.json``'s
+``puck_colour`` (the pucks at the start).  A platform that sees only some
+pucks (the srv1 platform's overhead camera misses those a robot hides, so
+their number changes from step to step) has each colour's pucks of the step
+in that colour's slots, in order, and NaN in the slots left over; pucks
+beyond a colour's slots are left out, with a warning.
+
+Chunks are written atomically (a temporary file renamed into place) when
+they fill, at least every ``outputs.flush_every_s`` while one fills, and when
+the trial ends, so a reader sees whole chunks only; the files hold no times,
+so a resumed trial (replayed from step 0) writes the same bytes as an
+uninterrupted one.  A trial starts its trace afresh: it
 removes the trace files a directory held before.
 
 :class:`TraceReader` reads a trace back, chunk by chunk in order, up to the
@@ -162,6 +169,8 @@ class TraceWriter:
         self.meta = {**meta, "format": TRACE_FORMAT, "chunk_records": chunk_records}
         self.state_names: list[str] = []
         self._state_index: dict[str, int] = {}
+        self._puck_colour = np.asarray(meta.get("puck_colour", []), np.int64)
+        self._left_out_logged = False
         self._rows: list[tuple[Any, ...]] = []
         self._chunk = 0
         self._dirty = False
@@ -211,7 +220,7 @@ class TraceWriter:
         self._rows.append(
             (
                 step,
-                np.asarray(world.puck_xy_m, np.float32).reshape(-1, 2),
+                self._puck_slots(step, world.puck_xy_m, world.puck_colour),
                 np.asarray(world.robot_poses, np.float32).reshape(-1, 3),
                 states,
                 carried,
@@ -230,6 +239,30 @@ class TraceWriter:
             self._chunk += 1
         elif time.monotonic() - self._last_write > self.flush_every_s:
             self._write()
+
+    def _puck_slots(self, step: int, xy_m: Any, colour: Any) -> np.ndarray:
+        """The pucks of a record in the slots of ``meta["puck_colour"]``, ``(N, 2) float32``."""
+        xy = np.asarray(xy_m, np.float32).reshape(-1, 2)
+        colour = np.asarray(colour, np.int64).reshape(-1)
+        if np.array_equal(colour, self._puck_colour):
+            return xy  # the same pucks as at the start (the simulator's, always)
+        out = np.full((len(self._puck_colour), 2), np.nan, np.float32)
+        left_out = 0
+        for k in np.union1d(colour, self._puck_colour).tolist():
+            seen, slots = xy[colour == k], np.flatnonzero(self._puck_colour == k)
+            n = min(len(seen), len(slots))
+            out[slots[:n]] = seen[:n]
+            left_out += len(seen) - n
+        if left_out and not self._left_out_logged:
+            self._left_out_logged = True
+            log.warning(
+                "%s: step %d: %d pucks more of a colour than at the start; the trace leaves "
+                "them out (this is logged once)",
+                self.dir,
+                step,
+                left_out,
+            )
+        return out
 
     def _write(self) -> None:
         cols = list(zip(*self._rows, strict=True))
@@ -298,6 +331,8 @@ class Trace:
         ``meta.json``.
     steps : (T,) int64
     puck_xy_m : (T, N, 2) float32
+        In the slots of ``meta["puck_colour"]``; NaN where a platform saw fewer
+        pucks of a colour than at the start.
     robot_poses : (T, R, 3) float32
         ``(x, y, theta)`` of each robot-frame origin.
     state : (T, R) uint16

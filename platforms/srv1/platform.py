@@ -60,7 +60,13 @@ from platforms.base import WorldSpec, WorldState
 from platforms.srv1.client import SRV1Client, SRV1Error
 from platforms.srv1.config import RobotSpec, SRV1Config, config_from_params
 from platforms.srv1.overhead import OverheadSource, open_source
-from platforms.srv1.tracker import PuckLocator, TagPose, TagTracker
+from platforms.srv1.tracker import (
+    MIN_DECIMATED_TAG_PX,
+    PuckLocator,
+    TagPose,
+    TagTracker,
+    tag_side_px,
+)
 from visionmap.geometry import ARENA_CORNER_RADIUS_M, ARENA_WIDTH_M
 from visionmap.labels import DEFAULT_PUCK_COLOURS
 from visionmap.perceive import perceive
@@ -165,6 +171,7 @@ class SRV1Platform:
             tag_size_m=ov.tags.size_m,
             quad_decimate=ov.tags.quad_decimate,
         )
+        self._warn_if_tags_too_small()
         self._pucks = (
             PuckLocator(ov.pucks.homography, ov.pucks.palette.with_colours(spec.n_colours))
             if ov.pucks is not None
@@ -395,6 +402,41 @@ class SRV1Platform:
                 + ")"
             )
 
+    def _warn_if_tags_too_small(self) -> None:
+        """Warn when the tags, where they look smallest in the arena, are too few pixels
+        across for the tracker to find them all at ``overhead.tags.quad_decimate``.
+
+        Robots in a bigger arena (more robots need one) seen by the same camera
+        have smaller tags, and a tag that is not found leaves its robot without
+        a pose."""
+        tags = self.config.overhead.tags
+        if tags.size_m is None:
+            return  # the tags' size is not known
+        side_px = smallest_tag_side_px(
+            tags.homography,
+            tags.size_m,
+            half_width_m=self.arena_half_width_m,
+            corner_radius_m=self.arena_corner_radius_m,
+        )
+        if not side_px / tags.quad_decimate < MIN_DECIMATED_TAG_PX:
+            return  # big enough, or not known (NaN)
+        if side_px >= MIN_DECIMATED_TAG_PX:
+            most = side_px / MIN_DECIMATED_TAG_PX
+            advice = f"set overhead.tags.quad_decimate to {max(1.0, math.floor(most * 10) / 10):g}"
+        else:
+            advice = "use a higher overhead resolution, a closer camera or bigger tags"
+        log.warning(
+            "srv1: %s: overhead.tags: a tag is %.1f px across in the overhead image where it "
+            "looks smallest in the arena, %.1f px at quad_decimate %g; the tracker finds "
+            "tags from %g px there, so some robots may have no pose: %s",
+            self.config.source,
+            side_px,
+            side_px / tags.quad_decimate,
+            tags.quad_decimate,
+            MIN_DECIMATED_TAG_PX,
+            advice,
+        )
+
     def _mark_down(self, k: _Link, error: BaseException) -> None:
         if k.up or k.down_since is None:
             k.downs += 1
@@ -563,6 +605,35 @@ class SRV1Platform:
         return "round trips mean/max: " + "; ".join(parts)
 
 
+def smallest_tag_side_px(
+    image_to_arena: np.ndarray, size_m: float, *, half_width_m: float, corner_radius_m: float
+) -> float:
+    """The side, in overhead-image pixels, of a tag where the tags look smallest in the arena.
+
+    Parameters
+    ----------
+    image_to_arena : (3, 3) array
+        The homography of the tags' plane (``overhead.tags.homography``).
+    size_m : float
+        The tags' black square's side.
+    half_width_m, corner_radius_m : float
+        The arena's.
+
+    Returns
+    -------
+    float
+        The smallest over the arena's centre and its corner-most floor points
+        (on its diagonals, where a tilted camera sees farthest); NaN where none
+        maps into the image.
+    """
+    r = corner_radius_m
+    e = half_width_m - r + r / math.sqrt(2.0)
+    points = [(0.0, 0.0), (-e, -e), (-e, e), (e, -e), (e, e)]
+    sides = tag_side_px(image_to_arena, points, size_m)
+    sides = sides[np.isfinite(sides)]
+    return float(sides.min()) if sides.size else math.nan
+
+
 def _stop_all(clients: list[SRV1Client]) -> None:
     """Send stop to every client at once, each bounded by its timeouts; log failures."""
 
@@ -579,4 +650,4 @@ def _stop_all(clients: list[SRV1Client]) -> None:
         t.join()
 
 
-__all__ = ["RoundTrips", "SRV1Platform"]
+__all__ = ["RoundTrips", "SRV1Platform", "smallest_tag_side_px"]

@@ -39,6 +39,12 @@ log = logging.getLogger(__name__)
 
 HOMOGRAPHY_FORMAT = "cachecons-homography/1"
 TAG_FAMILY = "tag36h11"
+MIN_DECIMATED_TAG_PX = 15.0
+"""The smallest tag side, in pixels of the image that pupil-apriltags decimates by
+``quad_decimate`` to find quads, at which it finds every tag: 30 px at the
+default ``quad_decimate`` of 2, 15 px at 1.  In the emulator's overhead images,
+at 2, tags of 25 px were all found, of 20 px only some, of 14 px one in 16; at
+1, all of them down to 14 px."""
 
 
 # --------------------------------------------------------------------------- homographies
@@ -447,6 +453,41 @@ class TagTracker:
         return dict(sorted(self._last.items()))
 
 
+def tag_side_px(image_to_arena: Any, centres_m: Any, size_m: float) -> np.ndarray:
+    """The side, in image pixels, of a tag of side ``size_m`` at each arena point.
+
+    Parameters
+    ----------
+    image_to_arena : (3, 3) array
+        The homography of the tags' plane, image pixels to arena metres.
+    centres_m : (N, 2) float
+        Tag centres in the arena frame, metres.
+    size_m : float
+        The tags' black square's side, metres.
+
+    Returns
+    -------
+    (N,) float64
+        The mean side of each tag's square in the image (axis-aligned in the
+        arena; NaN where a corner maps to infinity, on the horizon).
+
+    Examples
+    --------
+    >>> h = np.diag([0.01, -0.01, 1.0])  # 1 cm per pixel, rows along -y
+    >>> tag_side_px(h, [[0.5, -0.5]], 0.08).round(6).tolist()
+    [8.0]
+    """
+    h = check_homography(image_to_arena)
+    c = _points("centres_m", centres_m)
+    if not (isinstance(size_m, int | float) and math.isfinite(size_m) and size_m > 0):
+        raise ValueError(f"size_m must be > 0, got {size_m!r}")
+    half = size_m / 2.0
+    square = np.array([[-half, -half], [half, -half], [half, half], [-half, half]])
+    corners = (c[:, None, :] + square[None]).reshape(-1, 2)
+    uv = apply_homography(np.linalg.inv(h), corners).reshape(len(c), 4, 2)
+    return np.linalg.norm(np.roll(uv, -1, axis=1) - uv, axis=2).mean(axis=1)
+
+
 def homography_from_tags(
     image_bgr: np.ndarray,
     arena_points_m: Any,
@@ -604,6 +645,7 @@ def _split(pts: np.ndarray, k: int, iterations: int = 10) -> np.ndarray:
 
 
 __all__ = [
+    "MIN_DECIMATED_TAG_PX",
     "PinholeCamera",
     "PuckLocator",
     "TagPose",
@@ -615,4 +657,5 @@ __all__ = [
     "homography_from_tags",
     "load_homography",
     "save_homography",
+    "tag_side_px",
 ]
