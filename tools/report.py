@@ -68,6 +68,7 @@ import numpy as np
 import yaml
 
 from tools.config import ConfigError
+from tools.report_clusters import clusters_table, fig_swarm_size
 from visionmap.geometry import ARENA_CORNER_RADIUS_M, ARENA_WIDTH_M
 
 log = logging.getLogger(__name__)
@@ -862,6 +863,8 @@ def make_report(
         figs.append(("Cache-point variance (Fig. 11)", out / "fig_cache_var.png"))
     if fig_informed(conds, out / "fig_informed.png"):
         figs.append(("CACHECONS against CACHECONS_INFORMED (Fig. 12)", out / "fig_informed.png"))
+    if fig_swarm_size(conds, out / "fig_swarm_size.png"):
+        figs.append(("Against the number of robots", out / "fig_swarm_size.png"))
     for p in fig_snapshots(conds, out, snapshot_steps_):
         figs.append(("Overhead snapshots (Figs. 8 and 10)", p))
     md = _markdown(dirs, conds, stats, figs, out, has_cache, command)
@@ -939,6 +942,7 @@ def _markdown(
             if len(c.trials)
             else f"| {c.label} | {c.method} | 0 | - | - | - | - | - | - | - | - |"
         )
+    lines += ["", "## Clusters at the end", "", *clusters_table(conds)]
     lines += ["", "## Tests", ""]
     if stats.rows:
         lines += [
