@@ -8,6 +8,7 @@ pucks, clusters, carried colour, hole fraction), every behaviour's report and
 command, and the fault counts.  Any difference at any step changes the digest.
 
 Run:  python bench/trace_hash.py [--steps N] [--cameras projected,rendered]
+          [--robots 4] [--pucks 40] [--scale 1]   (64 robots: a crowded arena)
 """
 
 from __future__ import annotations
@@ -32,22 +33,33 @@ def _local_map_bytes(lm) -> bytes:
     return b"|".join(parts)
 
 
-def trace_digest(camera: str, behaviour: str, steps: int, seed: int = 0) -> str:
+def trace_digest(
+    camera: str,
+    behaviour: str,
+    steps: int,
+    seed: int = 0,
+    *,
+    robots: int = 4,
+    pucks: int = 40,
+    scale: float = 1.0,
+) -> str:
     """The hex digest of ``steps`` control steps of one configuration."""
     h = hashlib.sha256()
-    with PyBulletSim(n_robots=4, n_pucks=40, n_colours=2, camera=camera, seed=seed) as sim:
+    with PyBulletSim(
+        n_robots=robots, n_pucks=pucks, n_colours=2, arena_scale=scale, camera=camera, seed=seed
+    ) as sim:
         colours = tuple(sim.colours)
         bs = [
             make_behaviour(
                 behaviour,
                 {},
                 context=BehaviourContext(
-                    colours=colours, arena_width_m=ARENA_WIDTH_M, robot_index=i
+                    colours=colours, arena_width_m=ARENA_WIDTH_M * scale, robot_index=i
                 ),
             )
             for i in range(sim.n_robots)
         ]
-        rngs = [np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(4)]
+        rngs = [np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(robots)]
         for _ in range(steps):
             ws = sim.world_state()
             h.update(ws.puck_xy_m.tobytes())
@@ -70,11 +82,15 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=2000)
     ap.add_argument("--cameras", default="projected,rendered")
     ap.add_argument("--behaviours", default="cachecons,probseek,bhd")
+    ap.add_argument("--robots", type=int, default=4, help="e.g. 64 for a crowded arena")
+    ap.add_argument("--pucks", type=int, default=40)
+    ap.add_argument("--scale", type=float, default=1.0)
     args = ap.parse_args()
+    size = {"robots": args.robots, "pucks": args.pucks, "scale": args.scale}
     for cam in args.cameras.split(","):
         n = args.steps if cam == "projected" else max(1, args.steps // 10)
         for b in args.behaviours.split(","):
-            print(f"{cam:9s} {b:9s} {n:6d} steps  {trace_digest(cam, b, n)}")
+            print(f"{cam:9s} {b:9s} {n:6d} steps  {trace_digest(cam, b, n, **size)}")
 
 
 if __name__ == "__main__":

@@ -95,7 +95,7 @@ def test_the_base_raster_is_the_arena(cal):
 def _spread_poses(rng: np.random.Generator, n: int, reach_m: float) -> np.ndarray:
     """Up to ``n`` robot poses whose hulls cannot overlap (centres 0.3 m apart)."""
     poses: list[tuple[float, float, float]] = []
-    for _ in range(200):
+    for _ in range(4000):
         if len(poses) == n:
             break
         x, y = rng.uniform(-reach_m, reach_m, 2)
@@ -211,3 +211,21 @@ def test_samples_read_the_raster_at_each_pixels_ground_point(cal, seed):
     full = cam.images(got)
     assert np.array_equal(full.reshape(len(poses), -1)[:, cam.pix], got)
     assert (np.delete(full.reshape(len(poses), -1), cam.pix, axis=1) == L.UNSEEN).all()
+
+
+def test_a_crowd_of_hulls_and_its_samples_match_robot_by_robot(cal):
+    """64 robots, as the crowded experiments run: all hulls in one batch of array
+    operations give the raster and the samples of drawing and reading robot by robot."""
+    rng = np.random.default_rng(64)
+    cam = _camera(cal, half_m=4.0)
+    poses = _spread_poses(rng, 64, 3.8)
+    assert len(poses) == 64
+    xy = rng.uniform(-3.9, 3.9, (40, 2))
+    colour = rng.integers(0, 2, 40)
+    for rows in (poses, poses.tolist()):
+        cam.draw(xy, colour, rows, disc_radius_m=PUCK_DOT_RADIUS_M)
+        want = reference_raster(cam, xy, colour, poses, PUCK_DOT_RADIUS_M)
+        assert np.array_equal(cam.raster, want)
+    got = cam.samples(poses)
+    ref, margin = reference_samples(cam, poses)
+    assert np.all(margin[got != ref] < 1e-3)

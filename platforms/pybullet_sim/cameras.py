@@ -191,7 +191,7 @@ class ProjectedCamera:
         ).reshape(n, n)
         self.base = np.where(sdf > 0, L.OBSTACLE, L.FLOOR).astype(np.uint8)
         self.raster = self.base.copy()
-        self._hull_xy = [tuple(v) for v in _hull_polygon_m().tolist()]
+        self._hull_arrays = tuple(_hull_polygon_m().T[:, None, :])  # hx, hy: (1, V) each
         self._drawn = _Drawn(np.zeros(0, np.intp), [], True)  # what the last draw() drew
         self._labels: tuple[tuple[bytes, int], np.ndarray] | None = None
         self._stamps: dict[float, _Stamp] = {}  # per disc radius
@@ -302,34 +302,41 @@ class ProjectedCamera:
         (Filling them one by one would change trials; see
         ``tests/test_projected_camera_oracle.py``.)
         """
+        poses = _pose_rows(robot_poses)
+        if not poses:
+            return []
+        us, vs = self._hull_vertices(poses)
         n = self.raster_n
+        # The hulls' bounding boxes in cells, widened by what fillPoly may round to.
+        r0 = np.clip((vs.min(axis=1) >> 4) - 2, 0, n).tolist()
+        r1 = np.clip((vs.max(axis=1) >> 4) + 3, 0, n).tolist()
+        c0 = np.clip((us.min(axis=1) >> 4) - 2, 0, n).tolist()
+        c1 = np.clip((us.max(axis=1) >> 4) + 3, 0, n).tolist()
+        # One (R, V, 2) array: OpenCV takes each row as a polygon (the stubs ask for a
+        # sequence of arrays, which costs a conversion per robot).
+        pts = np.stack([us, vs], axis=-1).astype(np.int32)
+        cv2.fillPoly(self.raster, pts, L.ROBOT, cv2.LINE_8, 4)  # type: ignore[call-overload]
+        return list(zip(r0, r1, c0, c1, strict=True))
+
+    def _hull_vertices(self, poses: list) -> tuple[np.ndarray, np.ndarray]:
+        """Every robot's hull vertices in raster cells with 4 fractional bits
+        (fillPoly's sub-cell precision), as ``(R, V)`` int64 columns ``us`` and rows ``vs``.
+
+        All robots in one set of array operations, each term in the order of the
+        per-robot formula ``round(((x + c hx - s hy + o) / cell - 0.5) * 16)``, so
+        the vertices are those of drawing robot by robot, bit for bit (``np.rint``
+        rounds halves to even as Python's ``round`` does; cos and sin come from
+        ``math``, as in :func:`platforms.pybullet_sim.robot.camera_pose_rows`).
+        """
         inv = 1.0 / self.cell_m
         o = self.origin_m
-        boxes: list[tuple[int, int, int, int]] = []
-        polys = []
-        # A few robots of a few vertices each: plain Python beats small numpy calls.
-        # Vertices in 1/16 cells (fillPoly's 4 bits of sub-cell precision).
-        hull = self._hull_xy
-        for x, y, th in _pose_rows(robot_poses):
-            c, s = math.cos(th), math.sin(th)
-            us = [round(((x + c * hx - s * hy + o) * inv - 0.5) * 16.0) for hx, hy in hull]
-            vs = [round(((o - (y + s * hx + c * hy)) * inv - 0.5) * 16.0) for hx, hy in hull]
-            polys.append(list(zip(us, vs, strict=True)))
-            # The hull's bounding box in cells, widened by what fillPoly may round to.
-            boxes.append(
-                (
-                    min(max((min(vs) >> 4) - 2, 0), n),
-                    min(max((max(vs) >> 4) + 3, 0), n),
-                    min(max((min(us) >> 4) - 2, 0), n),
-                    min(max((max(us) >> 4) + 3, 0), n),
-                )
-            )
-        if polys:
-            # One (R, V, 2) array: OpenCV takes each row as a polygon (the stubs ask
-            # for a sequence of arrays, which costs a conversion per robot).
-            pts = np.array(polys, np.int32)
-            cv2.fillPoly(self.raster, pts, L.ROBOT, cv2.LINE_8, 4)  # type: ignore[call-overload]
-        return boxes
+        x, y, th = (np.array(col, np.float64)[:, None] for col in zip(*poses, strict=True))
+        c = np.array([math.cos(t) for t in th[:, 0].tolist()])[:, None]
+        s = np.array([math.sin(t) for t in th[:, 0].tolist()])[:, None]
+        hx, hy = self._hull_arrays
+        us = np.rint(((x + c * hx - s * hy + o) * inv - 0.5) * 16.0).astype(np.int64)
+        vs = np.rint(((o - (y + s * hx + c * hy)) * inv - 0.5) * 16.0).astype(np.int64)
+        return us, vs
 
     def _stamp_labels(self, puck_colour: np.ndarray, size: int) -> np.ndarray:
         """The label of every stamped cell, ``size`` per puck (kept while the colour list
@@ -376,14 +383,14 @@ class ProjectedCamera:
         o = self.origin_m
         # Raster coordinates are an affine map of the robot-frame points: one matmul.
         # Rows 0..R-1 give raster columns, rows R..2R-1 raster rows, so that both
-        # halves of the product are contiguous maps.  (A few robots: the rows are
-        # built in plain Python; math's cos and sin are numpy's.)
-        cols, rows = [], []
-        for x, y, th in poses:
-            c, s = math.cos(th), math.sin(th)
-            cols.append((c * inv, -s * inv, (x + o) * inv - 0.5))
-            rows.append((-s * inv, -c * inv, (o - y) * inv - 0.5))
-        m = np.array(cols + rows, np.float32).reshape(2 * nr, 3)
+        # halves of the product are contiguous maps.  (cos and sin from math, as
+        # everywhere the poses are turned; math's are numpy's.)
+        x, y, th = (np.array(col, np.float64) for col in zip(*poses, strict=True))
+        c = np.array([math.cos(t) for t in th.tolist()])
+        s = np.array([math.sin(t) for t in th.tolist()])
+        cols = np.column_stack([c * inv, -s * inv, (x + o) * inv - 0.5])
+        rows = np.column_stack([-s * inv, -c * inv, (o - y) * inv - 0.5])
+        m = np.vstack([cols, rows]).astype(np.float32)
         q = m @ self._pts_h  # (2R, n)
         # One map row per robot: cv2.remap takes maps of fewer than 32,767 columns
         # (SHRT_MAX), and a single row of R * n pixels passes that from 7 robots.
