@@ -1,5 +1,7 @@
 """World-side metrics and overhead pictures."""
 
+import math
+
 import numpy as np
 import pytest
 
@@ -113,3 +115,40 @@ def test_largest_cluster_sizes_match_the_clusters_and_a_slow_reference(n):
         gaps = np.hypot(*(xy[:, None] - xy[None]).T)
         if n and not np.any(np.abs(gaps - LINK_DISTANCE_M) < 1e-12):
             assert got.tolist() == reference_largest(xy, colour, n_c, LINK_DISTANCE_M)
+
+
+def _all_pairs_edges(xy, colour, link2):
+    """The cluster edges of every pair at once, as ``_edges`` made them for any count:
+    same colour and ``einsum`` squared distance below ``link2``, by ``i`` then ``j``."""
+    d = xy[:, None, :] - xy[None, :, :]
+    adj = (np.einsum("ijk,ijk->ij", d, d) < link2) & (colour[:, None] == colour[None, :])
+    ii, jj = np.nonzero(np.triu(adj, 1))
+    return list(zip(ii.tolist(), jj.tolist(), strict=True))
+
+
+@pytest.mark.parametrize("n", [41, 200, 900])
+def test_the_edges_of_many_pucks_are_those_of_all_pairs(n):
+    """Beyond ``ALL_PAIRS_MAX_PUCKS`` the edges come from the near pairs only: the same
+    edges in the same order, also for pucks at the link distance (a few floating-point
+    steps either way) and with a NaN position."""
+    from visionmap.clusters import ALL_PAIRS_MAX_PUCKS, _edges
+
+    assert n > ALL_PAIRS_MAX_PUCKS
+    rng = np.random.default_rng(n)
+    for trial in range(20):
+        centres = rng.uniform(-2.0, 2.0, (6, 2))
+        xy = centres[rng.integers(0, 6, n)] + rng.normal(0, 0.1, (n, 2))
+        colour = rng.integers(0, 1 + trial % 3, n)
+        for _ in range(10):  # pairs at the link distance
+            a, b = rng.choice(n, 2, replace=False)
+            angle = rng.choice([0.0, 0.5 * math.pi, 0.25 * math.pi, rng.uniform(0, 7)])
+            xy[b] = xy[a] + LINK_DISTANCE_M * np.array([math.cos(angle), math.sin(angle)])
+            for _ in range(int(rng.integers(0, 3))):
+                xy[b] = np.nextafter(xy[b], xy[b] + rng.choice([-1.0, 1.0], 2))
+            colour[b] = colour[a]
+        if trial % 5 == 4:
+            xy[rng.integers(n), rng.integers(2)] = np.nan
+        link2 = LINK_DISTANCE_M * LINK_DISTANCE_M
+        with np.errstate(invalid="ignore"):
+            want = _all_pairs_edges(xy, colour, link2)
+        assert _edges(xy, colour, link2) == want

@@ -17,7 +17,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from platforms.pybullet_sim.cameras import ProjectedCamera, ViewRegion, restrict
+from platforms.pybullet_sim.arena import rounded_square_sdf
+from platforms.pybullet_sim.cameras import ProjectedCamera, ViewRegion, floor_raster, restrict
 from platforms.pybullet_sim.physics import ROBOT_HULL_XY_M
 from platforms.pybullet_sim.sim import default_calibration_path
 from visionmap import calibration as C
@@ -90,6 +91,33 @@ def test_the_base_raster_is_the_arena(cal):
     differ = cam.base != want
     assert np.all(np.abs(d[differ]) < 1e-12)  # only on the boundary itself
     assert (cam.base == L.OBSTACLE).any() and (cam.base == L.FLOOR).mean() > 0.8
+
+
+@pytest.mark.parametrize(
+    ("half_m", "corner_m", "cell_m"),
+    [
+        (HALF_M, ARENA_CORNER_RADIUS_M, 0.003),  # the simulator's
+        (4 * HALF_M, 4 * ARENA_CORNER_RADIUS_M, 0.003),  # arena scale 4
+        (0.3 * HALF_M, 0.3 * ARENA_CORNER_RADIUS_M, 0.0071),
+        (1.0, 0.25, 0.05),  # cell centres on the corner arcs' centres' lines
+        (1.0, 0.0, 0.01),  # square corners
+        (1.0, 1.0, 0.01),  # a disc
+    ],
+)
+def test_the_base_raster_is_every_cells_distance_test(half_m, corner_m, cell_m):
+    """``floor_raster`` computes distances only in the corner blocks: the same labels,
+    cell for cell, as ``rounded_square_sdf`` of every cell centre."""
+    o = half_m + 0.05
+    n = math.ceil(2 * o / cell_m)
+    c = (np.arange(n) + 0.5) * cell_m - o
+    xx, yy = np.meshgrid(c, -c)
+    sdf = rounded_square_sdf(
+        np.c_[xx.ravel(), yy.ravel()], half_width_m=half_m, corner_radius_m=corner_m
+    ).reshape(n, n)
+    want = np.where(sdf > 0, L.OBSTACLE, L.FLOOR).astype(np.uint8)
+    got = floor_raster(c, half_width_m=half_m, corner_radius_m=corner_m)
+    assert got.dtype == np.uint8
+    assert np.array_equal(got, want)
 
 
 def _spread_poses(rng: np.random.Generator, n: int, reach_m: float) -> np.ndarray:

@@ -22,10 +22,16 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from platforms.pybullet_sim.invariants import any_fault
+from platforms.pybullet_sim.invariants import (
+    ALL_PAIRS_MAX_PUCKS,
+    MIN_PUCK_DISTANCE_M,
+    _pucks_overlap,
+    any_fault,
+)
 from platforms.pybullet_sim.physics import PhysicsWorld
 from platforms.pybullet_sim.robot import GRIPPER_CENTRE_XY_M, ROBOT_COM_XY_M
 from visionmap.geometry import PUCK_DIAMETER_M
+from visionmap.pairs import near_pairs
 
 # The definitions of the faults (PhysicsWorld.step_control's docstring).
 _MAX_TILT_RAD = math.radians(5.0)  # tilted further: a flip
@@ -175,9 +181,11 @@ def _apply(world: PhysicsWorld, event) -> None:
     p.resetBasePositionAndOrientation(body, [x, y, z], orientation, physicsClientId=cid)
 
 
-def _scene(n_robots: int, n_pucks: int, seed: int):
+def _scene(n_robots: int, n_pucks: int, seed: int, arena_scale: float = 1.0):
     """A world and the state of its bodies at rest, without faults, to start each scene from."""
-    with PhysicsWorld(n_robots=n_robots, n_pucks=n_pucks, seed=seed, visuals=False) as world:
+    with PhysicsWorld(
+        n_robots=n_robots, n_pucks=n_pucks, seed=seed, arena_scale=arena_scale, visuals=False
+    ) as world:
         cid = world.client_id
         ids = world.body_ids()
         start = [
@@ -200,6 +208,12 @@ def crowded_world():
     yield from _scene(64, 40, 1)
 
 
+@pytest.fixture(scope="module")
+def many_pucks_world():
+    """More pucks than the overlap test compares all against all (ALL_PAIRS_MAX_PUCKS)."""
+    yield from _scene(16, 400, 2, arena_scale=3.0)
+
+
 def _check_scene(scene, events) -> None:
     world, start, rest_z = scene
     cid = world.client_id
@@ -216,7 +230,6 @@ def _check_scene(scene, events) -> None:
         world._robot_state,
         pucks_upright=world._pucks_upright,
         arena=world.arena,
-        diagonal_inf=np.diag(np.full(world.n_pucks, np.inf)),
     )
     assert cheap or not certain, certain
     # The exact checks behind it find something exactly when the reference does.
@@ -243,6 +256,89 @@ def test_the_cheap_fault_test_misses_nothing_the_exact_checks_find(scene_world, 
 def test_the_cheap_fault_test_misses_nothing_in_a_crowded_arena(crowded_world, events):
     """The same with 64 robots: escaped robots are re-placed among the crowd."""
     _check_scene(crowded_world, events)
+
+
+@settings(
+    max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+)
+@given(events=st.lists(_EVENT, min_size=0, max_size=3))
+def test_the_cheap_fault_test_misses_nothing_among_many_pucks(many_pucks_world, events):
+    """The same with 400 pucks, whose overlaps are tested on near pairs only."""
+    assert many_pucks_world[0].n_pucks > ALL_PAIRS_MAX_PUCKS
+    _check_scene(many_pucks_world, events)
+
+
+# --------------------------------------------------------------------------- #
+# Near pairs against all pairs
+# --------------------------------------------------------------------------- #
+def _all_pairs_overlap(xy: np.ndarray) -> bool:
+    """The overlap test on all pairs, as any_fault made it: the smallest squared distance
+    between two different pucks, ``(xi - xj)^2 + (yi - yj)^2``, below the limit (a NaN
+    smallest distance is not)."""
+    x, y = xy[:, 0], xy[:, 1]
+    d2 = (x[:, None] - x[None, :]) ** 2 + (y[:, None] - y[None, :]) ** 2
+    d2 += np.diag(np.full(len(xy), np.inf))
+    return bool(d2.min() < MIN_PUCK_DISTANCE_M**2)
+
+
+def _pucks_near_the_limit(rng: np.random.Generator, n: int, spread_m: float) -> np.ndarray:
+    """``n`` centres, a few of them paired at the overlap limit (along an axis or a
+    diagonal, then a few floating-point steps nearer or further): random within
+    ``spread_m`` of the origin, or (``spread_m`` 0) on a jittered lattice 0.2 m apart,
+    where only those pairs can overlap."""
+    if spread_m > 0:
+        xy = rng.uniform(-spread_m, spread_m, (n, 2))
+    else:
+        side = math.ceil(math.sqrt(n))
+        lattice = 0.2 * np.stack(np.divmod(rng.permutation(side * side)[:n], side), axis=1)
+        xy = lattice + rng.uniform(-0.001, 0.001, (n, 2))
+    for _ in range(int(rng.integers(0, 4))):
+        a, b = rng.choice(n, 2, replace=False)
+        direction = [(1.0, 0.0), (0.0, -1.0), (math.sqrt(0.5), math.sqrt(0.5))][rng.integers(3)]
+        xy[b] = xy[a] + MIN_PUCK_DISTANCE_M * np.array(direction)
+        for _ in range(int(rng.integers(0, 3))):
+            toward = xy[a] if rng.random() < 0.5 else xy[a] + 2.0 * (xy[b] - xy[a])
+            xy[b] = np.nextafter(xy[b], toward)
+    return xy
+
+
+@settings(max_examples=120, deadline=None)
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    n=st.sampled_from([0, 1, 2, 40, ALL_PAIRS_MAX_PUCKS, ALL_PAIRS_MAX_PUCKS + 1, 400, 900]),
+    spread_m=st.sampled_from([0.0, 0.3, 1.0, 3.0]),
+    broken=st.booleans(),
+)
+def test_the_overlap_test_is_that_of_all_pairs(seed, n, spread_m, broken):
+    """``_pucks_overlap`` (all pairs for few pucks, near pairs for many) says what all
+    pairs say, also with pucks at the limit and with a NaN centre."""
+    rng = np.random.default_rng(seed)
+    xy = _pucks_near_the_limit(rng, n, spread_m) if n >= 2 else rng.uniform(-1, 1, (n, 2))
+    if broken and n:
+        xy[rng.integers(n), rng.integers(2)] = np.nan
+    want = _all_pairs_overlap(xy) if n >= 2 else False
+    assert _pucks_overlap(xy) == want
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    n=st.sampled_from([2, 40, ALL_PAIRS_MAX_PUCKS + 1, 400, 900]),
+    spread_m=st.sampled_from([0.0, 0.3, 1.0, 3.0]),
+)
+def test_near_pairs_hold_every_close_pair_in_order(seed, n, spread_m):
+    """The overlapping pairs among ``near_pairs`` (as the fixes find them, with
+    ``np.hypot``) are those among all pairs, in the same order."""
+    xy = _pucks_near_the_limit(np.random.default_rng(seed), n, spread_m)
+
+    def close(i, j):
+        d = np.hypot(xy[i, 0] - xy[j, 0], xy[i, 1] - xy[j, 1])
+        keep = d < MIN_PUCK_DISTANCE_M
+        return i[keep].tolist(), j[keep].tolist(), d[keep].tolist()
+
+    i, j = near_pairs(xy, MIN_PUCK_DISTANCE_M, all_pairs_up_to=ALL_PAIRS_MAX_PUCKS)
+    assert np.all(i < j)
+    assert close(i, j) == close(*np.triu_indices(n, k=1))
 
 
 def test_a_robot_tilted_below_the_limit_with_its_gripper_just_beyond_the_wall_is_found():

@@ -139,6 +139,57 @@ class _Stamp(NamedTuple):
     floor_around: np.ndarray  # (n * n,) bool: a disc centred in this cell covers only floor
 
 
+def floor_raster(
+    centres_m: np.ndarray, *, half_width_m: float, corner_radius_m: float
+) -> np.ndarray:
+    """The base raster of cells whose centres are ``(x, y) = (centres_m[j], -centres_m[i])``:
+    ``OBSTACLE`` where ``rounded_square_sdf`` of the centre is > 0, else ``FLOOR``.
+
+    Why: the raster holds the whole arena (5,000 x 5,000 cells at arena scale 8),
+    and the signed distance of every cell centre took 3 s and 1.5 GB of float
+    temporaries to build.  The distance is computed only in the four corner
+    blocks, the cells beyond the corner arcs' centres in both x and y.  Elsewhere
+    the rounded square's distance does not depend on the other coordinate
+    (beside a straight wall it is ``(|x| - core) - r``, in the core square at most
+    ``-r``), so it is that of the same column in the row ``y = 0``, or of the
+    same row in the column ``x = 0``: the same floating-point operations on the
+    same numbers give the same labels (``tests/test_projected_camera_oracle.py``
+    checks them against every cell's distance).
+
+    Parameters
+    ----------
+    centres_m : (n,) float64
+        Cell centres along x (columns); rows have ``y = -centres_m[i]``.
+    half_width_m, corner_radius_m : float
+        The arena's rounded square.
+
+    Returns
+    -------
+    (n, n) uint8
+    """
+    from platforms.pybullet_sim.physics import rounded_square_sdf
+
+    def outside(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        points = np.column_stack([x, y])
+        sdf = rounded_square_sdf(points, half_width_m=half_width_m, corner_radius_m=corner_radius_m)
+        return sdf > 0
+
+    c = np.asarray(centres_m, dtype=np.float64)
+    x, y = c, -c
+    zero = np.zeros_like(c)
+    col_out, row_out = outside(x, zero), outside(zero, y)
+    base = np.full((len(c), len(c)), L.FLOOR, np.uint8)
+    base[row_out, :] = L.OBSTACLE
+    base[:, col_out] = L.OBSTACLE
+    core = half_width_m - corner_radius_m
+    rows, cols = np.flatnonzero(np.abs(y) - core > 0), np.flatnonzero(np.abs(x) - core > 0)
+    if len(rows) and len(cols):
+        xx, yy = np.meshgrid(x[cols], y[rows])
+        corner = outside(xx.ravel(), yy.ravel()).reshape(len(rows), len(cols))
+        base[np.ix_(rows, cols)] = np.where(corner, L.OBSTACLE, L.FLOOR)
+    return base
+
+
 class ProjectedCamera:
     """The original GridCamera: each pixel looks up the floor at its ground point.
 
@@ -181,15 +232,7 @@ class ProjectedCamera:
         self.origin_m = half_width_m + margin
         # Base raster: the arena floor, walls outside it.
         c = (np.arange(n) + 0.5) * cell_m - self.origin_m
-        xx, yy = np.meshgrid(c, -c)
-        from platforms.pybullet_sim.physics import rounded_square_sdf
-
-        sdf = rounded_square_sdf(
-            np.c_[xx.ravel(), yy.ravel()],
-            half_width_m=half_width_m,
-            corner_radius_m=corner_radius_m,
-        ).reshape(n, n)
-        self.base = np.where(sdf > 0, L.OBSTACLE, L.FLOOR).astype(np.uint8)
+        self.base = floor_raster(c, half_width_m=half_width_m, corner_radius_m=corner_radius_m)
         self.raster = self.base.copy()
         self._hull_arrays = tuple(_hull_polygon_m().T[:, None, :])  # hx, hy: (1, V) each
         self._drawn = _Drawn(np.zeros(0, np.intp), [], True)  # what the last draw() drew

@@ -46,6 +46,7 @@ from platforms.pybullet_sim.bodies import (
 from platforms.pybullet_sim.placement import PUCK_SPACING_M, free_puck_spot, free_robot_pose
 from platforms.pybullet_sim.robot import GRIPPER_CENTRE, GRIPPER_REACH_M, camera_poses, rotate
 from visionmap.geometry import PUCK_RADIUS_M
+from visionmap.pairs import near_pairs
 
 __all__ = [
     "HOLD_Z_M",
@@ -76,6 +77,12 @@ CORRECTION_SPACING_M = 2.0 * PUCK_RADIUS_M + 0.0005
 MAX_TILT_QUAT_XY2 = (1.0 - math.cos(MAX_TILT_RAD)) / 2.0
 """Largest ``qx^2 + qy^2`` of a unit quaternion whose z axis is tilted by at most
 :data:`MAX_TILT_RAD` (the z axis's vertical component is ``1 - 2 (qx^2 + qy^2)``)."""
+ALL_PAIRS_MAX_PUCKS = 160
+"""Up to this many pucks, puck pairs are tested all against all; beyond it, only
+the pairs a k-d tree finds near (:func:`visionmap.pairs.near_pairs`).  Measured
+on random pucks: all pairs take 11 us at 40 pucks and 70 us at 160, the tree
+37 us and 65 us; at 240 pucks the (P, P) arrays leave the CPU caches and all
+pairs take 0.7 ms, the tree 0.09 ms (44 ms and 1 ms at 2,560)."""
 
 
 @dataclass(frozen=True)
@@ -127,13 +134,13 @@ def any_fault(
     *,
     pucks_upright: bool,
     arena: Arena,
-    diagonal_inf: np.ndarray,
 ) -> bool:
     """Whether the state may hold a fault or a height to hold, cheaply.
 
-    A few whole-array numpy operations on the pucks, and plain Python on the
-    few robots.  It tests what :func:`correct_faults` tests, in squared
-    distances and quaternion components instead of angles and square roots.
+    A few whole-array numpy operations on the pucks (on near pairs only for
+    the overlaps, :func:`_pucks_overlap`), and plain Python on the robots.  It
+    tests what :func:`correct_faults` tests, in squared distances and
+    quaternion components instead of angles and square roots.
 
     Parameters
     ----------
@@ -146,10 +153,6 @@ def any_fault(
         need not be tested (the world's read-back knows this for free).
     arena : Arena
         The arena.
-    diagonal_inf : (N, N) float64
-        Zero, with inf on the diagonal: added to the pucks' squared distances
-        so that no puck counts as overlapping itself.  (The caller makes it
-        once, not every control step.)
 
     Returns
     -------
@@ -171,17 +174,8 @@ def any_fault(
         np.maximum(beyond, 0.0, out=beyond)
         if (beyond * beyond).sum(axis=1).max() > corner2:
             return True
-        # Overlapping: the closest two centres, in squared distances, in place.
-        if len(puck_state) > 1:
-            x, y = puck_state[:, 0], puck_state[:, 1]
-            d2 = x[:, None] - x[None, :]
-            d2 *= d2
-            dy = y[:, None] - y[None, :]
-            dy *= dy
-            d2 += dy
-            d2 += diagonal_inf
-            if d2.min() < MIN_PUCK_DISTANCE_M**2:
-                return True
+        if _pucks_overlap(puck_state[:, :2]):
+            return True
     reach = GRIPPER_REACH_M
     for x, y, z, qx, qy, qz, qw in robot_state.tolist():
         if qx * qx + qy * qy > MAX_TILT_QUAT_XY2:
@@ -201,6 +195,39 @@ def any_fault(
             if bx * bx + by * by > corner2:
                 return True
     return False
+
+
+def _pucks_overlap(xy: np.ndarray) -> bool:
+    """Whether some two puck centres ``xy (N, 2)`` are closer than :data:`MIN_PUCK_DISTANCE_M`.
+
+    Squared distances, ``(xi - xj)^2 + (yi - yj)^2 < MIN_PUCK_DISTANCE_M^2``.  Up
+    to :data:`ALL_PAIRS_MAX_PUCKS` pucks (or with a non-finite centre, where the
+    NaN minimum of all pairs says no) the closest two of all pairs; beyond it
+    the same test on the :func:`~visionmap.pairs.near_pairs` only, which hold
+    every pair that it can be true of, so the answer is the same.  All pairs of
+    2,560 pucks (6.5 M) took 44 ms a control step.
+    """
+    n = len(xy)
+    if n < 2:
+        return False
+    limit2 = MIN_PUCK_DISTANCE_M**2
+    x, y = xy[:, 0], xy[:, 1]
+    if n <= ALL_PAIRS_MAX_PUCKS or not np.isfinite(xy).all():
+        # The closest two centres, in place; no puck counts as overlapping itself.
+        d2 = x[:, None] - x[None, :]
+        d2 *= d2
+        dy = y[:, None] - y[None, :]
+        dy *= dy
+        d2 += dy
+        d2.flat[:: n + 1] = np.inf
+        return bool(d2.min() < limit2)
+    i, j = near_pairs(xy, MIN_PUCK_DISTANCE_M, all_pairs_up_to=ALL_PAIRS_MAX_PUCKS)
+    d2 = x[i] - x[j]
+    d2 *= d2
+    dy = y[i] - y[j]
+    dy *= dy
+    d2 += dy
+    return bool((d2 < limit2).any())
 
 
 # --------------------------------------------------------------------------- #
@@ -398,7 +425,7 @@ def _fix_overlaps(
     if len(bodies) < 2:
         return 0
     xy = puck_state[:, :2]
-    i_all, j_all = np.triu_indices(len(bodies), k=1)
+    i_all, j_all = near_pairs(xy, MIN_PUCK_DISTANCE_M, all_pairs_up_to=ALL_PAIRS_MAX_PUCKS)
     d = np.hypot(xy[i_all, 0] - xy[j_all, 0], xy[i_all, 1] - xy[j_all, 1])
     bad = np.flatnonzero(d < MIN_PUCK_DISTANCE_M)
     if bad.size == 0:

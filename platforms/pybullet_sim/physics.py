@@ -87,8 +87,8 @@ from platforms.pybullet_sim.placement import (
     PUCK_SPACING_M,
     ROBOT_SPACING_M,
     ROBOT_WALL_CLEARANCE_M,
+    PuckSpotFinder,
     check_capacity,
-    free_puck_spot,
     place_pucks,
     place_robots,
     puck_sides,
@@ -371,8 +371,6 @@ class PhysicsWorld:
         self._colours = np.repeat(np.arange(self._n_colours), colour_counts).astype(np.int64)
         self._colours.setflags(write=False)
         self._sides = puck_sides(self._colours.tolist(), modified_puck_placement=self._modified)
-        # Zero with inf on the diagonal, for the fault test's puck pairs (see any_fault).
-        self._diagonal_inf = np.diag(np.full(self._n_pucks, np.inf))
         # The state of all pucks and robots upright at the origin, which the
         # read-back fills in.
         self._upright_state = np.zeros((self._n_pucks + self._n_robots, 7))
@@ -648,7 +646,6 @@ class PhysicsWorld:
             self._robot_state,
             pucks_upright=self._pucks_upright,
             arena=self._arena,
-            diagonal_inf=self._diagonal_inf,
         ):
             return _NO_FAULTS
         self._read_state(exact=True)
@@ -982,13 +979,13 @@ class PhysicsWorld:
         poses = self.robot_poses()
         keep = np.ones(self._n_pucks, dtype=bool)
         keep[idx] = False
-        fixed = self._puck_state[keep, :2]
+        spots = PuckSpotFinder(self._arena, self._puck_state[keep, :2], poses)
         for k in idx.tolist():
-            spot = free_puck_spot(rng, self._arena, fixed, poses, self._sides[k])
+            spot = spots.find(rng, self._sides[k])
             if spot is None:
                 raise RuntimeError(f"no free spot found for puck {k}: the arena is too full")
             teleport_puck(self._client, self._body_ids.pucks[k], spot)
-            fixed = np.vstack([fixed, spot])
+            spots.add(spot)
         self._read_state()
 
 

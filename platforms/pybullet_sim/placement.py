@@ -22,7 +22,9 @@ validity:
 
 Candidates are drawn uniformly from the arena's bounding square in batches
 and the first that fits is taken, so a seed gives the same placement every
-time.  Before drawing, :func:`check_capacity` refuses counts that a random
+time.  A puck's candidates are tested only against the pucks and robots near
+them (:class:`PuckSpotFinder`), which gives the same spots as testing them
+against all.  Before drawing, :func:`check_capacity` refuses counts that a random
 placement could not be relied on to fit.
 """
 
@@ -57,6 +59,7 @@ __all__ = [
     "PUCK_SPACING_M",
     "ROBOT_SPACING_M",
     "ROBOT_WALL_CLEARANCE_M",
+    "PuckSpotFinder",
     "check_capacity",
     "free_puck_spot",
     "free_robot_pose",
@@ -285,16 +288,62 @@ def _outline_spots_ok(arena: Arena, cand: np.ndarray, placed: np.ndarray) -> np.
     return ok & (depth.reshape(m, -1) <= -PLACEMENT_MARGIN_M).all(axis=1)
 
 
+_PUCK_GAP_M = PUCK_SPACING_M + PLACEMENT_MARGIN_M
+"""Least distance of a new puck's centre from another puck's at placement."""
+_PUCK_CLEARANCE_M = PUCK_RADIUS_M + PLACEMENT_MARGIN_M
+"""Least :func:`robot_clearance` of a new puck's centre, and its least distance
+inside the wall, at placement."""
+_CELL_SLACK_M = 1e-6
+"""Widening of :class:`_CellGrid` cells past the distances they are searched for,
+far above the rounding of any distance (about 1e-15 m), so that no rounding
+puts a point that a test could fail on outside the cells searched."""
+_MAX_FILED_M = 1e9
+"""Largest coordinate that :class:`PuckSpotFinder` files in cells; beyond it, or
+not finite (a broken physics step), it tests against everything."""
+
+
+def _fileable(values: np.ndarray) -> bool:
+    """Whether all ``values`` are finite and at most :data:`_MAX_FILED_M` in size."""
+    return bool(np.all(np.abs(values) <= _MAX_FILED_M))  # False for NaN too
+
+
 def _puck_spots_ok(
     arena: Arena, cand: np.ndarray, pucks: np.ndarray, robot_poses: np.ndarray
 ) -> np.ndarray:
-    """True for candidate puck centres clear of the wall, the ``pucks`` and the robots."""
-    ok = arena.sdf(cand) <= -(PUCK_RADIUS_M + PLACEMENT_MARGIN_M)
+    """True for candidate puck centres clear of the wall, the ``pucks`` and the robots.
+
+    Every candidate against every puck and robot: :class:`PuckSpotFinder` uses
+    this only where a coordinate is not finite.
+    """
+    ok = arena.sdf(cand) <= -_PUCK_CLEARANCE_M
     if pucks.shape[0]:
         dx = cand[:, None, 0] - pucks[None, :, 0]
         dy = cand[:, None, 1] - pucks[None, :, 1]
-        ok &= np.all(dx * dx + dy * dy >= (PUCK_SPACING_M + PLACEMENT_MARGIN_M) ** 2, axis=1)
-    return ok & (robot_clearance(cand, robot_poses) >= PUCK_RADIUS_M + PLACEMENT_MARGIN_M)
+        ok &= np.all(dx * dx + dy * dy >= _PUCK_GAP_M**2, axis=1)
+    return ok & (robot_clearance(cand, robot_poses) >= _PUCK_CLEARANCE_M)
+
+
+class _CellGrid:
+    """Ids of points by the square cell of side ``cell_m`` that holds them, so that
+    the points within ``cell_m`` of a point are found in its cell and the 8 around."""
+
+    def __init__(self, cell_m: float) -> None:
+        self._per_m = 1.0 / cell_m
+        self._cells: dict[tuple[int, int], list[int]] = {}
+
+    def _cell(self, x: float, y: float) -> tuple[int, int]:
+        return math.floor(x * self._per_m), math.floor(y * self._per_m)
+
+    def add(self, ident: int, x: float, y: float) -> None:
+        """File point ``ident`` at ``(x, y)``."""
+        self._cells.setdefault(self._cell(x, y), []).append(ident)
+
+    def near(self, x: float, y: float) -> list[int]:
+        """The ids of the points in the 3 x 3 cells around ``(x, y)``."""
+        i, j = self._cell(x, y)
+        cells = self._cells
+        around = ((i + di, j + dj) for di in (-1, 0, 1) for dj in (-1, 0, 1))
+        return [k for cell in around for k in cells.get(cell, ())]
 
 
 # --------------------------------------------------------------------------- #
@@ -377,6 +426,111 @@ def _place_crowded(
     return placed
 
 
+class PuckSpotFinder:
+    """Random free spots for pucks, among pucks that it is told about and robots.
+
+    Each spot is the first candidate of a batch of uniform random ones that keeps
+    :data:`PLACEMENT_MARGIN_M` from the wall, from every puck (centres
+    :data:`PUCK_SPACING_M` apart) and from every robot's outline, pockets
+    included (:func:`robot_clearance`), as :func:`_puck_spots_ok` tests them.
+
+    Why: testing every candidate against every puck and every robot's outline
+    made placing 640 pucks among 64 robots (arena scale 4) take 8 s, and 2,560
+    among 256 robots over 100 s, nearly all of it in :func:`robot_clearance`.
+    A test can only fail on a puck within :data:`_PUCK_GAP_M` of a candidate, or
+    a robot whose bounding circle (:data:`BOUND_RADIUS_M` about
+    :data:`BOUND_CENTRE`) comes within :data:`_PUCK_CLEARANCE_M` of it: the pucks
+    and the robots' bounding centres are filed in cells of those sizes
+    (:class:`_CellGrid`), and a candidate is tested, by the same arithmetic,
+    against those in the cells around it only.  The candidates are tested in
+    order and the first that passes is taken, so the spots, and the random
+    numbers drawn, are those of testing against all
+    (``tests/test_placement_oracle.py``).  With a coordinate that is not finite
+    or huge (a broken physics step) the finder tests against all, as before.
+
+    Parameters
+    ----------
+    arena : Arena
+        The arena.
+    pucks : (M, 2) float
+        Centres of the pucks to keep clear of (:meth:`add` adds more).
+    robot_poses : (R, 3) float
+        Camera poses of the robots to keep clear of.
+    """
+
+    def __init__(self, arena: Arena, pucks: np.ndarray, robot_poses: np.ndarray) -> None:
+        self._arena = arena
+        self._poses = np.asarray(robot_poses, dtype=np.float64).reshape(-1, 3)
+        pucks = np.asarray(pucks, dtype=np.float64).reshape(-1, 2)
+        self._all_pairs = not (_fileable(pucks) and _fileable(self._poses))
+        self._pucks: list[list[float]] = pucks.tolist()
+        self._puck_cells = _CellGrid(_PUCK_GAP_M + _CELL_SLACK_M)
+        self._robot_cells = _CellGrid(BOUND_RADIUS_M + _PUCK_CLEARANCE_M + _CELL_SLACK_M)
+        if self._all_pairs:
+            return
+        for k, (x, y) in enumerate(self._pucks):
+            self._puck_cells.add(k, x, y)
+        centres = self._poses[:, :2] + rotate(BOUND_CENTRE, self._poses[:, 2])
+        for k, (x, y) in enumerate(centres.tolist()):
+            self._robot_cells.add(k, x, y)
+
+    def add(self, xy: np.ndarray) -> None:
+        """Keep later spots clear of a puck at ``xy (2,)`` too."""
+        xy = np.asarray(xy, dtype=np.float64).reshape(2)
+        x, y = xy.tolist()
+        if _fileable(xy):
+            self._puck_cells.add(len(self._pucks), x, y)
+        else:
+            self._all_pairs = True
+        self._pucks.append([x, y])
+
+    def find(self, rng: np.random.Generator, x_side: int = 0) -> np.ndarray | None:
+        """A free spot ``(2,)``, or None if :data:`MAX_PLACEMENT_TRIES` candidates found none.
+
+        ``x_side`` is -1 for ``x < 0``, 1 for ``x > 0``, 0 anywhere (see :func:`puck_sides`).
+        """
+        batch = 128
+        for _ in range(MAX_PLACEMENT_TRIES // batch):
+            cand = _uniform_points(rng, self._arena, batch, x_side)
+            k = self._first_free(cand)
+            if k >= 0:
+                return cand[k]
+        return None
+
+    def _first_free(self, cand: np.ndarray) -> int:
+        """Index of the first of the candidates ``(B, 2)`` that is free, or -1."""
+        if self._all_pairs:
+            pucks = np.array(self._pucks, dtype=np.float64).reshape(-1, 2)
+            ok = _puck_spots_ok(self._arena, cand, pucks, self._poses)
+            return int(np.argmax(ok)) if ok.any() else -1
+        inside = self._arena.sdf(cand) <= -_PUCK_CLEARANCE_M
+        for c in np.flatnonzero(inside).tolist():
+            x, y = cand[c].tolist()
+            if self._clear_of_pucks(x, y) and self._clear_of_robots(cand[c : c + 1]):
+                return c
+        return -1
+
+    def _clear_of_pucks(self, x: float, y: float) -> bool:
+        """Whether ``(x, y)`` is :data:`_PUCK_GAP_M` or more from every puck's centre."""
+        gap2 = _PUCK_GAP_M**2
+        pucks = self._pucks
+        for k in self._puck_cells.near(x, y):
+            px, py = pucks[k]
+            dx, dy = x - px, y - py
+            if dx * dx + dy * dy < gap2:
+                return False
+        return True
+
+    def _clear_of_robots(self, point: np.ndarray) -> bool:
+        """Whether the :func:`robot_clearance` of ``point (1, 2)`` is :data:`_PUCK_CLEARANCE_M`
+        or more (from the robots whose bounding circles come that close; the others are
+        further)."""
+        near = self._robot_cells.near(float(point[0, 0]), float(point[0, 1]))
+        if not near:
+            return True
+        return bool(robot_clearance(point, self._poses[near])[0] >= _PUCK_CLEARANCE_M)
+
+
 def free_puck_spot(
     rng: np.random.Generator,
     arena: Arena,
@@ -398,14 +552,10 @@ def free_puck_spot(
         Camera poses of the robots to keep clear of, pockets included.
     x_side : int
         -1 for ``x < 0``, 1 for ``x > 0``, 0 anywhere (see :func:`puck_sides`).
+
+    See :class:`PuckSpotFinder`, which finds several spots one after another.
     """
-    batch = 128
-    for _ in range(MAX_PLACEMENT_TRIES // batch):
-        cand = _uniform_points(rng, arena, batch, x_side)
-        ok = _puck_spots_ok(arena, cand, pucks, robot_poses)
-        if np.any(ok):
-            return cand[int(np.argmax(ok))]
-    return None
+    return PuckSpotFinder(arena, pucks, robot_poses).find(rng, x_side)
 
 
 def place_pucks(
@@ -425,8 +575,9 @@ def place_pucks(
     """
     n_pucks = len(sides)
     placed = np.zeros((n_pucks, 2))
+    finder = PuckSpotFinder(arena, placed[:0], robot_poses)
     for k in range(n_pucks):
-        spot = free_puck_spot(rng, arena, placed[:k], robot_poses, sides[k])
+        spot = finder.find(rng, sides[k])
         if spot is None:
             raise ValueError(
                 f"could not place puck {k} of n_pucks={n_pucks} in an arena of "
@@ -434,6 +585,7 @@ def place_pucks(
                 f"use fewer pucks or a larger arena"
             )
         placed[k] = spot
+        finder.add(spot)
     return placed
 
 
