@@ -73,3 +73,10 @@ def test_the_table_and_the_figure_against_the_robot_count(tmp_path):
     assert not fig_swarm_size(conds[:1], tmp_path / "none.png")
     assert not (tmp_path / "none.png").exists()
     assert np.isfinite(end_clusters(one, ["red"]).mean_major)
+
+
+def test_a_lone_puck_is_no_rival_even_where_it_is_a_tenth_of_its_colour(tmp_path):
+    last = _row(8, -0.8, 0.0, "red") + [(0.5, 0.5, "red"), (0.5, -0.5, "red")]
+    got = end_clusters(_write_pucks(tmp_path / "t", {100: last}), ["red"])
+    assert got.major_per_colour == (1,)
+    assert got.all_per_colour == (3,)

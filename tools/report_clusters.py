@@ -5,8 +5,9 @@ ones?  PC alone cannot tell (a PC of 60 % may be one cluster of 60 % and
 scattered pucks, or 60 % and a second cluster of 40 %).  At the last record of
 ``pucks.csv`` the global map's clusters are found as the metrics find them
 (pucks of a colour closer than 1.5 puck diameters are linked), and per colour
-the clusters that hold at least :data:`MAJOR_SHARE` of that colour's pucks are
-counted: one means consensus, two or more means rival clusters.
+the clusters that hold at least :data:`MAJOR_SHARE` of that colour's pucks,
+and at least :data:`MAJOR_MIN_PUCKS`, are counted: one means consensus, two
+or more means rival clusters.
 
 Where a sweep's conditions differ in their robot count, :func:`fig_swarm_size`
 plots STC, TWC, final PC and these clusters against the number of robots, one
@@ -27,6 +28,8 @@ from tools.metrics import global_clusters
 
 MAJOR_SHARE = 0.1
 """A cluster holding at least this share of its colour's pucks is counted as a rival."""
+MAJOR_MIN_PUCKS = 3
+"""... and at least this many pucks (with 10 pucks of a colour, 10 % is a lone puck)."""
 
 
 @dataclass(frozen=True)
@@ -34,7 +37,7 @@ class EndClusters:
     """The global map's clusters at a trial's last record."""
 
     step: int
-    major_per_colour: tuple[int, ...]  # clusters with >= MAJOR_SHARE of the colour's pucks
+    major_per_colour: tuple[int, ...]  # clusters of >= MAJOR_SHARE and MAJOR_MIN_PUCKS
     all_per_colour: tuple[int, ...]  # every cluster, singletons included
 
     @property
@@ -64,7 +67,8 @@ def end_clusters(trial_dir: Path, colours: Sequence[str]) -> EndClusters | None:
     every = [0] * len(colours)
     for c in clusters:
         every[c.colour_index] += 1
-        major[c.colour_index] += c.size >= MAJOR_SHARE * per_colour[c.colour_index]
+        need = max(MAJOR_MIN_PUCKS, MAJOR_SHARE * per_colour[c.colour_index])
+        major[c.colour_index] += c.size >= need
     return EndClusters(int(last[0]["step"]), tuple(major), tuple(every))
 
 
@@ -81,8 +85,8 @@ def clusters_table(conds: Sequence[Any]) -> list[str]:
     """Markdown lines: per condition, the rival clusters per colour at the end."""
     lines = [
         f"Clusters at each trial's last record, per colour: those holding at least "
-        f"{MAJOR_SHARE:.0%} of the colour's pucks (1 is consensus on one cluster), and all "
-        "clusters, single pucks included.",
+        f"{MAJOR_SHARE:.0%} of the colour's pucks and at least {MAJOR_MIN_PUCKS} pucks (1 is "
+        "consensus on one cluster), and all clusters, single pucks included.",
         "",
         "| condition | trials | clusters >= 10 % per colour, mean | trials with one per colour "
         "| max | all clusters per colour, mean |",
