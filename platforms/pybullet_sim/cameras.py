@@ -36,6 +36,9 @@ FACE_PX_RANGE = (8, 512)
 """Allowed cube-face resolutions of the rendered camera (``face_px``), inclusive."""
 FACE_PX_DEFAULT = 64
 """The rendered camera's default cube-face resolution."""
+FEW_ROBOTS = 12
+"""Up to this many robots the projected camera turns their poses in plain Python;
+beyond it, in one batch of array operations (the same values, bit for bit)."""
 
 
 @dataclass(frozen=True)
@@ -234,6 +237,7 @@ class ProjectedCamera:
         c = (np.arange(n) + 0.5) * cell_m - self.origin_m
         self.base = floor_raster(c, half_width_m=half_width_m, corner_radius_m=corner_radius_m)
         self.raster = self.base.copy()
+        self._hull_xy = [tuple(v) for v in _hull_polygon_m().tolist()]
         self._hull_arrays = tuple(_hull_polygon_m().T[:, None, :])  # hx, hy: (1, V) each
         self._drawn = _Drawn(np.zeros(0, np.intp), [], True)  # what the last draw() drew
         self._labels: tuple[tuple[bytes, int], np.ndarray] | None = None
@@ -348,18 +352,47 @@ class ProjectedCamera:
         poses = _pose_rows(robot_poses)
         if not poses:
             return []
-        us, vs = self._hull_vertices(poses)
-        n = self.raster_n
-        # The hulls' bounding boxes in cells, widened by what fillPoly may round to.
-        r0 = np.clip((vs.min(axis=1) >> 4) - 2, 0, n).tolist()
-        r1 = np.clip((vs.max(axis=1) >> 4) + 3, 0, n).tolist()
-        c0 = np.clip((us.min(axis=1) >> 4) - 2, 0, n).tolist()
-        c1 = np.clip((us.max(axis=1) >> 4) + 3, 0, n).tolist()
+        if len(poses) <= FEW_ROBOTS:
+            pts, boxes = self._hulls_few(poses)
+        else:
+            us, vs = self._hull_vertices(poses)
+            n = self.raster_n
+            # The hulls' bounding boxes in cells, widened by what fillPoly may round to.
+            r0 = np.clip((vs.min(axis=1) >> 4) - 2, 0, n).tolist()
+            r1 = np.clip((vs.max(axis=1) >> 4) + 3, 0, n).tolist()
+            c0 = np.clip((us.min(axis=1) >> 4) - 2, 0, n).tolist()
+            c1 = np.clip((us.max(axis=1) >> 4) + 3, 0, n).tolist()
+            pts = np.stack([us, vs], axis=-1).astype(np.int32)
+            boxes = list(zip(r0, r1, c0, c1, strict=True))
         # One (R, V, 2) array: OpenCV takes each row as a polygon (the stubs ask for a
         # sequence of arrays, which costs a conversion per robot).
-        pts = np.stack([us, vs], axis=-1).astype(np.int32)
         cv2.fillPoly(self.raster, pts, L.ROBOT, cv2.LINE_8, 4)  # type: ignore[call-overload]
-        return list(zip(r0, r1, c0, c1, strict=True))
+        return boxes
+
+    def _hulls_few(self, poses: list) -> tuple[np.ndarray, list[tuple[int, int, int, int]]]:
+        """The hull vertices ``(R, V, 2) int32`` and boxes of :meth:`_draw_hulls`, robot
+        by robot in plain Python, which beats small numpy calls for a few robots of a
+        few vertices each (the values of :meth:`_hull_vertices`)."""
+        n = self.raster_n
+        inv = 1.0 / self.cell_m
+        o = self.origin_m
+        boxes: list[tuple[int, int, int, int]] = []
+        polys = []
+        hull = self._hull_xy
+        for x, y, th in poses:
+            c, s = math.cos(th), math.sin(th)
+            us = [round(((x + c * hx - s * hy + o) * inv - 0.5) * 16.0) for hx, hy in hull]
+            vs = [round(((o - (y + s * hx + c * hy)) * inv - 0.5) * 16.0) for hx, hy in hull]
+            polys.append(list(zip(us, vs, strict=True)))
+            boxes.append(
+                (
+                    min(max((min(vs) >> 4) - 2, 0), n),
+                    min(max((max(vs) >> 4) + 3, 0), n),
+                    min(max((min(us) >> 4) - 2, 0), n),
+                    min(max((max(us) >> 4) + 3, 0), n),
+                )
+            )
+        return np.array(polys, np.int32), boxes
 
     def _hull_vertices(self, poses: list) -> tuple[np.ndarray, np.ndarray]:
         """Every robot's hull vertices in raster cells with 4 fractional bits
@@ -427,13 +460,22 @@ class ProjectedCamera:
         # Raster coordinates are an affine map of the robot-frame points: one matmul.
         # Rows 0..R-1 give raster columns, rows R..2R-1 raster rows, so that both
         # halves of the product are contiguous maps.  (cos and sin from math, as
-        # everywhere the poses are turned; math's are numpy's.)
-        x, y, th = (np.array(col, np.float64) for col in zip(*poses, strict=True))
-        c = np.array([math.cos(t) for t in th.tolist()])
-        s = np.array([math.sin(t) for t in th.tolist()])
-        cols = np.column_stack([c * inv, -s * inv, (x + o) * inv - 0.5])
-        rows = np.column_stack([-s * inv, -c * inv, (o - y) * inv - 0.5])
-        m = np.vstack([cols, rows]).astype(np.float32)
+        # everywhere the poses are turned; math's are numpy's.  A few robots: the
+        # rows are built in plain Python, which beats small numpy calls.)
+        if nr <= FEW_ROBOTS:
+            cols, rows = [], []
+            for x, y, th in poses:
+                c, s = math.cos(th), math.sin(th)
+                cols.append((c * inv, -s * inv, (x + o) * inv - 0.5))
+                rows.append((-s * inv, -c * inv, (o - y) * inv - 0.5))
+            m = np.array(cols + rows, np.float32).reshape(2 * nr, 3)
+        else:
+            x, y, th = (np.array(col, np.float64) for col in zip(*poses, strict=True))
+            c = np.array([math.cos(t) for t in th.tolist()])
+            s = np.array([math.sin(t) for t in th.tolist()])
+            cols_a = np.column_stack([c * inv, -s * inv, (x + o) * inv - 0.5])
+            rows_a = np.column_stack([-s * inv, -c * inv, (o - y) * inv - 0.5])
+            m = np.vstack([cols_a, rows_a]).astype(np.float32)
         q = m @ self._pts_h  # (2R, n)
         # One map row per robot: cv2.remap takes maps of fewer than 32,767 columns
         # (SHRT_MAX), and a single row of R * n pixels passes that from 7 robots.
