@@ -19,7 +19,7 @@ import yaml
 from conftest import REPO
 
 from tools.cli import main
-from tools.config import ConfigError
+from tools.config import ConfigError, flatten
 from tools.sweep import (
     FAULT_COLUMNS,
     load_sweep,
@@ -419,7 +419,10 @@ EXPERIMENTS = sorted((REPO / "configs" / "experiments").glob("*.yaml"))
 @pytest.mark.parametrize("path", EXPERIMENTS, ids=lambda p: p.stem)
 def test_every_shipped_sweep_is_valid(path):
     sw = load_sweep(path)  # builds and validates every condition's config
-    assert sw.trials == 20 and sw.steps == 100_000
+    if path.stem == "scaling":  # beyond the paper: its own plan
+        assert sw.trials >= 10 and sw.steps >= 20_000
+    else:
+        assert sw.trials == 20 and sw.steps == 100_000
     assert len({c.slug for c in sw.conditions}) == len(sw.conditions) >= 3
     assert sw.description
 
@@ -437,6 +440,14 @@ def test_shipped_sweeps_are_the_papers_experiments():
         }
 
     assert kinds("standard") == {("bhd", (), 1), ("probseek", (), 1), ("cachecons", (), 1)}
+    for name, key, values in (
+        ("pucks", "pucks.count", {20, 40, 80, 160}),
+        ("arena_scale", "arena.scale", {1.0, 2.0, 4.0, 8.0}),
+        ("robots", "robots.count", {1, 2, 3, 4, 7, 8, 64}),
+    ):
+        sw = load_sweep(REPO / "configs" / "experiments" / f"{name}.yaml")
+        pairs = {(c.config.behaviour.name, flatten(c.config.to_dict())[key]) for c in sw.conditions}
+        assert pairs == {(b, v) for b in ("probseek", "cachecons") for v in values}, name
     ignore = (("separation", "ignore"),)
     assert kinds("colours") == {
         (b, p, c)
@@ -451,13 +462,6 @@ def test_shipped_sweeps_are_the_papers_experiments():
     k2 = load_sweep(REPO / "configs" / "experiments" / "probseek_k2.yaml")
     assert [c.config.behaviour.params["k2"] for c in k2.conditions] == [1, 2, 4, 8, 16]
     assert {c.config.behaviour.name for c in k2.conditions} == {"probseek"}
-    for name, path, values in (
-        ("pucks", ("pucks", "count"), [20, 40, 80, 160]),
-        ("arena_scale", ("arena", "scale"), [1, 2, 4, 8]),
-        ("robots", ("robots", "count"), [1, 2, 4, 8]),
-    ):
-        sw = load_sweep(REPO / "configs" / "experiments" / f"{name}.yaml")
-        assert [c.config.to_dict()[path[0]][path[1]] for c in sw.conditions] == values
     dist = load_sweep(REPO / "configs" / "experiments" / "disturbances.yaml")
     got = {
         (
