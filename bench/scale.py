@@ -81,11 +81,14 @@ pin_numerical_threads()  # before numpy loads, as the cachecons command does
 
 import cv2  # noqa: E402
 
-from behaviours import BehaviourContext, make_behaviour  # noqa: E402
 from tools.config import ConfigError, TrialConfig, config_from_dict  # noqa: E402
 from tools.sweep_worker import THREAD_ENV  # noqa: E402
-from tools.trial import fault_counts, make_platform_for, trial_generators  # noqa: E402
-from visionmap.geometry import ARENA_WIDTH_M  # noqa: E402
+from tools.trial import (  # noqa: E402
+    fault_counts,
+    make_behaviours,
+    make_platform_for,
+    trial_generators,
+)
 
 MEMORY_GROWTH_LIMIT = 1.25
 """Largest allowed rise of the peak's growth per added robot or puck, step to step."""
@@ -176,17 +179,7 @@ def build(cfg: TrialConfig) -> tuple[Any, list, list]:
 
     Raises ConfigError when the platform refuses the size."""
     rngs, _ = trial_generators(cfg.seed, cfg.robots.count)
-    context_w = ARENA_WIDTH_M * cfg.arena.scale
-    behaviours = [
-        make_behaviour(
-            cfg.behaviour.name,
-            cfg.behaviour.params,
-            context=BehaviourContext(
-                colours=cfg.colour_names(), arena_width_m=context_w, robot_index=i
-            ),
-        )
-        for i in range(cfg.robots.count)
-    ]
+    behaviours = make_behaviours(cfg)
     return make_platform_for(cfg), behaviours, rngs
 
 

@@ -126,6 +126,21 @@ def make_platform_for(cfg: TrialConfig) -> Platform:
         raise ConfigError(str(e)) from None
 
 
+def make_behaviours(cfg: TrialConfig) -> list:
+    """One behaviour per robot of ``cfg``, each told the colours, the arena's width
+    and its own index."""
+    colours = cfg.colour_names()
+    arena_w = ARENA_WIDTH_M * cfg.arena.scale
+    return [
+        make_behaviour(
+            cfg.behaviour.name,
+            cfg.behaviour.params,
+            context=BehaviourContext(colours=colours, arena_width_m=arena_w, robot_index=i),
+        )
+        for i in range(cfg.robots.count)
+    ]
+
+
 def trial_generators(
     seed: int, n_robots: int
 ) -> tuple[list[np.random.Generator], np.random.Generator]:
@@ -298,15 +313,7 @@ def _run_trial(
     done_before = _check_out_dir(out, cfg, resume=resume, overwrite=overwrite)
     colours = cfg.colour_names()
     rngs, dist_rng = trial_generators(cfg.seed, cfg.robots.count)
-    arena_w = ARENA_WIDTH_M * cfg.arena.scale
-    behaviours = [
-        make_behaviour(
-            cfg.behaviour.name,
-            cfg.behaviour.params,
-            context=BehaviourContext(colours=colours, arena_width_m=arena_w, robot_index=i),
-        )
-        for i in range(cfg.robots.count)
-    ]
+    behaviours = make_behaviours(cfg)
     t_start = time.perf_counter()
     sim = make_platform_for(cfg)
     try:
