@@ -16,6 +16,7 @@ import math
 import re
 import subprocess
 import sys
+import threading
 import time
 
 import numpy as np
@@ -26,7 +27,7 @@ from conftest import REPO
 from behaviours import BehaviourContext, Command, make_behaviour
 from platforms import PLATFORMS, WorldSpec, make_platform
 from platforms.conformance import check_platform
-from platforms.srv1 import SRV1Platform
+from platforms.srv1 import SRV1Platform, WorldLost
 from platforms.srv1.config import parse_config
 from tools.config import config_from_dict
 from tools.srv1_emulator import (
@@ -36,6 +37,7 @@ from tools.srv1_emulator import (
     make_sim_calibration,
     sim_calibration_path,
 )
+from tools.trace import read_trace
 from tools.trial import run_trial
 from visionmap import calibration as C
 
@@ -271,6 +273,59 @@ def test_an_interrupted_trial_stops_every_robot(tmp_path):
         assert [r.last_drive for r in emu.robots] == [(0, 0, 0), (0, 0, 0)]
         assert all(r.requests > 12 for r in emu.robots)  # 5 steps of grabs and drives
     assert json.loads((tmp_path / "i" / "summary.json").read_text())["status"] == "interrupted"
+
+
+def _metrics_pc(run_dir) -> list[float]:
+    with open(run_dir / "metrics.csv") as fh:
+        return [float(r["pc"]) for r in csv.DictReader(fh)]
+
+
+def test_an_overhead_camera_lost_mid_trial_stops_the_robots_and_fails_the_trial(tmp_path, caplog):
+    out = tmp_path / "lost"
+    with Emulator(emulator_config_from_dict(SMALL)) as emu:
+        cfg = config_from_dict(trial_config(emu, 3000, lost_after_s=0.5))
+        cut = threading.Timer(1.5, emu.cut_overhead)
+        cut.start()
+        with (
+            caplog.at_level(logging.WARNING, "platforms.srv1.platform"),
+            pytest.raises(WorldLost, match=r"overhead camera http://\S+: no frame for 0\.\d s"),
+        ):
+            run_trial(cfg, out)
+        cut.join()
+        # The robots were stopped (zero speeds, no time limit), not left to their last run.
+        assert [r.last_drive for r in emu.robots] == [(0, 0, 0), (0, 0, 0)]
+    said = [r.getMessage() for r in caplog.records if "overhead camera" in r.getMessage()]
+    assert len(said) == 1, said  # one warning, then a count (in the error)
+    assert json.loads((out / "summary.json").read_text())["status"] != "complete"
+    pc = _metrics_pc(out)
+    assert len(pc) >= 2 and min(pc) > 0  # the pucks last seen are held, not dropped to 0 %
+    trace = read_trace(out)
+    assert len(trace.steps) >= 2 and np.isfinite(trace.puck_xy_m).all()
+
+
+def test_every_robot_lost_mid_trial_fails_the_trial_naming_them(tmp_path, caplog):
+    with Emulator(emulator_config_from_dict(SMALL)) as emu:
+        params = {"timeout_s": 0.2, "retry": {"first_s": 0.05, "longest_s": 0.1}}
+        cfg = config_from_dict(trial_config(emu, 3000, lost_after_s=0.5, **params))
+        cut = threading.Timer(1.5, emu.cut_robots)
+        cut.start()
+        with (
+            caplog.at_level(logging.WARNING, "platforms.srv1.platform"),
+            pytest.raises(WorldLost, match=r"every robot has been down for 0\.\d s \(robot 0: "),
+        ):
+            run_trial(cfg, tmp_path / "gone")
+        cut.join()
+    downs = [r.getMessage() for r in caplog.records if " is down " in r.getMessage()]
+    assert len(downs) <= 4, downs  # once per robot going down, not once per step
+    assert json.loads((tmp_path / "gone" / "summary.json").read_text())["status"] != "complete"
+    assert len(read_trace(tmp_path / "gone").steps) >= 2
+
+
+def test_lost_after_s_is_checked():
+    with Emulator(emulator_config_from_dict(SMALL)) as emu:
+        with pytest.raises(ValueError, match=r"lost_after_s: must be a number in \(0, 3600\]"):
+            parse_config(emu.platform_config(lost_after_s=0))
+        assert parse_config(emu.platform_config()).lost_after_s == 5.0
 
 
 def test_the_same_behaviour_instance_runs_on_both_platforms():

@@ -2,7 +2,9 @@
 
 Every error a user can cause (a bad config or click file, a path that cannot
 be written, a platform that refuses the trial) is one line on stderr and exit
-status 2; Ctrl-C, even during the imports, is one line and status 130.  Only
+status 2; any other exception is a bug, one line saying "internal error" and
+status 1 (its traceback too with ``-v``); Ctrl-C, even during the imports, is
+one line and status 130.  Only
 this module's standard-library imports run before ``main``'s guard, so that a
 Ctrl-C while numpy or pybullet load is caught too.
 """
@@ -13,6 +15,7 @@ import argparse
 import logging
 import os
 import sys
+import traceback
 from collections.abc import Sequence
 
 
@@ -70,11 +73,13 @@ def pin_numerical_threads() -> None:
 
 def main(argv: Sequence[str] | None = None) -> int:
     command = "cachecons"
+    verbose = False
     try:
         pin_numerical_threads()
         parser = build_parser()
         args = parser.parse_args(argv)
         command = f"cachecons {args.command}"
+        verbose = args.verbose > 0
         logging.basicConfig(
             level=logging.WARNING - 10 * min(args.verbose, 2),
             format="%(levelname)s %(name)s: %(message)s",
@@ -85,28 +90,40 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 130
     except Exception as e:
         message = user_error_message(e)
-        if message is None:
-            raise
-        print(f"{command}: error: {message}", file=sys.stderr)
-        return 2
+        if message is not None:
+            print(f"{command}: error: {message}", file=sys.stderr)
+            return 2
+        if verbose:
+            traceback.print_exception(e, file=sys.stderr)
+        what = f"{type(e).__name__}: {e}" if str(e) else type(e).__name__
+        hint = "" if verbose else " (run with -v for the traceback)"
+        print(f"{command}: internal error: {what}{hint}", file=sys.stderr)
+        return 1
 
 
 def user_error_message(e: BaseException) -> str | None:
     """The one-line message of an error the user can cause, or None for a bug.
 
-    Input errors (the project's ``ValueError`` subclasses: configs, clicks,
-    palettes, calibrations) carry their own message naming the file and the
-    field; an ``OSError`` is said as its path and the system's reason."""
+    The project's own error classes carry a message naming the file and the
+    field: bad input (:class:`visionmap.errors.InputError`: configs, clicks,
+    palettes, calibrations, placements), an unknown plugin name, a resume
+    that does not replay, robots that do not answer or a platform that lost
+    its world.  An ``OSError`` is said as its path and the system's reason.
+    Any other exception, a plain ``ValueError`` included, is a bug."""
     if isinstance(e, OSError):
         where = e.filename if e.filename is not None else ""
         reason = e.strerror or str(e)
         return f"{where}: {reason}" if where else reason
     from behaviours.registry import RegistryError
     from tools.trial import ReplayMismatch
+    from visionmap.errors import InputError
 
-    if isinstance(e, ValueError | RegistryError | ReplayMismatch):
-        return str(e)
-    return None
+    ours: tuple[type[BaseException], ...] = (InputError, RegistryError, ReplayMismatch)
+    # The srv1 platform's, if it was loaded (an error cannot come from a module never imported).
+    client, platform = (sys.modules.get(f"platforms.srv1.{m}") for m in ("client", "platform"))
+    ours += (client.SRV1Error,) if client is not None else ()
+    ours += (platform.WorldLost,) if platform is not None else ()
+    return str(e) if isinstance(e, ours) else None
 
 
 def entry() -> None:

@@ -24,11 +24,12 @@ from typing import Any
 import yaml
 
 from platforms.base import WorldSpec
+from visionmap.errors import InputError
 from visionmap.labels import DEFAULT_PUCK_COLOURS, MAX_PUCK_COLOURS
 from visionmap.suggest import did_you_mean
 
 
-class ConfigError(ValueError):
+class ConfigError(InputError):
     """A configuration value is missing, unknown or out of range; names the YAML path."""
 
 

@@ -971,15 +971,24 @@ class Emulator:
         if self.stopping.is_set():
             return
         self.stopping.set()
+        self.cut_overhead()
+        self.cut_robots()
+        self.arena.close()
+
+    def cut_overhead(self) -> None:
+        """Stop serving the overhead camera, as a pulled cable would (safe to call twice)."""
         if self._http is not None:
             if self._http_thread is not None:
                 self._http.shutdown()
             self._http.server_close()
+            self._http = None
+
+    def cut_robots(self) -> None:
+        """Stop serving every robot and close their connections, as robots switched off."""
         for r in self.robots:
             r.close()
             if r.thread.is_alive():
                 r.thread.join(1.0)
-        self.arena.close()
 
     def __enter__(self) -> Emulator:
         return self.start()

@@ -47,6 +47,7 @@ from typing import Any
 
 import numpy as np
 
+from visionmap.errors import InputError
 from visionmap.geometry import PUCK_RADIUS_M
 
 log = logging.getLogger(__name__)
@@ -74,7 +75,7 @@ _CHUNK_ARRAYS = (
 )
 
 
-class TraceError(ValueError):
+class TraceError(InputError):
     """A trace that cannot be read at all (its ``meta.json``); names the file."""
 
 

@@ -62,6 +62,7 @@ from tools.trace import (
     TraceError,
     TraceReader,
 )
+from visionmap.errors import InputError
 from visionmap.geometry import ARENA_CORNER_RADIUS_M, ARENA_WIDTH_M, PUCK_RADIUS_M
 
 log = logging.getLogger(__name__)
@@ -82,7 +83,7 @@ _CSP = (
 )
 
 
-class ViewError(ValueError):
+class ViewError(InputError):
     """The view cannot start: not a trial directory, a port in use, an unwritable export."""
 
 

@@ -66,6 +66,7 @@ from scipy.optimize import least_squares
 from scipy.spatial import Delaunay, QhullError, cKDTree
 
 from visionmap.camera import FisheyeCamera
+from visionmap.errors import InputError
 from visionmap.suggest import did_you_mean
 
 log = logging.getLogger(__name__)
@@ -77,7 +78,7 @@ DEFAULT_MAX_RANGE_M = 1.0
 """How far the ``model`` calibration sees by default, metres from the robot origin."""
 
 
-class CalibrationInputError(ValueError):
+class CalibrationInputError(InputError):
     """Bad calibration input; the message names the file and the line or field."""
 
 

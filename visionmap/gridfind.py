@@ -76,6 +76,7 @@ from scipy.spatial import cKDTree
 from visionmap import calibration as C
 from visionmap import labels as L
 from visionmap.camera import FisheyeCamera
+from visionmap.errors import InputError
 from visionmap.geometry import PUCK_DOT_RADIUS_M
 from visionmap.palette import Palette
 from visionmap.suggest import did_you_mean
@@ -88,11 +89,11 @@ MAX_GRID_EXTENT_M = 10.0
 LAYOUT_FORMAT = "cachecons-grid/1"
 
 
-class GridLayoutError(ValueError):
+class GridLayoutError(InputError):
     """A grid layout (or its YAML file) is malformed; the message names the file and field."""
 
 
-class GridNotFoundError(ValueError):
+class GridNotFoundError(InputError):
     """Too few of the grid's pucks were found and paired with confidence to calibrate."""
 
 

@@ -26,10 +26,11 @@ from pathlib import Path
 import yaml
 
 from visionmap import labels as L
+from visionmap.errors import InputError
 from visionmap.suggest import did_you_mean
 
 
-class PaletteError(ValueError):
+class PaletteError(InputError):
     """A palette file is malformed; the message names the file and the field."""
 
 

@@ -27,7 +27,7 @@ from platforms.srv1.client import (
     SRV1Timeout,
 )
 from platforms.srv1.drive import DriveMapping
-from platforms.srv1.platform import SRV1Platform
+from platforms.srv1.platform import SRV1Platform, WorldLost
 from platforms.srv1.tracker import (
     PinholeCamera,
     PuckLocator,
@@ -54,6 +54,7 @@ __all__ = [
     "SRV1Timeout",
     "TagPose",
     "TagTracker",
+    "WorldLost",
     "apply_homography",
     "fit_homography",
     "homography_from_tags",

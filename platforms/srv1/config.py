@@ -19,6 +19,7 @@ the file's folder; inline ones to the working directory::
       pucks: {homography: pucks.yaml, palette: srv1}   # optional
     drive: {run_s: 0.075, speed_at_100_m_s: 0.201, track_m: 0.10, wait_for_run: true}
     log_every_s: 10
+    lost_after_s: 5.0               # the overhead camera gone, or every robot down: fail
 
 ``palette`` is a built-in palette's name (``srv1``, ``sim``) or a path.  A
 robot's ``tag_offset_m`` is where its tag's centre is in the robot frame
@@ -140,6 +141,9 @@ class SRV1Config:
     connect_timeout_s: float = 1.0
     retry: RetrySpec = field(default_factory=RetrySpec)
     log_every_s: float = 10.0
+    lost_after_s: float = 5.0
+    """How long the overhead camera may give no frame, or every robot be down,
+    before the platform stops the robots and the trial fails."""
     source: str = "<inline>"
 
 
@@ -271,6 +275,7 @@ _TOP = (
     "connect_timeout_s",
     "retry",
     "log_every_s",
+    "lost_after_s",
     "description",
 )
 _ROBOT = (
@@ -407,6 +412,7 @@ def parse_config(data: Any, *, base: str | Path = ".", source: str = "<inline>")
         connect_timeout_s=top.number("connect_timeout_s", timeout, hi=60.0),
         retry=retry,
         log_every_s=top.number("log_every_s", 10.0, hi=1e6),
+        lost_after_s=top.number("lost_after_s", 5.0, hi=3600.0),
         source=source,
     )
 

@@ -21,6 +21,14 @@ the platform sends it nothing.  A robot whose tag the overhead camera has
 not seen for ``overhead.tags.hold_s`` has no pose (``pose_m_rad`` None):
 CACHECONS stops it, the others carry on without.
 
+A platform that loses its world says so: when the overhead camera has given
+no frame, or every robot has been down, for longer than ``lost_after_s``
+(5 s by default), the step stops every robot and raises :class:`WorldLost`,
+one error naming what was lost, and the trial fails.  Until then the world
+state holds the last pucks the camera saw, and a failing camera is warned
+about once, then counted (the count is in the warning when it comes back,
+and in the error).
+
 The world state comes from the overhead camera: the robots' poses from their
 tags (the last seen, NaN before the first), the pucks from their dots
 (``overhead.pucks``; none when it is not set).  It sees only the pucks that
@@ -77,6 +85,31 @@ log = logging.getLogger(__name__)
 _CAMERA_DEFAULTS = {"type": "projected", "view": "paper", "max_range_m": None, "face_px": None}
 """The trial config's camera section as its defaults leave it: the only one the robots'
 own cameras accept."""
+
+
+class WorldLost(Exception):
+    """The platform has lost its world (the overhead camera, or every robot) for too long."""
+
+
+@dataclass
+class _Outage:
+    """A run of failures of one source: warned about once, then counted."""
+
+    since: float | None = None
+    count: int = 0
+    last: str = ""
+
+    def fail(self, error: BaseException, now: float) -> bool:
+        """Count a failure; True for the first of the run (the one to warn about)."""
+        first = self.since is None
+        if first:
+            self.since = now
+        self.count += 1
+        self.last = str(error)
+        return first
+
+    def lasted_s(self, now: float) -> float:
+        return now - self.since if self.since is not None else 0.0
 
 
 @dataclass
@@ -186,6 +219,8 @@ class SRV1Platform:
         self._obs: list[Observation] | None = None
         self._frame: tuple[dict[int, TagPose], tuple[np.ndarray, np.ndarray] | None] | None = None
         self._last_poses = np.full((self.n_robots, 3), np.nan)
+        self._last_pucks: tuple[np.ndarray, np.ndarray] | None = None
+        self._overhead_outage = _Outage()
         self._log_t = time.monotonic()
         self._log_step = 0
         # Stop the robots at interpreter exit if close() was never called.
@@ -248,6 +283,8 @@ class SRV1Platform:
         self._frame = None
         self._tracker.reset()
         self._last_poses[:] = np.nan
+        self._last_pucks = None
+        self._overhead_outage = _Outage()
         for k in self._links:
             k.carried = None
 
@@ -288,7 +325,11 @@ class SRV1Platform:
     def world_state(self) -> WorldState:
         """Robot poses and pucks as the overhead camera sees them now."""
         self._check_open()
-        poses, pucks = self._overhead_frame()
+        try:
+            poses, pucks = self._overhead_frame()
+        except BaseException:
+            self._stop_robots()
+            raise
         self._update_poses(poses)
         xy, colour = pucks if pucks is not None else (np.zeros((0, 2)), np.zeros(0, np.int64))
         return WorldState(
@@ -467,20 +508,65 @@ class SRV1Platform:
         return self._frame
 
     def _grab_overhead(self) -> tuple[dict[int, TagPose], tuple[np.ndarray, np.ndarray] | None]:
+        """The tags and pucks of a new overhead image; held ones while the camera fails."""
         t0 = time.perf_counter()
         assert self._source is not None
         try:
             image, t_s = self._source.grab()
         except SRV1Error as e:
-            log.warning("srv1: overhead camera: %s (the robots keep their held poses)", e)
             now = time.monotonic()
+            self._overhead_failed(e, now)
             poses = self._tracker.locate(np.zeros((8, 8), np.uint8), now)
             self.timings["overhead"] += time.perf_counter() - t0
-            return poses, None
+            return poses, self._last_pucks
+        self._overhead_back()
         poses = self._tracker.locate(image, t_s)
         pucks = self._pucks.locate(image) if self._pucks is not None else None
+        if pucks is not None:
+            self._last_pucks = pucks
         self.timings["overhead"] += time.perf_counter() - t0
         return poses, pucks
+
+    def _overhead_failed(self, error: SRV1Error, now: float) -> None:
+        """Warn about the first failed grab of a run; fail once the run passes lost_after_s."""
+        out = self._overhead_outage
+        if out.fail(error, now):
+            log.warning(
+                "srv1: overhead camera: %s (the robots keep their held poses; the trial "
+                "fails if it gives no frame for %g s)",
+                error,
+                self.config.lost_after_s,
+            )
+        if out.lasted_s(now) > self.config.lost_after_s:
+            raise WorldLost(
+                f"{self.config.source}: overhead camera {self.config.overhead.source}: no frame "
+                f"for {out.lasted_s(now):.1f} s ({out.count} grabs failed; the last: "
+                f"{out.last}); every robot was stopped"
+            )
+
+    def _overhead_back(self) -> None:
+        out = self._overhead_outage
+        if out.since is not None:
+            log.warning(
+                "srv1: overhead camera is back after %.1f s (%d grabs failed)",
+                out.lasted_s(time.monotonic()),
+                out.count,
+            )
+            self._overhead_outage = _Outage()
+
+    def _check_robots_answer(self) -> None:
+        """Fail when every robot has been down for longer than lost_after_s."""
+        if any(k.up for k in self._links):
+            return
+        now = time.monotonic()
+        since = max(k.down_since if k.down_since is not None else now for k in self._links)
+        if now - since <= self.config.lost_after_s:
+            return
+        reasons = "; ".join(f"robot {k.spec.id}: {k.down_reason}" for k in self._links)
+        raise WorldLost(
+            f"{self.config.source}: every robot has been down for {now - since:.1f} s "
+            f"({reasons}); every robot was stopped"
+        )
 
     def _update_poses(self, poses: dict[int, TagPose]) -> list[tuple[float, float, float] | None]:
         """Robot poses from their tags (None where not localised); keeps the last known."""
@@ -537,6 +623,7 @@ class SRV1Platform:
             self.timings[f"robot_{k.spec.id}_down"] = k.down_total_s + down
             image = k.image if k.image is not None else self._grey(k)
             obs.append(Observation(image, poses[i], self._step, None))
+        self._check_robots_answer()
         return obs
 
     def _grey(self, k: _Link) -> np.ndarray:
@@ -650,4 +737,4 @@ def _stop_all(clients: list[SRV1Client]) -> None:
         t.join()
 
 
-__all__ = ["RoundTrips", "SRV1Platform", "smallest_tag_side_px"]
+__all__ = ["RoundTrips", "SRV1Platform", "WorldLost", "smallest_tag_side_px"]
