@@ -135,6 +135,8 @@ def params_from_dict(cls: type, values: dict[str, Any], *, where: str = "params"
                 if isinstance(v, bool) or not isinstance(v, int | float):
                     raise TypeError
                 v = float(v)
+                if not math.isfinite(v):
+                    raise ValueError(f"{where}.{k}: must be a finite number, got {v!r}")
             elif ftype == "str" and not isinstance(v, str):
                 raise TypeError
         except TypeError:

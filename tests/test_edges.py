@@ -338,9 +338,13 @@ def test_behaviours_lists_every_behaviour_and_its_parameters(capsys):
 
 
 def test_a_trial_with_a_calibration_file_of_ones_own(tmp_path, capsys):
+    # The simulated camera's clicks and gripper masks, as `cachecons sim-calibrate` writes them.
     cal = tmp_path / "my_robot.npz"
-    clicks = REPO / "calib_data" / "synthetic" / "clicks_160x120.csv"
-    assert main(["calibrate", str(clicks), "--image-size", "160x120", "-o", str(cal)]) == 0
+    sim = REPO / "calib_data" / "sim"
+    masks = ["--gripper-body", str(sim / "gripper_body_160x120.png")]
+    masks += ["--gripper-hole", str(sim / "gripper_hole_160x120.png")]
+    args = [str(sim / "clicks_160x120.csv"), "--image-size", "160x120", *masks, "-o", str(cal)]
+    assert main(["calibrate", *args]) == 0
     data = SMALL | {"platform": {"name": "pybullet_sim", "params": {"calibration": str(cal)}}}
     p = write_config(tmp_path, data)
     code, _, err = run_cli(capsys, "trial", p, "--out", tmp_path / "out", "--no-progress")

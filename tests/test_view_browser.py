@@ -25,9 +25,19 @@ logging.getLogger("platforms.pybullet_sim.physics").setLevel(logging.ERROR)
 
 CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
 CHROMEDRIVER = shutil.which("chromedriver") or "/usr/bin/chromedriver"
-if not (Path(CHROMIUM).is_file() and Path(CHROMEDRIVER).is_file()):
+
+
+def _missing_browser_parts() -> list[str]:
+    """What of the browser is not installed, each with the Debian package that has it."""
+    parts = [("chromium", CHROMIUM, "chromium"), ("chromedriver", CHROMEDRIVER, "chromium-driver")]
+    return [
+        f"{name} ({path}; package {pkg})" for name, path, pkg in parts if not Path(path).is_file()
+    ]
+
+
+if _missing_browser_parts():
     pytest.skip(
-        f"headless Chromium not found ({CHROMIUM}, {CHROMEDRIVER}): "
+        f"not found: {', '.join(_missing_browser_parts())}: "
         "apt-get install -y chromium chromium-driver (.ci/run does)",
         allow_module_level=True,
     )

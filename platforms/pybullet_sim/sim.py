@@ -21,6 +21,7 @@ import numpy as np
 
 from behaviours.contract import Command, Observation
 from platforms.base import WorldSpec, WorldState
+from platforms.pybullet_sim.arena import Arena
 from platforms.pybullet_sim.cameras import (
     FACE_PX_DEFAULT,
     FACE_PX_RANGE,
@@ -30,6 +31,8 @@ from platforms.pybullet_sim.cameras import (
     restrict,
 )
 from platforms.pybullet_sim.physics import PUCK_COLOURS_RGB, FaultCounts, PhysicsWorld
+from platforms.pybullet_sim.placement import check_capacity, pucks_per_colour
+from platforms.pybullet_sim.robot import GRIPPER_CENTRE_XY_M
 from visionmap import calibration as C
 from visionmap.geometry import PUCK_DIAMETER_M, PUCK_DOT_RADIUS_M, PUCK_RADIUS_M
 from visionmap.palette import Palette, builtin_palette_path, load_palette
@@ -155,6 +158,51 @@ def default_calibration_path() -> Path:
     return Path(calib_data.__file__).parent / "sim" / "calibration_160x120.npz"
 
 
+def carried_dot_fraction(cal: C.Calibration) -> float:
+    """The part of ``cal``'s gripper-hole pixels that see a carried puck's coloured dot.
+
+    A pixel sees what lies on the floor at its ground point; the gripper holds
+    a puck centred at :data:`GRIPPER_CENTRE_XY_M`, whose dot has radius
+    :data:`PUCK_DOT_RADIUS_M`.  Perception calls a puck carried when at least
+    ``carry_on_fraction`` of the hole's pixels show one colour, so a
+    calibration below that never sees a puck carried.  NaN without hole pixels.
+    """
+    ground = cal.lut[cal.hole]
+    if len(ground) == 0:
+        return math.nan
+    gx, gy = GRIPPER_CENTRE_XY_M
+    on_dot = np.hypot(ground[:, 0] - gx, ground[:, 1] - gy) <= PUCK_DOT_RADIUS_M
+    return float(on_dot.mean())
+
+
+def check_calibration(cal: C.Calibration, perception: PerceptionParams) -> None:
+    """Refuse a calibration the simulated robots cannot use, with the reason.
+
+    Its image must be the simulated camera's size, and its gripper masks must
+    match its ground mapping: enough of the gripper hole must see the puck
+    that the simulated gripper holds (:func:`carried_dot_fraction`), or no
+    robot would ever see that it carries a puck, and none would sort.
+    """
+    if cal.image_size != IMAGE_SIZE:
+        raise ValueError(f"calibration is {cal.image_size}, the simulated camera is {IMAGE_SIZE}")
+    seen, need = carried_dot_fraction(cal), perception.carry_on_fraction
+    if not seen >= need:
+        gx, gy = GRIPPER_CENTRE_XY_M
+        raise ValueError(
+            "its gripper masks do not match its ground mapping: "
+            + (
+                "the gripper hole has no pixel that sees the floor"
+                if math.isnan(seen)
+                else f"{seen:.0%} of the gripper hole's pixels see the floor where the simulated "
+                f"gripper holds a puck (its dot of radius {PUCK_DOT_RADIUS_M * 100:g} cm, centred "
+                f"at ({gx:g}, {gy:g}) m in the robot frame)"
+            )
+            + f"; perception needs {need:.0%} to see a puck carried, so no robot would ever "
+            "pick one up (a calibration of another camera, such as cachecons synth-grid's, "
+            "does not fit the simulated robot)"
+        )
+
+
 class PyBulletSim:
     """The pybullet arena with SRV-1 robots, pucks and a camera per robot.
 
@@ -213,10 +261,7 @@ class PyBulletSim:
             if isinstance(calibration, C.Calibration)
             else C.load(calibration or default_calibration_path())
         )
-        if cal.image_size != IMAGE_SIZE:
-            raise ValueError(
-                f"calibration is {cal.image_size}, the simulated camera is {IMAGE_SIZE}"
-            )
+        check_calibration(cal, perception or PerceptionParams())
         self.calibration = restrict(cal, self.view)
         base_palette = palette or load_palette(builtin_palette_path("sim"))
         if n_colours > len(base_palette.pucks):
@@ -292,6 +337,29 @@ class PyBulletSim:
         for key in PARAMS:
             if key in params and not (isinstance(params[key], str) and params[key]):
                 raise ValueError(f"platform.params.{key}: must be a file path, got {params[key]!r}")
+        try:
+            check_capacity(
+                Arena.scaled(spec.arena_scale),
+                n_robots=spec.n_robots,
+                colour_counts=pucks_per_colour(spec.n_pucks, spec.n_colours),
+                modified_puck_placement=spec.modified_puck_placement,
+                arena_scale=spec.arena_scale,
+            )
+        except ValueError as e:
+            raise ValueError(_with_config_path(str(e))) from None
+        for key, load in (("palette", load_palette), ("calibration", C.load)):
+            if key not in params:
+                continue
+            path = params[key]
+            try:
+                loaded = load(path)
+                if key == "calibration":
+                    check_calibration(loaded, PerceptionParams())
+            except (ValueError, OSError) as e:
+                message = str(e) if isinstance(e, ValueError) else f"{path}: {e.strerror}"
+                if path not in message:
+                    message = f"{path}: {message}"
+                raise ValueError(f"platform.params.{key}: {message}") from None
 
     @classmethod
     def from_spec(cls, spec: WorldSpec, **params: Any) -> PyBulletSim:
