@@ -24,7 +24,8 @@ from hypothesis import strategies as st
 
 from tools.cli import main
 from tools.config import ConfigError, load_config
-from tools.trial import _atomic_write, run_trial
+from tools.rundir import atomic_write
+from tools.trial import run_trial
 
 SMALL = {
     "steps": 60,
@@ -123,14 +124,13 @@ def test_a_failed_atomic_write_leaves_the_old_file_and_no_temporary(tmp_path, mo
     target = tmp_path / "metrics.csv"
     target.write_text("old")
 
-    def full_disk(self, *a, **k):
-        Path.write_bytes(self, b"half")  # the first bytes reach the disk
-        raise OSError(errno.ENOSPC, "No space left on device", str(self))
+    def full_disk(fh):
+        fh.write(b"half")  # the first bytes reach the disk
+        raise OSError(errno.ENOSPC, "No space left on device")
 
-    monkeypatch.setattr(Path, "write_text", full_disk)
-    with pytest.raises(OSError, match="No space left"):
-        _atomic_write(target, "new")
-    monkeypatch.undo()
+    with pytest.raises(OSError, match="No space left") as e:
+        atomic_write(target, full_disk)
+    assert e.value.filename == str(target)  # the error names the file
     assert target.read_text() == "old"
     assert sorted(x.name for x in tmp_path.iterdir()) == ["metrics.csv"]
 

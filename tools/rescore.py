@@ -26,8 +26,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 
+from tools import rundir
 from tools.config import ConfigError, config_from_dict
 from tools.metrics import (
     global_clusters,
@@ -107,11 +107,8 @@ class Rescore:
 
 
 def _colours(trial_dir: Path) -> tuple[str, ...]:
-    p = trial_dir / "config.yaml"
-    if not p.is_file():
-        raise ConfigError(f"{trial_dir}: not a trial directory (no config.yaml)")
-    data = yaml.safe_load(p.read_text()) or {}
-    return config_from_dict(data.get("config"), source=str(p)).colour_names()
+    data = rundir.read_config(trial_dir)
+    return config_from_dict(data["config"], source=str(trial_dir / rundir.CONFIG)).colour_names()
 
 
 def _decimals(s: str) -> int:
@@ -137,7 +134,7 @@ def rescore(trial_dir: str | Path, *, link_distance_m: float = LINK_DISTANCE_M) 
     d = Path(trial_dir)
     colours = _colours(d)
     index = {c: k for k, c in enumerate(colours)}
-    p = d / "pucks.csv"
+    p = d / rundir.PUCKS
     if not p.is_file():
         raise ConfigError(f"{d}: no pucks.csv")
     by_step: dict[int, tuple[list[tuple[float, float]], list[int]]] = {}

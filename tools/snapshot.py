@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
+from tools.rundir import atomic_write
 from visionmap.geometry import PUCK_RADIUS_M
 
 ROBOT_OUTLINE_RGB = ((0.1, 0.1, 0.1), (0.35, 0.35, 0.9), (0.9, 0.5, 0.1), (0.2, 0.6, 0.6))
@@ -172,10 +173,10 @@ def draw_snapshot(
         fig.tight_layout()
     p = Path(path)
     p.parent.mkdir(parents=True, exist_ok=True)
-    tmp = p.with_name(p.name + ".tmp.png")
-    fig.savefig(tmp)
-    plt.close(fig)
-    tmp.replace(p)
+    try:
+        atomic_write(p, lambda fh: fig.savefig(fh, format="png"))
+    finally:
+        plt.close(fig)
     return p
 
 

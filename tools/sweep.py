@@ -56,20 +56,17 @@ from __future__ import annotations
 import argparse
 import contextlib
 import copy
-import csv
-import io
 import itertools
 import json
 import logging
 import multiprocessing
 import os
 import re
-import shutil
 import signal
 import sys
 import time
 import uuid
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterator
 from concurrent.futures import Future, ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -78,6 +75,17 @@ from typing import Any
 import yaml
 
 from tools.config import ConfigError, TrialConfig, config_changes, config_from_dict, load_config
+from tools.rundir import (
+    SWEEP_LOCK,
+    LockedError,
+    atomic_write,
+    locked,
+    read_summary,
+    remove_temporaries,
+    trial_state,
+    trial_status,
+    write_trials_csv,
+)
 from tools.sweep_worker import THREAD_ENV, init_worker, running_trial
 from visionmap.suggest import did_you_mean
 
@@ -473,29 +481,6 @@ def sweep_changes(old: dict[str, Any], new: dict[str, Any]) -> list[str]:
 # --------------------------------------------------------------------------- one trial
 
 
-def trial_state(trial_dir: str | Path) -> str:
-    """``done`` (a complete summary), ``partial`` (resumable files), ``started`` or ``absent``."""
-    d = Path(trial_dir)
-    if not d.is_dir():
-        return "absent"
-    s = read_summary(d)
-    if s is not None and s.get("status") == "complete":
-        return "done"
-    if (d / "config.yaml").is_file() and (d / "metrics.csv").is_file():
-        return "partial"
-    return "started"
-
-
-def read_summary(trial_dir: str | Path) -> dict[str, Any] | None:
-    """A trial's ``summary.json``, or None when missing or unreadable."""
-    p = Path(trial_dir) / "summary.json"
-    try:
-        s = json.loads(p.read_text())
-    except (OSError, ValueError):
-        return None
-    return s if isinstance(s, dict) else None
-
-
 def pin_threads() -> None:
     """Pin this process's numerical thread pools to one thread (OpenCV, and BLAS via env).
 
@@ -513,8 +498,10 @@ def run_sweep_trial(cfg: TrialConfig, trial_dir: str) -> dict[str, Any]:
     """Run, resume or skip one trial of a sweep; the worker's task.
 
     Returns ``{"summary": ..., "how": "skipped" | "ran" | "resumed" | "restarted"}``.
-    A trial cut short is resumed when its files allow it, else its directory
-    is cleared and the trial run again from the start.
+    A trial cut short is resumed when its files allow it, else its files are
+    replaced by the trial run again from the start (``overwrite``).  A trial
+    that another process is running (:class:`tools.rundir.LockedError`) is left
+    to it.
     """
     pin_threads()
     with running_trial():
@@ -531,19 +518,13 @@ def _run_or_resume(cfg: TrialConfig, d: Path) -> dict[str, Any]:
         try:
             res = run_trial(cfg, d, resume=True, progress=False)
             return {"summary": res.summary, "how": "resumed"}
-        except KeyboardInterrupt:
+        except (KeyboardInterrupt, LockedError):
             raise
         except Exception as e:  # any unusable partial result: start it again cleanly
             log.warning("%s: cannot resume (%s: %s); running it again", d, type(e).__name__, e)
-            shutil.rmtree(d)
-            res = run_trial(cfg, d, progress=False)
-            return {"summary": res.summary, "how": "restarted"}
-    how = "ran"
-    if state == "started":
-        shutil.rmtree(d)
-        how = "restarted"
-    res = run_trial(cfg, d, progress=False)
-    return {"summary": res.summary, "how": how}
+            state = "started"
+    res = run_trial(cfg, d, overwrite=state == "started", progress=False)
+    return {"summary": res.summary, "how": "restarted" if state == "started" else "ran"}
 
 
 # --------------------------------------------------------------------------- trials.csv
@@ -587,17 +568,6 @@ def _row(
     return row
 
 
-def write_trials_csv(path: Path, header: list[str], rows: Sequence[dict[str, Any]]) -> None:
-    """Write ``trials.csv`` atomically (a temporary file renamed into place)."""
-    buf = io.StringIO()
-    w = csv.DictWriter(buf, fieldnames=header, lineterminator="\n", restval="")
-    w.writeheader()
-    w.writerows(rows)
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(buf.getvalue())
-    tmp.replace(path)
-
-
 # --------------------------------------------------------------------------- the sweep
 
 
@@ -631,9 +601,7 @@ def _check_stored(out: Path, sweep: Sweep) -> None:
             return
         log.info("%s: trials %s -> %s", out, old.get("trials"), new["trials"])
     new["version"] = _version()
-    tmp = stored.with_name("sweep.yaml.tmp")
-    tmp.write_text(yaml.safe_dump(new, sort_keys=False))
-    tmp.replace(stored)
+    atomic_write(stored, yaml.safe_dump(new, sort_keys=False))
 
 
 def _version() -> str:
@@ -698,21 +666,9 @@ def run_sweep(
         raise ValueError(f"jobs must be >= 1, got {jobs}")
     out = Path(out_dir).resolve()
     out.mkdir(parents=True, exist_ok=True)
-    with _locked(out):
+    with locked(out, SWEEP_LOCK, what="sweep"):  # released by the OS however the process ends
+        remove_temporaries(out)
         return _run_sweep(sweep, out, jobs, dask_address, progress)
-
-
-@contextlib.contextmanager
-def _locked(out: Path) -> Iterator[None]:
-    """Hold ``out/.sweep.lock`` (released by the OS however the process ends)."""
-    import fcntl
-
-    with open(out / ".sweep.lock", "w") as fh:
-        try:
-            fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            raise ConfigError(f"{out}: another sweep is running in this directory") from None
-        yield
 
 
 def _run_sweep(
@@ -731,10 +687,9 @@ def _run_sweep(
                 rows[ci, seed] = _row(sweep, cond, seed, read_summary(d), "done")
                 counts["skipped"] += 1
             else:
-                s = read_summary(d)
-                # nothing else runs here (the lock): a "running" trial was killed
-                status = "pending" if not s else "interrupted"
-                rows[ci, seed] = _row(sweep, cond, seed, None, str(status))
+                st = trial_status(d).status  # "running": another process runs it alone
+                status = "pending" if st in ("absent", "running") else "interrupted"
+                rows[ci, seed] = _row(sweep, cond, seed, None, status)
                 todo.append((ci, seed))
     csv_path = out / "trials.csv"
 
@@ -765,6 +720,10 @@ def _run_sweep(
         except KeyboardInterrupt:
             rows[key] = _row(sweep, cond, seed, None, "interrupted")
             return
+        except LockedError as e:
+            log.error("%s seed %d: not run here: %s", cond.label, seed, e)
+            rows[key] = _row(sweep, cond, seed, None, "pending")
+            counts["locked"] = counts.get("locked", 0) + 1
         except Exception as e:
             if "Cancelled" in type(e).__name__:
                 rows[key] = _row(sweep, cond, seed, None, "interrupted")
@@ -773,7 +732,8 @@ def _run_sweep(
                 log.error("%s seed %d: its worker process died (%s)", cond.label, seed, e)
                 rows[key] = _row(sweep, cond, seed, None, "interrupted")
                 return
-            log.error("%s seed %d failed: %s: %s", cond.label, seed, type(e).__name__, e)
+            d = out / sweep.trial_dir(cond, seed)
+            log.error("%s seed %d failed (%s): %s: %s", cond.label, seed, d, type(e).__name__, e)
             rows[key] = _row(sweep, cond, seed, None, "failed")
             counts["failed"] += 1
         else:
@@ -939,7 +899,9 @@ def _main(args: argparse.Namespace) -> int:
     c = res.counts
     print(
         f"{done} of {n} trials done ({c['skipped']} already, {c['ran']} run, "
-        f"{c['resumed']} resumed, {c['restarted']} restarted, {c['failed']} failed) "
+        f"{c['resumed']} resumed, {c['restarted']} restarted, {c['failed']} failed"
+        + (f", {c['locked']} run by another process" if c.get("locked") else "")
+        + ") "
         f"in {time.perf_counter() - t0:.0f} s; results in {out / 'trials.csv'}"
     )
     return 0 if res.all_done else 1

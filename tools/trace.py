@@ -47,6 +47,7 @@ from typing import Any
 
 import numpy as np
 
+from tools.rundir import atomic_write
 from visionmap.errors import InputError
 from visionmap.geometry import PUCK_RADIUS_M
 
@@ -90,22 +91,12 @@ def chunk_name(index: int) -> str:
     return f"chunk_{index:06d}.npz"
 
 
-def _atomic_write_bytes(path: Path, data: bytes) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    try:
-        tmp.write_bytes(data)
-        tmp.replace(path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
-
-
 def remove_trace(out: Path) -> None:
     """Remove the trace files of the trial directory ``out`` (nothing else)."""
     d = Path(out) / TRACE_DIR
     if not d.is_dir():
         return
-    for p in [d / "meta.json", *d.glob("chunk_*.npz"), *d.glob("*.tmp")]:
+    for p in [d / "meta.json", *d.glob("chunk_*.npz"), *d.glob("*.tmp*")]:
         p.unlink(missing_ok=True)
     with contextlib.suppress(OSError):
         d.rmdir()  # only when empty: anything else the user put there stays
@@ -178,7 +169,7 @@ class TraceWriter:
         self._last_write = time.monotonic()
         self.dir.mkdir(parents=True, exist_ok=True)
         text = json.dumps(self.meta, indent=1, sort_keys=True) + "\n"
-        _atomic_write_bytes(self.dir / "meta.json", text.encode())
+        atomic_write(self.dir / "meta.json", text.encode())
 
     def due(self, step: int) -> bool:
         """Whether step ``step`` is recorded: every ``every`` steps, and the last one."""
@@ -279,7 +270,7 @@ class TraceWriter:
         }
         buf = io.BytesIO()
         np.savez_compressed(buf, **arrays)  # type: ignore[arg-type]
-        _atomic_write_bytes(self.dir / chunk_name(self._chunk), buf.getvalue())
+        atomic_write(self.dir / chunk_name(self._chunk), buf.getvalue())
         self._dirty = False
         self._last_write = time.monotonic()
 

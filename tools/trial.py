@@ -17,27 +17,30 @@ MP4.  Results go to one directory:
 ``summary.json``
     final PC, STC, TWC, wall time (``wall_time_s``, of which ``setup_s``
     built the platform), steps/s (of the loop, without the setup), fault
-    counts, and whether the trial is complete;
+    counts, and the ``status``: ``running``, ``complete``, ``interrupted`` or
+    ``failed``, with its ``reason``;
 ``snapshots/step_NNNNNNN.png`` and ``video.mp4``.
 
-Files are written atomically (a temporary file renamed into place), at least
-every ``outputs.flush_every_s`` (5 s) and when the trial ends.  Ctrl-C leaves a consistent partial
-result marked incomplete; ``--resume`` continues it: the trial is replayed
-deterministically up to the last recorded step (checking that it reproduces
-the recorded metrics) and goes on from there.
+:mod:`tools.rundir` owns the directory: files are written atomically (a
+temporary file renamed into place), at least every ``outputs.flush_every_s``
+(5 s) and when the trial ends, and the trial holds the directory's lock while
+it runs (a second trial there is refused).  Ctrl-C, SIGTERM or SIGHUP leave a
+consistent partial result marked ``interrupted``; an error (a behaviour that
+raises, a full disk) marks it ``failed`` with the reason.  ``--resume``
+continues either: the trial is replayed deterministically up to the last
+recorded step (checking that it reproduces the recorded metrics) and goes on
+from there.
 """
 
 from __future__ import annotations
 
 import argparse
 import contextlib
-import csv
-import io
-import json
 import logging
 import math
 import shlex
 import signal
+import sys
 import threading
 import time
 from collections.abc import Iterator
@@ -66,7 +69,27 @@ from tools.metrics import (
     steps_to_completion,
     time_weighted_completion,
 )
-from tools.trace import start_trace
+from tools.rundir import (
+    CONFIG,
+    METRICS,
+    PUCKS,
+    ROBOTS,
+    SNAPSHOTS,
+    SUMMARY,
+    TRIAL_FILES,
+    DirLock,
+    atomic_write,
+    commit,
+    csv_text,
+    read_rows,
+    read_summary,
+    remove_temporaries,
+    remove_trial_files,
+    temp_path,
+    trial_status,
+    write_json,
+)
+from tools.trace import TRACE_DIR, start_trace
 from visionmap.geometry import ARENA_WIDTH_M
 
 log = logging.getLogger(__name__)
@@ -79,30 +102,16 @@ def package_version() -> str:
         return "unknown"
 
 
-def _atomic_write(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` through a temporary file renamed into place.
-
-    A failed write (a full disk, say) removes the temporary file and leaves
-    the old ``path`` as it was."""
-    tmp = path.with_name(path.name + ".tmp")
-    try:
-        tmp.write_text(text)
-        tmp.replace(path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
-
-
-def _csv_text(header: list[str], rows: list[list[Any]]) -> str:
-    buf = io.StringIO()
-    w = csv.writer(buf, lineterminator="\n")
-    w.writerow(header)
-    w.writerows(rows)
-    return buf.getvalue()
-
-
 class ReplayMismatch(RuntimeError):
     """A resumed trial did not reproduce its recorded metrics."""
+
+
+class TrialInterrupted(KeyboardInterrupt):
+    """The trial was stopped by a signal (or ``stop_after``); ``reason`` says which."""
+
+    def __init__(self, reason: str) -> None:
+        super().__init__(reason)
+        self.reason = reason
 
 
 @dataclass
@@ -209,12 +218,10 @@ class _Recorder:
         self.last_flush = time.monotonic()
 
     def flush(self, summary: dict[str, Any]) -> None:
-        _atomic_write(self.out / "metrics.csv", _csv_text(self.metrics_header, self.metrics))
-        _atomic_write(self.out / "robots.csv", _csv_text(self.robots_header, self.robots))
-        _atomic_write(self.out / "pucks.csv", _csv_text(self.pucks_header, self.pucks))
-        _atomic_write(
-            self.out / "summary.json", json.dumps(summary, indent=2, sort_keys=True) + "\n"
-        )
+        atomic_write(self.out / METRICS, csv_text(self.metrics_header, self.metrics))
+        atomic_write(self.out / ROBOTS, csv_text(self.robots_header, self.robots))
+        atomic_write(self.out / PUCKS, csv_text(self.pucks_header, self.pucks))
+        write_json(self.out / SUMMARY, summary)
         self.last_flush = time.monotonic()
 
 
@@ -233,19 +240,21 @@ def run_trial(
 ) -> TrialResult:
     """Run (or resume) a trial and write its results into ``out_dir``.
 
-    Nothing is written until the config has been accepted and the platform
-    built, so a refused trial leaves no output directory behind.
+    The trial holds ``out_dir``'s lock (:class:`tools.rundir.DirLock`) while
+    it runs.  Nothing else is written until the config has been accepted and
+    the platform built, so a refused trial leaves no output directory behind.
 
     Parameters
     ----------
     cfg : TrialConfig
     out_dir : path
     resume : bool
-        Continue an incomplete trial in ``out_dir`` (its config must match).
-        A directory with nothing to replay (a trial killed during its setup,
-        or no directory at all) starts the trial cleanly.
+        Continue an interrupted or failed trial in ``out_dir`` (its config must
+        match).  A directory with nothing to replay (a trial killed during its
+        setup, or no directory at all) starts the trial cleanly.
     overwrite : bool
-        Replace the trial that ``out_dir`` holds (its files only).
+        Replace the trial that ``out_dir`` holds (its files only).  Not with
+        ``resume``.
     progress : bool, optional
         Show a progress bar (default: ``cfg.outputs.progress``).
     stop_after : int, optional
@@ -254,10 +263,17 @@ def run_trial(
     Raises
     ------
     KeyboardInterrupt
-        After writing a consistent partial result, when interrupted (SIGINT,
-        or SIGTERM, which the trial turns into an interrupt while it runs).
+        After writing a consistent partial result (status ``interrupted``),
+        when interrupted (SIGINT, or SIGTERM or SIGHUP, which the trial turns
+        into an interrupt while it runs).
+    tools.rundir.LockedError
+        When another live process runs a trial in ``out_dir``.
     ConfigError
         When the config, the output directory or the platform refuse the trial.
+    Exception
+        Whatever ended the trial early (a behaviour's error, an ``OSError``
+        naming the file that could not be written), after the status
+        ``failed`` and its reason were written where the disk allowed.
 
     Notes
     -----
@@ -267,10 +283,15 @@ def run_trial(
     ``connectedComponents`` takes about 35 us per step single-threaded and
     about 95 us with 2 threads.  Trials in parallel use the cores better.
     """
+    if resume and overwrite:
+        raise ConfigError(
+            "--resume and --overwrite together: --resume continues the trial in --out, "
+            "--overwrite replaces it; give one"
+        )
     threads = cv2.getNumThreads()
     cv2.setNumThreads(1)
     try:
-        with _sigterm_as_interrupt():
+        with _signals_as_interrupt():
             return _run_trial(
                 cfg,
                 out_dir,
@@ -284,20 +305,29 @@ def run_trial(
 
 
 @contextlib.contextmanager
-def _sigterm_as_interrupt() -> Iterator[None]:
-    """While the trial runs, SIGTERM interrupts it as Ctrl-C does (results are kept)."""
+def _signals_as_interrupt() -> Iterator[None]:
+    """While the trial runs, SIGTERM and SIGHUP interrupt it as Ctrl-C does (results are
+    kept); once: a second one does not cut the saving short.  A SIGHUP that is ignored
+    (``nohup``) stays ignored."""
     if threading.current_thread() is not threading.main_thread():
         yield
         return
+    fired = []
 
     def interrupt(signum: int, frame: object) -> None:
-        raise KeyboardInterrupt
+        if not fired:
+            fired.append(signum)
+            raise TrialInterrupted(f"interrupted by {signal.Signals(signum).name}")
 
-    old = signal.signal(signal.SIGTERM, interrupt)
+    old = {}
+    for sig in (signal.SIGTERM, getattr(signal, "SIGHUP", None)):
+        if sig is not None and signal.getsignal(sig) is not signal.SIG_IGN:
+            old[sig] = signal.signal(sig, interrupt)
     try:
         yield
     finally:
-        signal.signal(signal.SIGTERM, old)
+        for sig, handler in old.items():
+            signal.signal(sig, handler)
 
 
 def _run_trial(
@@ -310,45 +340,92 @@ def _run_trial(
     stop_after: int | None,
 ) -> TrialResult:
     out = Path(out_dir)
-    done_before = _check_out_dir(out, cfg, resume=resume, overwrite=overwrite)
-    colours = cfg.colour_names()
-    rngs, dist_rng = trial_generators(cfg.seed, cfg.robots.count)
-    behaviours = make_behaviours(cfg)
-    t_start = time.perf_counter()
-    sim = make_platform_for(cfg)
-    try:
-        disturbed = check_capabilities(cfg, sim)
-        if overwrite:
-            _remove_trial_files(out)
-        out.mkdir(parents=True, exist_ok=True)
-        resolved = {"config": cfg.to_dict(), "seed": cfg.seed, "version": package_version()}
-        _atomic_write(out / "config.yaml", yaml.safe_dump(resolved, sort_keys=False))
-        (out / "snapshots").mkdir(exist_ok=True)
-        trace = start_trace(out, cfg, sim)
-    except BaseException:
-        sim.close()
-        raise
-    replay_until = int(done_before[-1][0]) if done_before else -1
-    expected = {int(r[0]): r for r in done_before}
-    steps_l: list[int] = []
-    pc_l: list[float] = []
-    show = cfg.outputs.progress if progress is None else progress
-    video = None
-    status = "running"
-    step = 0
-    obs: list = []  # the robots' last observations (the trace takes carried colours from them)
-    rec = _Recorder(out, colours, list(fault_counts(sim)))
-    t_loop = time.perf_counter()  # set again once the progress bar and video are made
-    bar = None
-    try:
+    with DirLock(out, what="trial"):
+        remove_temporaries(out, subdirs=(SNAPSHOTS, TRACE_DIR))  # a killed run's
+        done_before = _check_out_dir(out, cfg, resume=resume, overwrite=overwrite)
+        behaviours = make_behaviours(cfg)
+        t_start = time.perf_counter()
+        sim = make_platform_for(cfg)
+        try:
+            disturbed = check_capabilities(cfg, sim)
+            if overwrite:
+                remove_trial_files(out)
+            resolved = {"config": cfg.to_dict(), "seed": cfg.seed, "version": package_version()}
+            atomic_write(out / CONFIG, yaml.safe_dump(resolved, sort_keys=False))
+            (out / SNAPSHOTS).mkdir(exist_ok=True)
+            trace = start_trace(out, cfg, sim)
+        except BaseException:
+            sim.close()
+            raise
+        loop = _Loop(cfg, out, sim, trace, behaviours, disturbed, t_start)
+        show = cfg.outputs.progress if progress is None else progress
+        return loop.run(done_before, show=show, stop_after=stop_after)
+
+
+def _reason(e: BaseException) -> str:
+    return f"{type(e).__name__}: {e}" if str(e) else type(e).__name__
+
+
+class _Loop:
+    """One trial's step loop (disturb, observe, act, step, with its records, snapshots,
+    video, trace and progress) and its ending, which writes the status it can."""
+
+    def __init__(
+        self,
+        cfg: TrialConfig,
+        out: Path,
+        sim: Platform,
+        trace: Any,
+        behaviours: list,
+        disturbed: Disturbances | None,
+        t_start: float,
+    ) -> None:
+        self.cfg, self.out, self.sim, self.trace = cfg, out, sim, trace
+        self.behaviours, self.disturbed = behaviours, disturbed
+        self.rec = _Recorder(out, cfg.colour_names(), list(fault_counts(sim)))
+        self.steps: list[int] = []
+        self.pc: list[float] = []
+        self.step = 0
+        self.t_start = t_start
+        self.t_loop = time.perf_counter()  # set again once the progress bar and video are made
+        self.bar: Any = None
+        self.video: _Video | None = None
+
+    def run(self, done_before: list[list[str]], *, show: bool, stop_after: int | None):
+        status, reason = "running", None
+        try:
+            self._steps(done_before, show, stop_after)
+            status = "complete"
+        except KeyboardInterrupt as e:
+            status = "interrupted"
+            reason = e.reason if isinstance(e, TrialInterrupted) else "interrupted (Ctrl-C)"
+            raise
+        except BaseException as e:
+            status, reason = "failed", _reason(e)
+            raise
+        finally:
+            summary = self._end(status, reason)
+        return TrialResult(out_dir=self.out, summary=summary, steps=self.steps, pc=self.pc)
+
+    def _steps(self, done_before: list[list[str]], show: bool, stop_after: int | None) -> None:
+        cfg, sim, trace, rec, behaviours = self.cfg, self.sim, self.trace, self.rec, self.behaviours
+        colours = cfg.colour_names()
+        rngs, dist_rng = trial_generators(cfg.seed, cfg.robots.count)
+        replay_until = int(done_before[-1][0]) if done_before else -1
+        expected = {int(r[0]): r for r in done_before}
+        obs: list = []  # the robots' last observations (the trace takes carried colours from them)
         if show:
             from tqdm import tqdm
 
-            bar = tqdm(total=cfg.steps, unit="step", dynamic_ncols=True, desc=cfg.behaviour.name)
+            self.bar = tqdm(
+                total=cfg.steps, unit="step", dynamic_ncols=True, desc=cfg.behaviour.name
+            )
         if cfg.outputs.video:
-            video = _Video(out / "video.mp4", sim)
-        t_loop = time.perf_counter()
+            self.video = _Video(self.out / "video.mp4", sim)
+        bar, video = self.bar, self.video
+        self.t_loop = time.perf_counter()
         for step in range(cfg.steps + 1):
+            self.step = step
             replaying = step <= replay_until
             record = step % cfg.outputs.every == 0 or step == cfg.steps
             snap = step in cfg.outputs.snapshots and not replaying
@@ -359,27 +436,25 @@ def _run_trial(
                 trace.record(step, sim.world_state(), reports, obs)
             if record:
                 got = _record(rec, sim, reports, step, colours)
-                steps_l.append(step)
-                pc_l.append(float(got[1]))
-                if replaying and step in expected:
-                    want = expected[step]
-                    if got != want:
-                        raise ReplayMismatch(
-                            f"{out}: resuming, step {step} gave {got[:4]}..., "
-                            f"the record says {want[:4]}..."
-                        )
+                self.steps.append(step)
+                self.pc.append(float(got[1]))
+                if replaying and step in expected and got != expected[step]:
+                    raise ReplayMismatch(
+                        f"{self.out}: resuming, step {step} gave {got[:4]}..., "
+                        f"the record says {expected[step][:4]}..."
+                    )
                 if bar is not None:
-                    bar.set_postfix(pc=f"{pc_l[-1]:.1f}", refresh=False)
+                    bar.set_postfix(pc=f"{self.pc[-1]:.1f}", refresh=False)
             if snap:
-                _snapshot(out, sim, reports, step, cfg)
+                _snapshot(self.out, sim, reports, step, cfg)
             if frame:
                 video.frame(sim, reports, step)
             if step == cfg.steps:
                 break
             if stop_after is not None and step >= stop_after:
-                raise KeyboardInterrupt
-            if step > 0 and disturbed is not None:
-                disturb(disturbed, cfg.disturbances, step, dist_rng)
+                raise TrialInterrupted(f"stopped after step {stop_after} (stop_after)")
+            if step > 0 and self.disturbed is not None:
+                disturb(self.disturbed, cfg.disturbances, step, dist_rng)
             obs = sim.observe_all()
             for i, b in enumerate(behaviours):
                 sim.act(i, b.step(obs[i], rngs[i]))
@@ -387,74 +462,87 @@ def _run_trial(
             if bar is not None:
                 bar.update(1)
             if not replaying and time.monotonic() - rec.last_flush > cfg.outputs.flush_every_s:
-                rec.flush(_summary(rec, sim, steps_l, pc_l, step, t_start, t_loop, "running", cfg))
-        status = "complete"
-    except KeyboardInterrupt:
-        status = "interrupted"
-        raise
-    finally:
-        if bar is not None:
-            bar.close()
-        if video is not None:
-            video.close()
-        summary = _summary(rec, sim, steps_l, pc_l, step, t_start, t_loop, status, cfg)
-        rec.flush(summary)
-        if trace is not None:
-            trace.close()
-        sim.close()
-    return TrialResult(out_dir=out, summary=summary, steps=steps_l, pc=pc_l)
+                rec.flush(self._summary("running", None))
 
+    def _end(self, status: str, reason: str | None) -> dict[str, Any]:
+        """Close everything and write the results with ``status``; return the summary.
 
-TRIAL_FILES = ("config.yaml", "metrics.csv", "robots.csv", "pucks.csv", "summary.json", "video.mp4")
-"""The files a trial directory holds (beside ``snapshots/``)."""
+        Each part is closed even when another fails.  When the trial ran to its
+        end, a failure here makes it ``failed`` and is raised; when it ended
+        early, the error that ended it is the one raised, and this one is logged."""
+        errors: list[Exception] = []
+        for part in (self.bar, self.video, self.trace):
+            if part is not None:
+                try:
+                    part.close()
+                except Exception as e:
+                    errors.append(e)
+        ran_to_end = status == "complete"
+        if errors and ran_to_end:
+            status, reason = "failed", _reason(errors[0])
+        summary = self._summary(status, reason)
+        try:
+            self.rec.flush(summary)
+        except OSError as e:
+            errors.append(e)
+            if ran_to_end and status == "complete":
+                status, reason = "failed", _reason(e)
+                summary = self._summary(status, reason)
+            with contextlib.suppress(OSError):  # the small file may still fit
+                write_json(self.out / SUMMARY, summary)
+        try:
+            self.sim.close()
+        except Exception as e:
+            errors.append(e)
+        if errors and ran_to_end:
+            raise errors[0]
+        for e in errors:
+            log.warning("%s: while saving the trial's results: %s", self.out, _reason(e))
+        return summary
+
+    def _summary(self, status: str, reason: str | None) -> dict[str, Any]:
+        return _summary(
+            self.rec,
+            self.sim,
+            self.steps,
+            self.pc,
+            self.step,
+            self.t_start,
+            self.t_loop,
+            status,
+            self.cfg,
+            reason,
+        )
 
 
 def _check_out_dir(
     out: Path, cfg: TrialConfig, *, resume: bool, overwrite: bool
 ) -> list[list[str]]:
-    """Check what ``out`` holds before anything is written; return the metrics rows to replay."""
-    if out.exists() and not out.is_dir():
-        raise ConfigError(f"{out}: exists and is not a directory; choose another --out")
+    """Check what ``out`` holds before anything is written; return the metrics rows to replay.
+
+    The caller holds ``out``'s lock, so no live trial runs there."""
     held = [f for f in TRIAL_FILES if (out / f).exists()]
     if resume:
         return _read_for_resume(out, cfg) if held else []
     if held and not overwrite:
-        status = _read_summary(out).get("status", "unknown")
+        st = trial_status(out, probe=False)
+        what = "--overwrite to replace it"
+        if not st.complete:
+            what = "--resume to continue it, " + what
         raise ConfigError(
-            f"{out}: already holds a trial (status {status}); use --resume to continue it, "
-            "--overwrite to replace it, or another --out"
+            f"{out}: already holds a trial (status {st.describe()}); use {what}, or another --out"
         )
     return []
 
 
-def _remove_trial_files(out: Path) -> None:
-    """Remove a trial's own files from ``out`` (nothing else that lives there)."""
-    for name in TRIAL_FILES:
-        (out / name).unlink(missing_ok=True)
-    for tmp in out.glob("*.tmp*"):
-        tmp.unlink()
-    snaps = out / "snapshots"
-    if snaps.is_dir():
-        for png in snaps.glob("step_*.png"):
-            png.unlink()
-
-
-def _read_summary(out: Path) -> dict[str, Any]:
-    try:
-        summ = json.loads((out / "summary.json").read_text())
-    except (OSError, ValueError):
-        return {}
-    return summ if isinstance(summ, dict) else {}
-
-
 def _read_for_resume(out: Path, cfg: TrialConfig) -> list[list[str]]:
-    if not (out / "config.yaml").is_file():
+    if not (out / CONFIG).is_file():
         raise ConfigError(
             f"{out}: holds trial files but no config.yaml, so it cannot be resumed; "
             "use --overwrite to start it again"
         )
     try:
-        old = yaml.safe_load((out / "config.yaml").read_text())
+        old = yaml.safe_load((out / CONFIG).read_text())
         old_cfg = old["config"]
     except (OSError, UnicodeDecodeError, yaml.YAMLError, KeyError, TypeError):
         raise ConfigError(
@@ -468,13 +556,9 @@ def _read_for_resume(out: Path, cfg: TrialConfig) -> list[list[str]]:
             + ", ".join(differ)
             + " (give the same config and --steps/--seed, or use --overwrite)"
         )
-    if _read_summary(out).get("status") == "complete":
+    if (read_summary(out) or {}).get("status") == "complete":
         raise ConfigError(f"{out}: the trial is already complete")
-    try:
-        with open(out / "metrics.csv", newline="") as fh:
-            return list(csv.reader(fh))[1:]
-    except FileNotFoundError:
-        return []  # killed before the first flush: start cleanly
+    return read_rows(out / METRICS)[1:]  # none when killed before the first flush: start cleanly
 
 
 def _record(
@@ -524,12 +608,15 @@ def _summary(
     t_loop: float,
     status: str,
     cfg: TrialConfig,
+    reason: str | None = None,
 ) -> dict[str, Any]:
-    """The summary so far: the trial started at ``t_start`` and its loop at ``t_loop``."""
+    """The summary so far: the trial started at ``t_start`` and its loop at ``t_loop``;
+    ``reason`` says why an ``interrupted`` or ``failed`` trial ended."""
     now = time.perf_counter()
     wall, loop = now - t_start, now - t_loop
     return {
         "status": status,
+        "reason": reason,
         "complete": status == "complete",
         "steps_done": step,
         "steps_planned": cfg.steps,
@@ -584,7 +671,7 @@ class _Video:
 
         self.path = path
         self.size = size_px
-        self.tmp = path.with_name(path.name + ".tmp.mp4")
+        self.tmp = temp_path(path, suffix=".mp4")
         self.writer = cv2.VideoWriter(
             str(self.tmp), cv2.VideoWriter_fourcc(*"mp4v"), 25.0, (size_px, size_px)
         )
@@ -600,7 +687,7 @@ class _Video:
     def close(self) -> None:
         self.writer.release()
         if self.tmp.exists():
-            self.tmp.replace(self.path)
+            commit(self.tmp, self.path)
 
 
 # --------------------------------------------------------------------------- command line
@@ -660,6 +747,17 @@ def resume_command(args: argparse.Namespace, out: Path) -> str:
     return shlex.join(words)
 
 
+def _failed_message(args: argparse.Namespace, out: Path, e: Exception) -> str:
+    """What the command says of a trial that an error ended: where it stands, and what next."""
+    st = trial_status(out)
+    at = (st.summary or {}).get("steps_done")
+    where = f"{out}: the trial stopped" + (f" at step {at}" if at is not None else "")
+    where += f" (status {st.status} in {out / SUMMARY})"
+    if isinstance(e, ReplayMismatch):
+        return f"{where}; it cannot be resumed: start it again with --overwrite"
+    return f"{where}; once the cause is fixed, continue with: {resume_command(args, out)}"
+
+
 def _main(args: argparse.Namespace) -> int:
     cfg = load_config(args.config, overrides=_overrides(args))
     out = Path(args.out) if args.out else Path("runs") / f"{Path(args.config).stem}_seed{cfg.seed}"
@@ -672,7 +770,7 @@ def _main(args: argparse.Namespace) -> int:
             progress=not args.no_progress and cfg.outputs.progress,
         )
     except KeyboardInterrupt:
-        if (out / "config.yaml").is_file():
+        if (out / CONFIG).is_file():
             print(
                 f"interrupted: partial results in {out} (status interrupted); "
                 f"continue with: {resume_command(args, out)}"
@@ -680,6 +778,12 @@ def _main(args: argparse.Namespace) -> int:
         else:
             print("interrupted before the trial started: nothing was written")
         return 130
+    except ConfigError:
+        raise  # refused before it started: the message says why
+    except Exception as e:
+        if (out / CONFIG).is_file():
+            print(_failed_message(args, out, e), file=sys.stderr)
+        raise
     s = res.summary
     print(
         f"{cfg.behaviour.name}: {s['steps_done']} steps, final PC {s['final_pc']:.1f} %, "

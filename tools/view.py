@@ -52,8 +52,10 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 
+from tools import rundir
+from tools.config import ConfigError
+from tools.rundir import atomic_write
 from tools.trace import (
     CARRIED_NONE,
     CARRIED_UNKNOWN,
@@ -121,14 +123,10 @@ def check_trial_dir(run_dir: str | Path) -> Path:
 
 
 def _read_config(d: Path) -> dict[str, Any]:
-    p = d / "config.yaml"
     try:
-        data = yaml.safe_load(p.read_text())
-    except (OSError, UnicodeDecodeError, yaml.YAMLError) as e:
-        raise ViewError(f"{p}: unreadable ({e.__class__.__name__})") from None
-    if not isinstance(data, dict) or not isinstance(data.get("config"), dict):
-        raise ViewError(f"{p}: not a trial's config (no 'config' section)")
-    return data
+        return rundir.read_config(d)
+    except ConfigError as e:
+        raise ViewError(str(e)) from None
 
 
 def _section(cfg: dict[str, Any], key: str) -> dict[str, Any]:
@@ -168,10 +166,7 @@ def _plain_config(data: dict[str, Any]) -> dict[str, Any]:
 
 def _csv_rows(path: Path) -> tuple[list[str], list[list[str]]]:
     try:
-        with open(path, newline="") as fh:
-            rows = list(csv.reader(fh))
-    except FileNotFoundError:
-        return [], []
+        rows = rundir.read_rows(path)
     except (OSError, UnicodeDecodeError, csv.Error) as e:
         log.warning("%s: unreadable (%s)", path, e)
         return [], []
@@ -179,7 +174,7 @@ def _csv_rows(path: Path) -> tuple[list[str], list[list[str]]]:
 
 
 def _metrics(d: Path) -> dict[str, Any]:
-    header, rows = _csv_rows(d / "metrics.csv")
+    header, rows = _csv_rows(d / rundir.METRICS)
     steps: list[int] = []
     pc: list[float] = []
     if "step" in header and "pc" in header:
@@ -192,14 +187,6 @@ def _metrics(d: Path) -> dict[str, Any]:
             steps.append(s)
             pc.append(v)
     return {"step": steps, "pc": pc}
-
-
-def _summary(d: Path) -> dict[str, Any] | None:
-    try:
-        s = json.loads((d / "summary.json").read_text())
-    except (OSError, ValueError):
-        return None
-    return s if isinstance(s, dict) else None
 
 
 def _finite(v: Any) -> Any:
@@ -319,12 +306,13 @@ def _carried_colour(
     return puck_colour[j] if dist[j] <= shape["gripper_inner_radius"] else CARRIED_UNKNOWN
 
 
-def _status(summary: dict[str, Any] | None) -> str:
-    if summary is None:
+def _status(st: rundir.TrialStatus) -> str:
+    """The page's status: ``starting`` (running, no records yet), ``running``,
+    ``finished``, ``interrupted`` (a ``running`` summary with no live process says
+    so too) or ``failed``."""
+    if st.status == "running" and st.summary is None:
         return "starting"
-    return {"complete": "finished", "running": "running", "interrupted": "interrupted"}.get(
-        str(summary.get("status")), str(summary.get("status", "unknown"))
-    )
+    return {"complete": "finished"}.get(st.status, st.status)
 
 
 def _mtime_ns(p: Path) -> int:
@@ -355,7 +343,8 @@ class TrialSource:
         data = _read_config(self.dir)
         config = _plain_config(data)
         palette = _section(_section(data["config"], "platform"), "params").get("palette")
-        summary = _summary(self.dir)
+        status = rundir.trial_status(self.dir)
+        summary = status.summary
         notes: list[str] = []
         frames: Trace | None = None
         scene: dict[str, Any] | None = None
@@ -428,12 +417,13 @@ class TrialSource:
                     "faults",
                 )
             }
+            summ.update(status=status.status, reason=status.reason or None)
         info = {
             "format": VIEW_FORMAT,
             "name": self.dir.resolve().name,
             "config": config,
             "summary": summ,
-            "status": _status(summary),
+            "status": _status(status),
             "updated_s_ago": round(max(0.0, time.time() - newest / 1e9), 1),
             "metrics": _metrics(self.dir),
             "scene": scene,
@@ -453,18 +443,7 @@ class TrialSource:
 
     def files(self) -> list[str]:
         """The trial's own files, relative to its directory (what ``/files/`` serves)."""
-        names = [
-            f
-            for f in (
-                "config.yaml",
-                "metrics.csv",
-                "robots.csv",
-                "pucks.csv",
-                "summary.json",
-                "video.mp4",
-            )
-            if (self.dir / f).is_file()
-        ]
+        names = [f for f in rundir.TRIAL_FILES if (self.dir / f).is_file()]
         snaps = self.dir / "snapshots"
         if snaps.is_dir():
             names += [f"snapshots/{p.name}" for p in sorted(snaps.glob("step_*.png"))]
@@ -475,9 +454,11 @@ def trial_info(run_dir: str | Path) -> dict[str, Any]:
     """What ``/api/trial`` answers for trial directory ``run_dir``.
 
     Keys: ``format``, ``name``, ``config`` (behaviour, params, colours, pucks,
-    robots, seed, steps, ...), ``summary`` (STC, TWC, final PC, status, ... or
-    None before the first flush), ``status`` ("running", "finished",
-    "interrupted", "starting"), ``updated_s_ago``, ``metrics`` (``step`` and
+    robots, seed, steps, ...), ``summary`` (STC, TWC, final PC, status and its
+    reason, ... or None before the first flush), ``status`` ("running",
+    "finished", "interrupted", "failed", "starting"; a trial whose summary says
+    running but whose process is gone is "interrupted", see
+    :func:`tools.rundir.trial_status`), ``updated_s_ago``, ``metrics`` (``step`` and
     ``pc`` lists from ``metrics.csv``), ``scene`` (arena, colours, puck
     colours, counts, robot outline), ``frames`` (source "trace" or "csv",
     interval, count, first and last step, where a cut trace stops, a
@@ -580,14 +561,7 @@ def export_html(run_dir: str | Path, out_html: str | Path) -> Path:
         raise ViewError(f"{out}: is a directory; give the file to write, e.g. {out / 'view.html'}")
     if not out.parent.is_dir():
         raise ViewError(f"{out.parent}: no such directory to write {out.name} in")
-    tmp = out.with_name(out.name + ".tmp")
-    try:
-        tmp.write_text(page_html(embedded=data), encoding="utf-8")
-        tmp.replace(out)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
-    return out
+    return atomic_write(out, page_html(embedded=data))
 
 
 # --------------------------------------------------------------------------- the server

@@ -547,7 +547,7 @@
     let status = t.status;
     if (t.exported && status === "running") status = "running when exported";
     badge.textContent = status;
-    badge.className = "badge " + (t.status === "finished" ? "finished" : t.status === "running" ? "running" : t.status === "interrupted" ? "interrupted" : "");
+    badge.className = "badge " + (t.status === "finished" ? "finished" : t.status === "running" ? "running" : t.status === "interrupted" || t.status === "failed" ? "interrupted" : "");
     const upd = $("updated");
     if (t.status === "running" && !t.exported) {
       const stale = t.updated_s_ago > Math.max(30, 4 * c.flush_every_s);
@@ -559,10 +559,10 @@
 
     const stats = $("stats");
     stats.replaceChildren();
-    row(stats, "Status", status);
+    row(stats, "Status", s && s.reason ? `${status}: ${s.reason}` : status);
     if (s) {
       row(stats, "Steps done", `${fmtInt(s.steps_done)} of ${fmtInt(s.steps_planned)}`);
-      const sofar = t.status === "running" || t.status === "interrupted";
+      const sofar = t.status === "running" || t.status === "interrupted" || t.status === "failed";
       row(stats, sofar ? "Latest PC" : "Final PC", s.final_pc === null ? "–" : `${s.final_pc.toFixed(2)} %`);
       row(stats, "STC", s.stc === null ? "–" : s.stc < 0 ? "not reached (PC never 50 %)" : `${fmtInt(s.stc)} steps`);
       row(stats, sofar ? "TWC so far" : "TWC", s.twc === null ? "–" : s.twc.toFixed(3));

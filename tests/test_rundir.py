@@ -1,0 +1,234 @@
+"""The run directory under things happening at once and parts failing: the lock, the status,
+a full disk, a behaviour that raises."""
+
+import contextlib
+import errno
+import io
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+import yaml
+from conftest import REPO
+
+from tools import trial as trial_module
+from tools.cli import main
+from tools.config import load_config
+from tools.trial import run_trial
+
+SMALL = {
+    "steps": 60,
+    "pucks": {"count": 10, "colours": 2},
+    "robots": {"count": 2},
+    "outputs": {"every": 20, "progress": False, "flush_every_s": 0.2},
+}
+RESULT_FILES = ("config.yaml", "metrics.csv", "robots.csv", "pucks.csv")
+
+
+def write_config(folder: Path, data=SMALL, name="small.yaml") -> Path:
+    folder.mkdir(parents=True, exist_ok=True)
+    p = folder / name
+    p.write_text(yaml.safe_dump(data))
+    return p
+
+
+def run_cli(capsys, *args):
+    code = main([str(a) for a in args])
+    out = capsys.readouterr()
+    return code, out.out, out.err
+
+
+def summary(out: Path) -> dict:
+    try:
+        return json.loads((out / "summary.json").read_text())
+    except (OSError, ValueError):
+        return {}
+
+
+def start(args, cwd=REPO, log: Path | None = None):
+    """``cachecons ARGS`` in its own session (so that its processes can be counted); its
+    stderr goes to ``log``."""
+    with open(log or os.devnull, "a") as err:
+        return subprocess.Popen(
+            [sys.executable, "-m", "tools.cli", *map(str, args)],
+            cwd=cwd,
+            env=dict(os.environ, PYTHONPATH=str(REPO)),
+            stdout=subprocess.DEVNULL,
+            stderr=err,
+            start_new_session=True,
+        )
+
+
+def wait_until(what, timeout_s=120.0, every_s=0.05):
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if what():
+            return
+        time.sleep(every_s)
+    raise AssertionError(f"timed out waiting for {what}")
+
+
+def session_processes(sid: int) -> list[int]:
+    """The live (not zombie) processes of session ``sid``, from /proc."""
+    found = []
+    for d in Path("/proc").iterdir():
+        if not d.name.isdigit():
+            continue
+        try:
+            stat = (d / "stat").read_text()
+        except OSError:
+            continue
+        fields = stat[stat.rindex(")") + 2 :].split()
+        if fields[0] != "Z" and int(fields[3]) == sid:
+            found.append(int(d.name))
+    return found
+
+
+def cmdline(pid: int) -> str:
+    try:
+        return (Path("/proc") / str(pid) / "cmdline").read_bytes().replace(b"\0", b" ").decode()
+    except OSError:
+        return "?"
+
+
+def assert_no_process_left(sids, timeout_s=15.0):
+    deadline = time.monotonic() + timeout_s
+    while any(session_processes(s) for s in sids) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    left = [p for s in sids for p in session_processes(s)]
+    assert not left, [cmdline(p) for p in left]
+
+
+def kill_sessions(sids):
+    for s in sids:
+        with contextlib.suppress(ProcessLookupError, PermissionError):
+            os.killpg(s, signal.SIGKILL)
+
+
+# ----------------------------------------------------------------------------- the lock
+
+
+def test_resume_and_overwrite_together_are_refused(tmp_path, capsys):
+    p = write_config(tmp_path)
+    code, _, err = run_cli(capsys, "trial", p, "--out", tmp_path / "o", "--resume", "--overwrite")
+    assert code == 2 and "--resume and --overwrite together" in err
+    assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.slow  # a real trial in a subprocess, refused three ways, killed and resumed
+def test_a_running_trial_holds_its_directory_and_a_killed_one_resumes(tmp_path, capsys):
+    from tools.view import trial_info
+
+    p = write_config(tmp_path, SMALL | {"steps": 100_000})
+    out = tmp_path / "out"
+    proc = start(["trial", p, "--out", out, "--no-progress"])
+    try:
+        wait_until(lambda: summary(out).get("status") == "running")
+        for extra in ([], ["--seed", "1"], ["--overwrite", "--seed", "1"], ["--resume"]):
+            code, _, err = run_cli(capsys, "trial", p, "--out", out, "--no-progress", *extra)
+            assert code == 2, (extra, err)
+            assert "a trial is running in this directory" in err, err
+            assert f"process {proc.pid} (" in err and "--resume" not in err, err
+        assert (
+            summary(out)["seed"] == 0
+            and yaml.safe_load((out / "config.yaml").read_text())["seed"] == 0
+        )  # nothing of the refused trials was written
+    finally:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait()
+    assert summary(out)["status"] == "running"  # kill -9 wrote nothing: the reader says
+    assert trial_info(out)["status"] == "interrupted"
+    code, _, err = run_cli(capsys, "trial", p, "--out", out, "--no-progress")
+    assert code == 2 and "status interrupted" in err and "--resume to continue it" in err
+    # a killed trial resumes at once: its lock died with it
+    last = int((out / "metrics.csv").read_text().splitlines()[-1].split(",")[0])
+    with pytest.raises(KeyboardInterrupt):
+        run_trial(load_config(p), out, resume=True, progress=False, stop_after=last + 40)
+    s = summary(out)
+    assert s["status"] == "interrupted" and s["steps_done"] == last + 40
+    assert s["reason"] == f"stopped after step {last + 40} (stop_after)"
+
+
+# ----------------------------------------------------------------------------- ending early
+
+
+def _reference(tmp_path, p) -> Path:
+    ref = tmp_path / "ref"
+    run_trial(load_config(p), ref, progress=False)
+    return ref
+
+
+def _same_results(a: Path, b: Path) -> None:
+    for f in RESULT_FILES:
+        assert (a / f).read_bytes() == (b / f).read_bytes(), f
+
+
+def _resume_printed(err: str) -> list[str]:
+    line = next(ln for ln in err.splitlines() if "continue with: " in ln)
+    return line.split("continue with: ")[1].split()[1:]
+
+
+def test_a_behaviour_that_raises_fails_the_trial_naming_the_resume(tmp_path, capsys, monkeypatch):
+    p = write_config(tmp_path, SMALL | {"outputs": SMALL["outputs"] | {"flush_every_s": 0.001}})
+    out = tmp_path / "out"
+    real = trial_module.make_behaviours
+
+    def jamming(cfg):
+        behaviours = real(cfg)
+        first, calls = behaviours[0], []
+
+        def step(obs, rng):
+            calls.append(1)
+            if len(calls) > 30:
+                raise RuntimeError("gripper jammed")
+            return type(first).step(first, obs, rng)
+
+        first.step = step
+        return behaviours
+
+    monkeypatch.setattr(trial_module, "make_behaviours", jamming)
+    try:
+        code = main(["trial", str(p), "--out", str(out), "--no-progress"])
+    except RuntimeError:
+        code = None  # a command that lets a bug's traceback through
+    err = capsys.readouterr().err
+    assert code != 0
+    s = summary(out)
+    assert s["status"] == "failed" and s["reason"] == "RuntimeError: gripper jammed", s
+    assert f"{out}: the trial stopped at step 30 (status failed in {out / 'summary.json'})" in err
+    resume = _resume_printed(err)
+    assert resume[-1] == "--resume"
+    monkeypatch.undo()
+    assert main([*resume, "--no-progress"]) == 0
+    _same_results(out, _reference(tmp_path, p))
+
+
+def test_a_full_disk_fails_the_trial_naming_the_file_and_the_resume(tmp_path, capsys, monkeypatch):
+    p = write_config(tmp_path, SMALL | {"outputs": SMALL["outputs"] | {"flush_every_s": 0.001}})
+    out = tmp_path / "out"
+    real_open, opened = io.open, []
+
+    def full_disk(file, mode="r", *a, **k):  # the disk fills up under metrics.csv
+        name = os.path.basename(os.fspath(file)) if isinstance(file, str | os.PathLike) else ""
+        if "w" in mode and name.startswith("metrics.csv") and ".tmp" in name:
+            opened.append(name)
+            if len(opened) > 20:
+                raise OSError(errno.ENOSPC, "No space left on device")
+        return real_open(file, mode, *a, **k)
+
+    monkeypatch.setattr("builtins.open", full_disk)
+    monkeypatch.setattr(io, "open", full_disk)
+    code, _, err = run_cli(capsys, "trial", p, "--out", out, "--no-progress")
+    monkeypatch.undo()
+    assert code == 2
+    assert f"{out / 'metrics.csv'}: No space left on device" in err, err
+    s = summary(out)  # the small summary still fitted
+    assert s["status"] == "failed" and "No space left on device" in s["reason"], s
+    assert not list(out.glob("*.tmp*"))
+    assert main([*_resume_printed(err), "--no-progress"]) == 0
+    _same_results(out, _reference(tmp_path, p))
