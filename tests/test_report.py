@@ -18,6 +18,7 @@ from tools.report import (
     compute_stats,
     groups_of,
     load_results,
+    make_report,
     trial_length_note,
 )
 from tools.sweep import load_sweep, run_sweep
@@ -310,3 +311,64 @@ def test_trials_shorter_than_the_papers_are_said_plainly(tiny_sweep, tmp_path):
     rep = tmp_path / "rep"
     assert main(["report", str(tiny_sweep), "--out", str(rep), "--snapshot-steps", "0"]) == 0
     assert "- **Trials of 400 steps, not the paper's 100,000" in (rep / "report.md").read_text()
+
+
+# --------------------------------------------------------------------------- a damaged trials.csv
+
+
+def _garbage(text: str) -> str:
+    lines = text.splitlines(keepends=True)
+    return "".join([*lines[:3], "garbage\n", *lines[3:]])
+
+
+def _one_trial_pending(text: str) -> str:
+    return text.replace(",done,trials/", ",pending,trials/", 1)
+
+
+def _rows_lost(text: str) -> str:
+    return "".join(text.splitlines(keepends=True)[:6])
+
+
+@pytest.mark.parametrize(
+    ("edit", "says"),
+    [
+        (lambda t: t[: t.index("\n", len(t) // 2) - 5], r"trials.csv: line 6: cut short"),
+        (_garbage, r"trials.csv: line 4: 1 fields, the header has 14"),
+        (_one_trial_pending, r"line 2 \(PROBSEEK seed 0\): says pending, but .* complete trial"),
+        (_rows_lost, r"line 6: 5 trials, .*sweep.yaml plans 9 \(3 conditions x 3\)"),
+    ],
+    ids=["cut-mid-line", "garbage-line", "disagrees-with-its-trial", "rows-lost"],
+)
+def test_a_damaged_trials_csv_is_refused_naming_the_line(tiny_sweep, tmp_path, capsys, edit, says):
+    import re
+    import shutil
+
+    d = tmp_path / "sweep"
+    shutil.copytree(tiny_sweep, d)
+    p = d / "trials.csv"
+    p.write_text(edit(p.read_text()))
+    code = main(["report", str(d), "--out", str(tmp_path / "rep")])
+    err = capsys.readouterr().err
+    assert code == 2 and re.search(says, err), err
+    assert "rerun the sweep's command to rebuild trials.csv" in err
+    assert len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "rep").exists()  # nothing made of partial data
+
+
+def test_a_partial_sweep_reports_its_finished_trials_without_numpy_warnings(tiny_sweep, tmp_path):
+    import json
+    import shutil
+
+    d = tmp_path / "sweep"
+    shutil.copytree(tiny_sweep, d)
+    p = d / "trials.csv"
+    text = p.read_text()
+    for _ in range(2):  # PROBSEEK keeps one trial: one curve, no spread
+        text = _one_trial_pending(text)
+    p.write_text(text)
+    for seed in (0, 1):
+        s = d / "trials" / "probseek" / f"seed_{seed:03d}" / "summary.json"
+        s.write_text(json.dumps(json.loads(s.read_text()) | {"status": "interrupted"}))
+    # pytest turns any warning into an error here
+    res = make_report([d], tmp_path / "rep", snapshot_steps_=[0])
+    assert "| PROBSEEK | PROBSEEK | 1 |" in (res.out_dir / "report.md").read_text()

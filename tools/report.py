@@ -69,6 +69,7 @@ import yaml
 
 from tools.config import ConfigError
 from tools.report_clusters import clusters_table, fig_swarm_size
+from tools.rundir import read_records, read_sweep_table
 from visionmap.geometry import ARENA_CORNER_RADIUS_M, ARENA_WIDTH_M
 
 log = logging.getLogger(__name__)
@@ -167,24 +168,19 @@ def method_name(behaviour: dict[str, Any]) -> str:
     return f"{out} {extra}" if extra else out
 
 
-def _read_rows(path: Path) -> list[dict[str, str]]:
-    with open(path, newline="") as fh:
-        return list(csv.DictReader(fh))
-
-
 def load_results(dirs: Sequence[str | Path]) -> list[ConditionData]:
     """The conditions and finished trials of one or more sweep directories.
 
     A label found in several directories with the same config is one condition
     (its seeds are merged, the first directory's trial winning); with another
-    config it is renamed ``label (directory name)``.
+    config it is renamed ``label (directory name)``.  Each directory's
+    ``trials.csv`` is read strictly (:func:`tools.rundir.read_sweep_table`): a
+    line that does not parse or disagrees with its trial directory is refused.
     """
     out: dict[str, ConditionData] = {}
     for d in map(Path, dirs):
-        sw_p, tr_p = d / "sweep.yaml", d / "trials.csv"
-        if not sw_p.is_file() or not tr_p.is_file():
-            raise ConfigError(f"{d}: not a sweep directory (no sweep.yaml and trials.csv)")
-        sw = yaml.safe_load(sw_p.read_text()) or {}
+        table = read_sweep_table(d)
+        sw = table.sweep
         rename: dict[str, str] = {}
         for c in sw.get("conditions", []):
             label = c["label"]
@@ -198,8 +194,8 @@ def load_results(dirs: Sequence[str | Path]) -> list[ConditionData]:
                     steps=int(sw.get("steps", c["config"].get("steps", 0))),
                     method=method_name(c["config"].get("behaviour", {})),
                 )
-        for r in _read_rows(tr_p):
-            if r.get("status") != "done":
+        for r in table.rows:
+            if r["status"] != "done":
                 continue
             cond = out[rename.get(r["condition"], r["condition"])]
             if any(t.seed == int(r["seed"]) for t in cond.trials):
@@ -523,7 +519,7 @@ def _curves(c: ConditionData, column: str) -> tuple[np.ndarray, np.ndarray]:
     """(steps, values (trials, steps)) of a metrics.csv column over the condition's trials."""
     per: list[dict[int, float]] = []
     for t in c.trials:
-        rows = _read_rows(t.dir / "metrics.csv")
+        rows = read_records(t.dir / "metrics.csv")
         per.append({int(r["step"]): float(r[column]) for r in rows if column in r})
     if not per:
         return np.zeros(0, int), np.zeros((0, 0))
@@ -689,8 +685,8 @@ def _scene_at(trial: TrialData, step: int, config: dict[str, Any]) -> dict[str, 
 
     n_c = int(config.get("pucks", {}).get("colours", 1))
     colours = list(DEFAULT_PUCK_COLOURS[:n_c])
-    pucks = [r for r in _read_rows(trial.dir / "pucks.csv") if int(r["step"]) == step]
-    robots = [r for r in _read_rows(trial.dir / "robots.csv") if int(r["step"]) == step]
+    pucks = [r for r in read_records(trial.dir / "pucks.csv") if int(r["step"]) == step]
+    robots = [r for r in read_records(trial.dir / "robots.csv") if int(r["step"]) == step]
     if not pucks and not robots:
         return None
     scale = float(config.get("arena", {}).get("scale", 1.0))
@@ -715,7 +711,7 @@ def snapshot_steps(c: ConditionData, wanted: Sequence[int] | None) -> list[int]:
     """The snapshot steps that the condition's first trial recorded."""
     if not c.trials:
         return []
-    recorded = {int(r["step"]) for r in _read_rows(c.trials[0].dir / "metrics.csv")}
+    recorded = {int(r["step"]) for r in read_records(c.trials[0].dir / "metrics.csv")}
     want = list(wanted) if wanted is not None else [*SNAPSHOT_STEPS, max(recorded, default=0)]
     return sorted({s for s in want if s in recorded})
 
