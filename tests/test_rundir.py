@@ -1,11 +1,12 @@
 """The run directory under things happening at once and parts failing: the lock, the status,
-a full disk, a behaviour that raises."""
+a full disk, a behaviour that raises, a killed sweep's workers, and a soak of kills and resumes."""
 
 import contextlib
 import errno
 import io
 import json
 import os
+import random
 import signal
 import subprocess
 import sys
@@ -232,3 +233,102 @@ def test_a_full_disk_fails_the_trial_naming_the_file_and_the_resume(tmp_path, ca
     assert not list(out.glob("*.tmp*"))
     assert main([*_resume_printed(err), "--no-progress"]) == 0
     _same_results(out, _reference(tmp_path, p))
+
+
+# ----------------------------------------------------------------------------- sweeps
+
+
+def write_sweep(folder: Path, steps: int, trials: int = 1) -> Path:
+    write_config(folder, {k: v for k, v in SMALL.items() if k != "steps"}, name="base.yaml")
+    sweep = {
+        "base": "base.yaml",
+        "grid": {"behaviour.name": ["probseek", "cachecons"]},
+        "trials": trials,
+        "steps": steps,
+    }
+    p = folder / "sweep.yaml"
+    p.write_text(yaml.safe_dump(sweep, sort_keys=False))
+    return p
+
+
+@pytest.mark.slow  # a sweep with 2 workers in a subprocess, killed
+def test_a_killed_sweeps_workers_stop_and_save_their_trials(tmp_path):
+    src = write_sweep(tmp_path, steps=100_000)
+    out = tmp_path / "out"
+    dirs = [out / "trials" / c / "seed_000" for c in ("probseek", "cachecons")]
+    proc = start(["sweep", src, "--out", out, "-j", "2", "--no-progress"], cwd=tmp_path)
+    try:
+        wait_until(lambda: all(summary(d).get("status") == "running" for d in dirs))
+        assert len(session_processes(proc.pid)) >= 3  # the sweep and its 2 workers
+        os.kill(proc.pid, signal.SIGKILL)  # the sweep alone
+        proc.wait()
+        assert_no_process_left([proc.pid], timeout_s=15)
+    finally:
+        kill_sessions([proc.pid])
+    for d in dirs:  # each worker saved its trial on the way out
+        assert summary(d)["status"] == "interrupted", d
+
+
+@pytest.mark.slow  # about a minute: 3 trials and a sweep, killed twice at random and resumed
+def test_soak_trials_and_a_sweep_killed_at_random_then_resumed(tmp_path):
+    rng = random.Random(25)
+    steps = 400
+    src = write_sweep(tmp_path, steps=steps, trials=2)
+    out = tmp_path / "sweep"
+    base = yaml.safe_load((tmp_path / "base.yaml").read_text())
+    for name in ("probseek", "cachecons"):
+        write_config(tmp_path, base | {"behaviour": {"name": name}}, name=f"{name}.yaml")
+
+    def trial(name, seed):  # the same trial as the sweep's, into the sweep's directory
+        d = out / "trials" / name / f"seed_{seed:03d}"
+        return ["trial", tmp_path / f"{name}.yaml", "--steps", steps, "--seed", seed, "--out", d]
+
+    commands = [
+        [*trial("probseek", 0), "--resume", "--no-progress"],
+        [*trial("cachecons", 1), "--resume", "--no-progress"],
+        [*trial("probseek", 0), "--resume", "--no-progress"],  # the same directory again
+        ["sweep", src, "--out", out, "-j", "2", "--no-progress"],
+    ]
+    sessions: list[int] = []
+
+    logs = [tmp_path / f"stderr_{i}.txt" for i in range(len(commands))]
+
+    def launch():
+        procs = [start(c, cwd=tmp_path, log=log) for c, log in zip(commands, logs, strict=True)]
+        sessions.extend(p.pid for p in procs)
+        return procs
+
+    try:
+        for _ in range(2):  # started at once, each killed (or stopped) at a random moment
+            procs = launch()
+            t0 = time.monotonic()
+            for at, i in sorted((rng.uniform(1.0, 7.0), i) for i in range(len(procs))):
+                time.sleep(max(0.0, t0 + at - time.monotonic()))
+                sig = rng.choice([signal.SIGKILL, signal.SIGKILL, signal.SIGTERM])
+                with contextlib.suppress(ProcessLookupError):
+                    os.kill(procs[i].pid, sig)  # the process alone, not its workers
+            codes = [p.wait(timeout=120) for p in procs]
+            with open(tmp_path / "rounds.txt", "a") as fh:  # for a failure's post-mortem
+                print("killed", codes, file=fh)
+        for _ in range(4):  # then resumed until every trial is done
+            procs = launch()
+            codes = [p.wait(timeout=300) for p in procs]
+            with open(tmp_path / "rounds.txt", "a") as fh:
+                print("resumed", codes, file=fh)
+            assert all(c in (0, 1, 2) for c in codes), [log.read_text() for log in logs]
+            if codes[-1] == 0:
+                break
+        assert codes[-1] == 0, logs[-1].read_text()
+        assert_no_process_left(sessions)
+    finally:
+        kill_sessions(sessions)
+    ref = tmp_path / "ref"
+    for name in ("probseek", "cachecons"):
+        for seed in (0, 1):
+            rel = Path("trials") / name / f"seed_{seed:03d}"
+            cfg = load_config(tmp_path / f"{name}.yaml", overrides={"steps": steps, "seed": seed})
+            run_trial(cfg, ref / rel, progress=False)
+            assert summary(out / rel)["status"] == "complete"
+            _same_results(out / rel, ref / rel)
+            for f in sorted((ref / rel / "trace").iterdir()):
+                assert (out / rel / "trace" / f.name).read_bytes() == f.read_bytes(), f

@@ -779,7 +779,7 @@ def _run_local(sweep: Sweep, out: Path, todo: list[tuple[int, int]], jobs: int, 
             max_workers=min(jobs, len(todo)),
             mp_context=ctx,
             initializer=init_worker,
-            initargs=(stop,),
+            initargs=(stop, os.getpid()),
         )
     futs: dict[Future, tuple[int, int]] = {}
     wait = True
