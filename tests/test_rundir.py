@@ -121,6 +121,39 @@ def test_resume_and_overwrite_together_are_refused(tmp_path, capsys):
     assert not (tmp_path / "o").exists()
 
 
+def test_two_trials_started_at_once_on_one_out_one_runs_the_other_is_refused(tmp_path):
+    import threading
+
+    from tools.config import config_from_dict
+
+    out = tmp_path / "out"
+    cfgs = [config_from_dict(SMALL | {"steps": 100, "seed": seed}) for seed in (0, 1)]
+    ready = threading.Barrier(2)
+    results: list = [None, None]
+
+    def run(i):
+        ready.wait()
+        try:
+            results[i] = run_trial(cfgs[i], out, progress=False)
+        except Exception as e:
+            results[i] = e
+
+    threads = [threading.Thread(target=run, args=(i,)) for i in (0, 1)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(timeout=300)
+    ran = [i for i, r in enumerate(results) if not isinstance(r, Exception)]
+    assert len(ran) == 1, results  # the other is refused, not mixed in nor lost silently
+    refused = str(results[1 - ran[0]])
+    assert "a trial is running in this directory" in refused or "already holds" in refused
+    s = summary(out)  # the winner's, whole: no chimera
+    assert s["status"] == "complete" and s["seed"] == ran[0] and s["steps_done"] == 100
+    assert yaml.safe_load((out / "config.yaml").read_text())["seed"] == ran[0]
+    run_trial(cfgs[ran[0]], tmp_path / "ref", progress=False)
+    _same_results(out, tmp_path / "ref")
+
+
 @pytest.mark.slow  # a real trial in a subprocess, refused three ways, killed and resumed
 def test_a_running_trial_holds_its_directory_and_a_killed_one_resumes(tmp_path, capsys):
     from tools.view import trial_info
@@ -269,10 +302,29 @@ def test_a_killed_sweeps_workers_stop_and_save_their_trials(tmp_path):
         assert summary(d)["status"] == "interrupted", d
 
 
+def _kill_at_their_moments(procs, kills, sweep_delay_s, own, timeout_s=120.0):
+    """Send each process its signal at its moment (seconds from now); a moment of None: the
+    sweep's, ``sweep_delay_s`` after a trial only it runs (in ``own``) has started."""
+    t0 = time.monotonic()
+    due = [None if at is None else t0 + at for at, _ in kills]
+    left = set(range(len(procs)))
+    while left and time.monotonic() < t0 + timeout_s:
+        now = time.monotonic()
+        if due[-1] is None and any(summary(d).get("status") == "running" for d in own):
+            due[-1] = now + sweep_delay_s
+        for i in sorted(left):
+            if due[i] is not None and now >= due[i]:
+                with contextlib.suppress(ProcessLookupError):
+                    os.kill(procs[i].pid, kills[i][1])  # the process alone, not its workers
+                left.discard(i)
+        time.sleep(0.02)
+    assert not left, "a process was never killed"
+
+
 @pytest.mark.slow  # about a minute: 3 trials and a sweep, killed twice at random and resumed
 def test_soak_trials_and_a_sweep_killed_at_random_then_resumed(tmp_path):
     rng = random.Random(25)
-    steps = 400
+    steps = 600
     src = write_sweep(tmp_path, steps=steps, trials=2)
     out = tmp_path / "sweep"
     base = yaml.safe_load((tmp_path / "base.yaml").read_text())
@@ -290,6 +342,9 @@ def test_soak_trials_and_a_sweep_killed_at_random_then_resumed(tmp_path):
         ["sweep", src, "--out", out, "-j", "2", "--no-progress"],
     ]
     sessions: list[int] = []
+    signals = [signal.SIGKILL, signal.SIGKILL, signal.SIGTERM]
+    sweep_only = [out / "trials" / c for c in ("probseek/seed_001", "cachecons/seed_000")]
+    sweep_delay_s = 0.0
 
     logs = [tmp_path / f"stderr_{i}.txt" for i in range(len(commands))]
 
@@ -299,17 +354,17 @@ def test_soak_trials_and_a_sweep_killed_at_random_then_resumed(tmp_path):
         return procs
 
     try:
-        for _ in range(2):  # started at once, each killed (or stopped) at a random moment
+        for round_ in range(2):  # started at once, each killed (or stopped) at a random moment
             procs = launch()
-            t0 = time.monotonic()
-            for at, i in sorted((rng.uniform(1.0, 7.0), i) for i in range(len(procs))):
-                time.sleep(max(0.0, t0 + at - time.monotonic()))
-                sig = rng.choice([signal.SIGKILL, signal.SIGKILL, signal.SIGTERM])
-                with contextlib.suppress(ProcessLookupError):
-                    os.kill(procs[i].pid, sig)  # the process alone, not its workers
+            kills = [(rng.uniform(2.5, 7.5), rng.choice(signals)) for _ in procs]
+            if round_ == 0:  # the sweep by kill -9 once, while its workers run its own trials
+                kills[-1] = (None, signal.SIGKILL)
+                sweep_delay_s = rng.uniform(0.0, 1.0)
+            _kill_at_their_moments(procs, kills, sweep_delay_s, own=sweep_only)
             codes = [p.wait(timeout=120) for p in procs]
             with open(tmp_path / "rounds.txt", "a") as fh:  # for a failure's post-mortem
                 print("killed", codes, file=fh)
+            assert_no_process_left([p.pid for p in procs], timeout_s=4)  # no orphan races on
         for _ in range(4):  # then resumed until every trial is done
             procs = launch()
             codes = [p.wait(timeout=300) for p in procs]
