@@ -201,7 +201,7 @@ def test_blobs_match_a_plain_labelling_of_each_colour(image):
     their first pixel."""
     import cv2
 
-    from visionmap.perceive import _blobs_core
+    from visionmap.blobs import _blobs_core
 
     h, w = image.shape
     flat = image.ravel()
@@ -316,7 +316,7 @@ def test_bilinear_lookup_falls_back_to_the_nearest_pixel():
     point is the nearest pixel's (NaN when that does not see the floor either)."""
     import cv2
 
-    from visionmap.perceive import _ground_points
+    from visionmap.blobs import _ground_points
 
     rng = np.random.default_rng(3)
     lut = rng.uniform(-0.3, 0.3, (12, 16, 2)).astype(np.float32)

@@ -48,12 +48,12 @@ from __future__ import annotations
 import functools
 import math
 from dataclasses import dataclass
-from typing import NamedTuple
 
 import cv2
 import numpy as np
 
 from visionmap import labels as L
+from visionmap.blobs import Blobs, find_blobs
 from visionmap.calibration import Calibration
 from visionmap.clusters import LINK_DISTANCE_M, clusters_of
 from visionmap.palette import Palette
@@ -138,7 +138,8 @@ class _Tables:
     y_max_m: float
     hole_sample: np.ndarray  # the samples in the gripper hole
     own_edge_sample: np.ndarray  # the samples 8-adjacent to the robot's own body
-    hole_rows: list[list[bool]]  # (h', w) the gripper hole in the crop, as Python lists
+    hole: np.ndarray  # (h', w) bool: the gripper hole in the crop
+    hole_rows: list[list[bool]]  # the same as Python lists
     lut: np.ndarray  # (h' + 1, w, 2) float32: the crop's ground points and the row below
 
 
@@ -180,6 +181,7 @@ def _tables(cal: Calibration, cell_m: float) -> _Tables:
         y_max_m=float(y_max),
         hole_sample=np.flatnonzero(in_hole),
         own_edge_sample=np.flatnonzero(_own_edge(cal).ravel()[valid_pix]),
+        hole=cal.hole[rows],
         hole_rows=cal.hole[rows].tolist(),
         lut=cal.lut[rows.start : rows.stop + 1],
     )
@@ -491,75 +493,29 @@ def _robot_and_puck_samples(
     return sel[~is_puck], sel[is_puck], sel_labels[is_puck]
 
 
-class _Blobs(NamedTuple):
-    """The blobs of a batch, numbered in raster order of the stacked view (``_View``):
-    robot by robot, and within a robot in raster order of their first pixel.  Per blob
-    (Python lists, which the rules per blob read faster than arrays).  (A named tuple:
-    immutable, and built in a quarter of a frozen dataclass's 2.6 us, every batch.)"""
-
-    colour: list[int]  # colour index
-    area: list[int]  # pixels
-    robot: list[int]  # whose image it is in
-    uv: list[tuple[float, float]]  # centroid in its robot's crop
-    in_hole: list[bool]  # whether the centroid's pixel is in the gripper hole
-    xs: list[float]  # ground point, metres (NaN where the floor is not seen)
-    ys: list[float]
-    of_robot: list[list[int]]  # per robot, its blobs
-    pixel_blob: np.ndarray  # per puck sample (in the order of the puck samples), its blob
-
-
-def _find_blobs(puck_s: np.ndarray, puck_labels: np.ndarray, t: _Tables, nr: int) -> _Blobs:
+def _find_blobs(puck_s: np.ndarray, puck_labels: np.ndarray, t: _Tables, nr: int) -> Blobs:
     """Step 3: the blobs of the puck samples ``puck_s`` (stacked-sample indices,
     ascending) with labels ``puck_labels``: labelled in the stacked view of the batch,
-    then each given to the robot whose rows hold its centroid."""
+    then each given to the robot whose rows hold its centroid (``blobs.find_blobs``)."""
     view = _stacked_view(t, nr, 1)
-    w = t.width
-    rows_per_robot = view.rows_per_robot
-    colour, area, cent, _, pixel_blob = _blobs_core(
-        view.to_view[puck_s], puck_labels, nr * rows_per_robot, w
+    return find_blobs(
+        view.to_view[puck_s],
+        puck_labels,
+        nr,
+        view.rows_per_robot,
+        w=t.width,
+        hole=t.hole,
+        hole_rows=t.hole_rows,
+        lut=t.lut,
+        row0=t.rows.start,
     )
-    robot = []
-    uv = []
-    in_hole = []
-    of_robot: list[list[int]] = [[] for _ in range(nr)]
-    hole_rows = t.hole_rows
-    last_row, last_col = rows_per_robot - 2, w - 1
-    for i, (u, v) in enumerate(cent):
-        r = int(v // rows_per_robot)
-        v -= r * rows_per_robot
-        robot.append(r)
-        uv.append((u, v))
-        of_robot[r].append(i)
-        in_hole.append(hole_rows[min(int(v + 0.5), last_row)][min(int(u + 0.5), last_col)])
-    xs, ys = _ground_points(t.lut, uv, t.rows.start)
-    return _Blobs(colour, area, robot, uv, in_hole, xs, ys, of_robot, pixel_blob)
-
-
-def _ground_points(lut: np.ndarray, uv: list, row0: int) -> tuple[list[float], list[float]]:
-    """The ground points ``(xs, ys)`` at the sub-pixel points ``uv`` (a list of ``(u,
-    v)``) of ``lut``, the calibration table's rows from image row ``row0`` on: OpenCV's
-    bilinear lookup or, where a neighbour does not see the floor, the nearest pixel's
-    entry (NaN when that does not see it either), halves rounded to even in image rows,
-    as OpenCV's nearest-neighbour lookup rounds."""
-    if not uv:
-        return [], []
-    # One two-channel map (the same lookups as separate x and y maps).
-    m = np.array(uv, np.float32).reshape(1, -1, 2)
-    out = cv2.remap(lut, m, None, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
-    flat = out.ravel().tolist()  # (float32 to float, exactly)
-    xs, ys = flat[0::2], flat[1::2]
-    for i, x in enumerate(xs):
-        if math.isnan(x):
-            u, v = uv[i]
-            xs[i], ys[i] = lut[round(v + row0) - row0, round(u)].tolist()
-    return xs, ys
 
 
 # The rules per blob run in plain Python, robot by robot: a step has a few blobs per
 # robot, where whole-array numpy calls cost more than the work they do.
 
 
-def _keep_large_and_seen(blobs: _Blobs, min_area: list[float] | None) -> list[bool]:
+def _keep_large_and_seen(blobs: Blobs, min_area: list[float] | None) -> list[bool]:
     """Step 3: per blob, whether it is at least its colour's minimum area and its ground
     point is not NaN (its centroid is where the floor is seen)."""
     isnan = math.isnan
@@ -571,7 +527,7 @@ def _keep_large_and_seen(blobs: _Blobs, min_area: list[float] | None) -> list[bo
     ]
 
 
-def _drop_fragments(blobs: _Blobs, keep: list[bool], params: PerceptionParams) -> list[bool]:
+def _drop_fragments(blobs: Blobs, keep: list[bool], params: PerceptionParams) -> list[bool]:
     """Step 3: ``keep`` without the fragments, the blobs within ``fragment_m`` of another
     kept blob of their colour at least ``fragment_area_ratio`` times larger."""
     nb = len(keep)
@@ -595,7 +551,7 @@ def _drop_fragments(blobs: _Blobs, keep: list[bool], params: PerceptionParams) -
 
 
 def _gripper_pucks(
-    blobs: _Blobs, keep: list[bool], params: PerceptionParams
+    blobs: Blobs, keep: list[bool], params: PerceptionParams
 ) -> tuple[list[bool], list[bool]]:
     """Step 4: per blob, whether it is its robot's gripper puck (the largest kept blob
     centred in the hole, the first of equals), and ``keep`` without that puck's
@@ -622,7 +578,7 @@ def _gripper_pucks(
 
 
 def _near_other_robots(
-    blobs: _Blobs,
+    blobs: Blobs,
     robot_s: np.ndarray,
     puck_s: np.ndarray,
     t: _Tables,
@@ -657,7 +613,7 @@ def _square(size: int) -> np.ndarray:
 
 
 def _drop_near_robots(
-    blobs: _Blobs, keep: list[bool], near: list[bool], gripper: list[bool]
+    blobs: Blobs, keep: list[bool], near: list[bool], gripper: list[bool]
 ) -> tuple[list[bool], list[int]]:
     """Step 5: ``keep`` without the kept blobs near another robot, except gripper pucks,
     and per robot how many it drops."""
@@ -708,7 +664,7 @@ def _carried(
 
 
 def _local_maps(
-    blobs: _Blobs,
+    blobs: Blobs,
     keep: list[bool],
     gripper: list[bool],
     grids: np.ndarray,
@@ -778,79 +734,6 @@ def _local_maps(
             )
         )
     return out
-
-
-# --------------------------------------------------------------------------- blobs
-
-
-def _blobs_core(
-    pix: np.ndarray, labels: np.ndarray, h: int, w: int
-) -> tuple[list[int], list[int], list[tuple[float, float]], np.ndarray, np.ndarray]:
-    """8-connected blobs of each puck colour, given the flat indices ``pix``
-    (ascending) of the puck pixels of a label image of ``h`` rows and ``w``
-    columns, and their ``labels``.
-
-    Returns ``(colour, area, centroid, pixel_index, pixel_blob)``: per blob (lists)
-    its colour index, area and centroid ``(u, v)``, and for every puck pixel (arrays)
-    its flat index and blob number.
-
-    One labelling pass runs over all puck colours together, which is exact
-    whenever discs of different colours do not touch in the image; a component
-    that holds two colours is split by labelling those colours separately.
-    """
-    if len(pix) == 0:
-        z = np.zeros(0, np.int64)
-        return [], [], [], z, z
-    mask = np.zeros(h * w, np.uint8)
-    mask[pix] = 1
-    n, comp = cv2.connectedComponents(mask.reshape(h, w), connectivity=8, ltype=cv2.CV_32S)
-    blob = comp.take(pix) - 1
-    nb = n - 1
-    first = _first_index(blob, nb)
-    colour = labels[first]
-    other = labels != colour[blob]  # pixels unlike their component's first pixel
-    if other.any():
-        # Relabel the pixels of mixed components colour by colour, in the rows they span.
-        bad = np.isin(blob, blob[other])
-        rows = pix[bad] // w
-        r0, r1 = int(rows.min()), int(rows.max()) + 1
-        nxt = nb
-        for k in np.unique(labels[bad]).tolist():
-            sel = bad & (labels == k)
-            m = np.zeros(((r1 - r0) * w), np.uint8)
-            m[pix[sel] - r0 * w] = 1
-            nk, ck = cv2.connectedComponents(
-                m.reshape(r1 - r0, w), connectivity=8, ltype=cv2.CV_32S
-            )
-            blob[sel] = ck.ravel()[pix[sel] - r0 * w] - 1 + nxt
-            nxt += nk - 1
-        _, blob = np.unique(blob, return_inverse=True)
-        nb = int(blob.max()) + 1
-        first = _first_index(blob, nb)
-        colour = labels[first]
-    # Number the blobs in raster order of their first pixel, so that the result does
-    # not depend on the labelling algorithm, or on which blobs were split (OpenCV's
-    # numbering is mostly in that order already).
-    if nb > 1 and not (first[1:] > first[:-1]).all():
-        order = np.argsort(first)
-        rank = np.empty(nb, np.intp)
-        rank[order] = np.arange(nb)
-        blob = rank[blob]
-        colour = colour[order]
-    row, col = np.divmod(pix, w)
-    area = np.bincount(blob, minlength=nb).tolist()
-    # Centroids: exact integer sums, divided per blob (as numpy divides).
-    sum_u = np.bincount(blob, col, nb).tolist()
-    sum_v = np.bincount(blob, row, nb).tolist()
-    cent = [(su / a, sv / a) for su, sv, a in zip(sum_u, sum_v, area, strict=True)]
-    return [c - L.PUCK_BASE for c in colour.tolist()], area, cent, pix, blob
-
-
-def _first_index(blob: np.ndarray, nb: int) -> np.ndarray:
-    """Per blob number ``0..nb-1``, the index of its first element in ``blob``."""
-    first = np.full(nb, len(blob), np.intp)
-    np.minimum.at(first, blob, np.arange(len(blob)))
-    return first
 
 
 # --------------------------------------------------------------------------- colours
