@@ -688,7 +688,9 @@ def _run_sweep(
                 counts["skipped"] += 1
             else:
                 st = trial_status(d).status  # "running": another process runs it alone
-                status = "pending" if st in ("absent", "running") else "interrupted"
+                status = {"absent": "pending", "running": "pending", "failed": "failed"}.get(
+                    st, "interrupted"
+                )
                 rows[ci, seed] = _row(sweep, cond, seed, None, status)
                 todo.append((ci, seed))
     csv_path = out / "trials.csv"
