@@ -1,8 +1,9 @@
 """The run directory: a trial's files, the one atomic write, the lock, the status, reading back.
 
 Every tool reads and writes a trial directory through this module: the trial
-loop, sweeps and their workers, ``report``, ``rescore``, ``view`` and the
-learning environments' tools.  A trial directory holds:
+loop, sweeps and their workers, ``report``, ``rescore`` and ``view`` (the
+learning environments run the trial loop but write no directory).  A trial
+directory holds:
 
 ``config.yaml``, ``metrics.csv``, ``robots.csv``, ``pucks.csv``, ``summary.json``
     (:data:`TRIAL_FILES`, with ``video.mp4``), ``snapshots/`` and ``trace/``;
