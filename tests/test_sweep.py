@@ -252,6 +252,25 @@ def test_rerun_redoes_nothing_and_grown_trials_run_only_the_new_seeds(local_run,
     assert {p: (p.read_bytes(), p.stat().st_mtime_ns) for p in before} == before
 
 
+def test_only_runs_the_matching_conditions_and_lists_every_trial(local_run, tmp_path, capsys):
+    src, out0, _ = local_run
+    out = tmp_path / "out"
+    shutil.copytree(out0, out)
+    # Two more seeds for the conditions whose label has "probseek" only.
+    res = run_sweep(load_sweep(src, trials=3), out, jobs=2, progress=False, only="probseek")
+    assert (res.counts["skipped"], res.counts["ran"]) == (6, 1) and not res.all_done
+    rows = read_csv(out / "trials.csv")
+    assert len(rows) == 9  # every condition's seeds 0..2
+    assert {(r["behaviour.name"], r["seed"]) for r in rows if r["status"] != "done"} == {
+        ("cachecons", "2"),
+        ("bhd", "2"),
+    }
+    with pytest.raises(ConfigError, match=r"--only 'nothing': matches none of the conditions"):
+        run_sweep(load_sweep(src), out, jobs=1, progress=False, only="nothing")
+    assert main(["sweep", str(src), "--out", str(out), "--only", "(", "--no-progress"]) == 2
+    assert "--only '(': not a regular expression" in capsys.readouterr().err
+
+
 def test_a_changed_sweep_is_refused_naming_what_changed(local_run, tmp_path):
     src, out0, _ = local_run
     out = tmp_path / "out"

@@ -639,6 +639,7 @@ def run_sweep(
     jobs: int | None = None,
     dask_address: str | None = None,
     progress: bool = True,
+    only: str | None = None,
 ) -> SweepResult:
     """Run (or resume) every trial of ``sweep`` into ``out_dir``.
 
@@ -653,6 +654,10 @@ def run_sweep(
         ``out_dir``, which must be on a filesystem they share.
     progress : bool
         A progress bar over trials, with an ETA.
+    only : str, optional
+        A regular expression: run only the conditions whose label it matches
+        (``re.search``), for example the cheap ones first.  ``trials.csv``
+        still lists every trial; the others keep the status they have.
 
     Raises
     ------
@@ -664,15 +669,36 @@ def run_sweep(
     """
     if jobs is not None and jobs < 1:
         raise ValueError(f"jobs must be >= 1, got {jobs}")
+    chosen = _chosen_conditions(sweep, only)
     out = Path(out_dir).resolve()
     out.mkdir(parents=True, exist_ok=True)
     with locked(out, SWEEP_LOCK, what="sweep"):  # released by the OS however the process ends
         remove_temporaries(out)
-        return _run_sweep(sweep, out, jobs, dask_address, progress)
+        return _run_sweep(sweep, out, jobs, dask_address, progress, chosen)
+
+
+def _chosen_conditions(sweep: Sweep, only: str | None) -> set[int]:
+    """The indices of the conditions whose label ``only`` matches (all without it)."""
+    if only is None:
+        return set(range(len(sweep.conditions)))
+    try:
+        pattern = re.compile(only)
+    except re.error as e:
+        raise ConfigError(f"--only {only!r}: not a regular expression ({e})") from None
+    chosen = {i for i, c in enumerate(sweep.conditions) if pattern.search(c.label)}
+    if not chosen:
+        labels = ", ".join(repr(c.label) for c in sweep.conditions)
+        raise ConfigError(f"--only {only!r}: matches none of the conditions ({labels})")
+    return chosen
 
 
 def _run_sweep(
-    sweep: Sweep, out: Path, jobs: int | None, dask_address: str | None, progress: bool
+    sweep: Sweep,
+    out: Path,
+    jobs: int | None,
+    dask_address: str | None,
+    progress: bool,
+    chosen: set[int],
 ) -> SweepResult:
     _check_stored(out, sweep)
     header = trials_header(sweep)
@@ -692,7 +718,8 @@ def _run_sweep(
                     st, "interrupted"
                 )
                 rows[ci, seed] = _row(sweep, cond, seed, None, status)
-                todo.append((ci, seed))
+                if ci in chosen:
+                    todo.append((ci, seed))
     csv_path = out / "trials.csv"
 
     def ordered() -> list[dict[str, Any]]:
@@ -706,7 +733,7 @@ def _run_sweep(
         from tqdm import tqdm
 
         bar = tqdm(
-            total=len(rows),
+            total=counts["skipped"] + len(todo),
             initial=counts["skipped"],
             unit="trial",
             dynamic_ncols=True,
@@ -876,6 +903,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     g.add_argument("--dask", metavar="ADDRESS", help="an existing dask.distributed scheduler")
     p.add_argument("--trials", type=int, metavar="K", help="override the sweep's trials")
     p.add_argument("--steps", type=int, metavar="N", help="override the sweep's steps")
+    p.add_argument("--only", metavar="REGEX", help="run only the conditions whose label matches")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=_main)
 
@@ -892,7 +920,12 @@ def _main(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     try:
         res = run_sweep(
-            sweep, out, jobs=args.jobs, dask_address=args.dask, progress=not args.no_progress
+            sweep,
+            out,
+            jobs=args.jobs,
+            dask_address=args.dask,
+            progress=not args.no_progress,
+            only=args.only,
         )
     except KeyboardInterrupt:
         print(f"interrupted: finished trials are in {out}; rerun the same command to resume")
