@@ -296,7 +296,8 @@ def test_an_overhead_camera_lost_mid_trial_stops_the_robots_and_fails_the_trial(
         assert [r.last_drive for r in emu.robots] == [(0, 0, 0), (0, 0, 0)]
     said = [r.getMessage() for r in caplog.records if "overhead camera" in r.getMessage()]
     assert len(said) == 1, said  # one warning, then a count (in the error)
-    assert json.loads((out / "summary.json").read_text())["status"] != "complete"
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "failed" and "overhead camera" in summary["reason"], summary
     pc = _metrics_pc(out)
     assert len(pc) >= 2 and min(pc) > 0  # the pucks last seen are held, not dropped to 0 %
     trace = read_trace(out)
@@ -317,7 +318,8 @@ def test_every_robot_lost_mid_trial_fails_the_trial_naming_them(tmp_path, caplog
         cut.join()
     downs = [r.getMessage() for r in caplog.records if " is down " in r.getMessage()]
     assert len(downs) <= 4, downs  # once per robot going down, not once per step
-    assert json.loads((tmp_path / "gone" / "summary.json").read_text())["status"] != "complete"
+    summary = json.loads((tmp_path / "gone" / "summary.json").read_text())
+    assert summary["status"] == "failed" and "every robot has been down" in summary["reason"]
     assert len(read_trace(tmp_path / "gone").steps) >= 2
 
 
