@@ -167,10 +167,36 @@ def freer_side(grid: OccupancyGrid) -> int:
     if lab.ndim != 2:
         raise ValueError(f"grid.labels must be a 2-D array, got shape {lab.shape}")
     half = lab.shape[0] // 2
-    solid = (lab == L.OBSTACLE) | (lab == L.ROBOT)
+    solid = _is_wall_or_robot(lab)
     left = int(np.count_nonzero(solid[:half]))
     right = int(np.count_nonzero(solid[half:]))
     return 1 if left <= right else -1
+
+
+def _label_run(labels: frozenset[int]) -> tuple[np.uint8, int] | None:
+    """``(lo, n)`` when ``labels`` are the consecutive labels ``lo .. lo + n - 1``, else None."""
+    values = sorted(labels)
+    if values and values[-1] - values[0] + 1 == len(values):
+        return np.uint8(values[0]), len(values)
+    return None
+
+
+def _is_wall_or_robot(lab: np.ndarray) -> np.ndarray:
+    """``lab`` is OBSTACLE or ROBOT, as a bool array of ``lab``'s shape (:func:`freer_side`).
+
+    A blocked VFH+ call and every turn count these cells on the whole grid.  The
+    two labels are consecutive (1 and 2), so one uint8 comparison ``lab - 1 < 2``
+    tests both bounds, as :func:`_obstacle_cell_finder` does: a third less time
+    than two equality tests and their ``or``.  Labels in uint8 arrays only; other
+    integer dtypes take the two equality tests.
+    """
+    if lab.dtype == np.uint8 and _WALL_ROBOT_RUN is not None:
+        lo, count = _WALL_ROBOT_RUN
+        return lab - lo < count
+    return (lab == L.OBSTACLE) | (lab == L.ROBOT)
+
+
+_WALL_ROBOT_RUN = _label_run(WALL_ROBOT_LABELS)
 
 
 @dataclass(frozen=True)
@@ -337,14 +363,17 @@ class VFHResult:
 class _Geometry:
     """Per-grid-geometry precomputation, indexed by flat C-order cell index.
 
-    ``bits`` holds, per cell, three sector bit sets of ``words`` uint64 words
-    each: sectors the cell covers with ``m >= tau_low``, with ``m > tau_high``,
-    and sectors its turning-circle mask blocks.  The remaining arrays serve
-    :meth:`VFHPlus.evaluate` only.
+    ``bits`` holds, per cell, three sector bit sets of ``sectors`` bits each, one
+    after the other in one ``3 * sectors``-bit number of ``words`` little-endian
+    uint64 words (least significant first): sectors the cell covers with
+    ``m >= tau_low`` (bits ``0 .. N-1``), with ``m > tau_high`` (``N .. 2N-1``), and
+    sectors its turning-circle mask blocks (``2N .. 3N-1``).  The remaining arrays
+    serve :meth:`VFHPlus.evaluate` only.
     """
 
+    sectors: int
     words: int
-    bits: np.ndarray  # (3 * words, cells) uint64, C-contiguous
+    bits: np.ndarray  # (words, cells) <u8, C-contiguous
     magnitude: np.ndarray  # (cells,) float64
     first: np.ndarray  # (cells,) intp, first covered sector (clipped)
     last: np.ndarray  # (cells,) intp, last covered sector (clipped)
@@ -354,12 +383,12 @@ class _Geometry:
 
 
 def _pack_rows(sets: np.ndarray, words: int) -> np.ndarray:
-    """Pack ``(cells, N) bool`` into ``(words, cells) uint64`` (bit k = sector k)."""
+    """Pack ``(cells, N) bool`` into ``(words, cells) <u8`` (bit k = element k)."""
     cells, n = sets.shape
     padded = np.zeros((cells, 64 * words), dtype=bool)
     padded[:, :n] = sets
     packed = np.packbits(padded, axis=1, bitorder="little")  # (cells, 8 * words) uint8
-    return packed.view("<u8").astype(np.uint64).T
+    return packed.view("<u8").T
 
 
 def _build_geometry(
@@ -410,11 +439,10 @@ def _build_geometry(
     lo = cover & (magnitude >= p.tau_low)[:, None]
     hi = cover & (magnitude > p.tau_high)[:, None]
     mask = (k < left_end[:, None]) | (k >= right_start[:, None])
-    words = (n + 63) // 64
-    bits = np.ascontiguousarray(
-        np.concatenate([_pack_rows(lo, words), _pack_rows(hi, words), _pack_rows(mask, words)])
-    )
+    words = (3 * n + 63) // 64
+    bits = np.ascontiguousarray(_pack_rows(np.concatenate([lo, hi, mask], axis=1), words))
     return _Geometry(
+        sectors=n,
         words=words,
         bits=bits,
         magnitude=magnitude,
@@ -451,8 +479,9 @@ def _obstacle_cell_finder(labels: frozenset[int]) -> Callable[[np.ndarray], np.n
     values = sorted(int(v) for v in labels)
     if any(not 0 <= v <= 255 for v in values):
         raise ValueError(f"obstacle_labels must be labels in 0..255, got {values}")
-    if values and values[-1] - values[0] + 1 == len(values):
-        lo, count = np.uint8(values[0]), len(values)
+    run = _label_run(frozenset(values))
+    if run is not None:
+        lo, count = run
 
         def in_run(lab: np.ndarray) -> np.ndarray:
             return (lab - lo < count).ravel().nonzero()[0]
@@ -473,21 +502,19 @@ def _sector_sets(geo: _Geometry, cells: np.ndarray) -> tuple[int, int, int]:
     They are: the sectors some cell covers with magnitude ``>= tau_low``, those some
     cell covers with magnitude ``> tau_high``, and the sectors some cell's turning
     circle masks.  Each is the OR over the cells of the sets :func:`_build_geometry`
-    packed per cell (``words`` uint64 words per set, least significant first), so
-    one numpy reduction over the cells replaces the per-sector maximum of the
-    primary histogram.
+    packed per cell, so one numpy reduction over the cells replaces the per-sector
+    maximum of the primary histogram.
 
-    The default 73 sectors take two words per set, joined here with one shift
-    each: about half the time of the general loop, which serves other sector counts.
+    The three sets of a cell lie end to end in one number (``3 * 73 = 219`` bits,
+    four words, where a word boundary per set took six): the gather and the
+    reduction, most of a call's numpy time, move a third fewer words.  The OR of the
+    words becomes one Python int with ``int.from_bytes``, and shifts split it.
     """
-    ors = np.bitwise_or.reduce(geo.bits.take(cells, axis=1), axis=1).tolist()
-    w = geo.words
-    if w == 2:
-        return ors[0] | ors[1] << 64, ors[2] | ors[3] << 64, ors[4] | ors[5] << 64
-    sets = [0, 0, 0]
-    for i, word in enumerate(ors):
-        sets[i // w] |= word << (64 * (i % w))
-    return sets[0], sets[1], sets[2]
+    ors = np.bitwise_or.reduce(geo.bits.take(cells, axis=1), axis=1)
+    both = int.from_bytes(ors.tobytes(), "little")
+    n = geo.sectors
+    full = (1 << n) - 1
+    return both & full, (both >> n) & full, both >> (2 * n)
 
 
 def _runs_of_set_bits(bits: int) -> list[tuple[int, int]]:
@@ -557,6 +584,7 @@ class VFHPlus:
         self._angles = p.sector_angles_rad().tolist()
         self._geometries: dict[tuple[int, int, float, float, float], _Geometry] = {}
         self._finders: dict[frozenset[int], Callable[[np.ndarray], np.ndarray]] = {}
+        self._commands, self._blocked_commands = _steer_commands(p, self._angles)
         self.state = VFHState(binary_bits=0, last_sector=self._half)
 
     def reset(self) -> None:
@@ -726,12 +754,27 @@ class VFHPlus:
         With no free direction the robot creeps forward and turns towards
         :func:`freer_side` of ``grid``.
         """
-        angle = self.choose_angle(grid, target_rad, obstacle_labels=obstacle_labels)
-        p = self.params
-        side = 1 if angle is not None else freer_side(grid)
-        return vfh_command(
-            angle, free_side=side, turn_gain=p.turn_gain, blocked_forward=p.blocked_forward
-        )
+        best = self._run(grid, target_rad, obstacle_labels).sector
+        if best is not None:
+            return self._commands[best]
+        return self._blocked_commands[freer_side(grid)]
+
+
+def _steer_commands(
+    p: VFHParams, angles: list[float]
+) -> tuple[tuple[Command, ...], dict[int, Command]]:
+    """Every Command :meth:`VFHPlus.steer` can return: one per sector, and the two blocked ones.
+
+    ``vfh_command`` of a sector's angle, and of None towards either side, made once
+    per instance instead of once per call: a frozen dataclass with a check costs
+    about 1 us to build, and ``steer`` runs for most robots every step.  Commands are
+    immutable, so handing out the same one is safe.  Keyed by sector index and by
+    free side (+1, -1).
+    """
+    kw = {"turn_gain": p.turn_gain, "blocked_forward": p.blocked_forward}
+    by_sector = tuple(vfh_command(a, free_side=1, **kw) for a in angles)
+    blocked = {side: vfh_command(None, free_side=side, **kw) for side in (1, -1)}
+    return by_sector, blocked
 
 
 def vfh_command(

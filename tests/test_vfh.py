@@ -597,6 +597,67 @@ def test_obstacle_cell_finder_against_isin(labels, lab):
         np.testing.assert_array_equal(_obstacle_cell_finder(run)(lab), expected)
 
 
+@given(arrays(np.uint8, (7, 5), elements=st.integers(0, 255)))
+def test_wall_or_robot_test_against_equality(lab):
+    from behaviours.vfh import _is_wall_or_robot
+
+    expected = (lab == L.OBSTACLE) | (lab == L.ROBOT)
+    np.testing.assert_array_equal(_is_wall_or_robot(lab), expected)
+    wide = lab.astype(np.int64) - 3  # other dtypes (negative labels too) take the slow test
+    np.testing.assert_array_equal(_is_wall_or_robot(wide), (wide == 1) | (wide == 2))
+
+
+@pytest.mark.parametrize("sector_count", [37, 73, 181])
+def test_sector_sets_against_a_loop_over_the_cells(sector_count):
+    """The packed per-cell sets, ORed over random obstacle cells, against sets built
+    cell by cell from the geometry's own intervals, magnitudes and mask limits."""
+    from behaviours.vfh import _sector_sets
+
+    p = VFHParams(sector_count=sector_count)
+    grid = empty_grid(**TYPICAL_GEOMETRY, shape=(62, 37))
+    geo = VFHPlus(p)._geometry(grid, grid.labels)
+    n = sector_count
+    rng = np.random.default_rng(sector_count)
+    for count in (0, 1, 5, 60, 600, grid.labels.size):
+        cells = np.sort(rng.choice(grid.labels.size, count, replace=False))
+        low = high = masked = 0
+        for c in cells.tolist():
+            if geo.covers[c]:
+                interval = sum(1 << k for k in range(geo.first[c], geo.last[c] + 1))
+                low |= interval if geo.magnitude[c] >= p.tau_low else 0
+                high |= interval if geo.magnitude[c] > p.tau_high else 0
+            masked |= sum(
+                1 << k for k in range(n) if k < geo.left_end[c] or k >= geo.right_start[c]
+            )
+        assert _sector_sets(geo, cells) == (low, high, masked)
+
+
+def test_steer_commands_are_vfh_command_of_every_sector_and_side():
+    from behaviours.vfh import _steer_commands
+
+    for p in (VFHParams(), VFHParams(turn_gain=math.pi / 2, blocked_forward=0.25)):
+        vfh = VFHPlus(p)
+        angles = p.sector_angles_rad().tolist()
+        by_sector, blocked = _steer_commands(p, angles)
+        kw = {"turn_gain": p.turn_gain, "blocked_forward": p.blocked_forward}
+        assert by_sector == tuple(vfh_command(a, free_side=1, **kw) for a in angles)
+        assert blocked == {s: vfh_command(None, free_side=s, **kw) for s in (1, -1)}
+        assert vfh._commands == by_sector
+
+
+def test_steer_is_vfh_command_of_choose_angle_on_scenes():
+    """steer's precomputed Commands against the plain composition it replaces."""
+    rng = np.random.default_rng(21)
+    a, b = VFHPlus(VFHParams(turn_gain=1.3)), VFHPlus(VFHParams(turn_gain=1.3))
+    for _ in range(60):
+        grid = make_scene(rng)
+        target = float(rng.normal(0.0, 0.8))
+        angle = a.choose_angle(grid, target, obstacle_labels=ALL_OBSTACLES)
+        side = 1 if angle is not None else freer_side(grid)
+        expected = vfh_command(angle, free_side=side, turn_gain=1.3)
+        assert b.steer(grid, target, obstacle_labels=ALL_OBSTACLES) == expected
+
+
 def test_result_arrays_are_read_only_and_state_is_independent():
     vfh = VFHPlus()
     res = vfh.evaluate(grid_with_points([(0.2, 0.0)]), 0.0, obstacle_labels=ALL_OBSTACLES)
