@@ -33,7 +33,7 @@ from __future__ import annotations
 
 import enum
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import NamedTuple
 
@@ -228,6 +228,24 @@ def informed_caches(
     ]
 
 
+def largest_overall(clusters: Sequence[Cluster]) -> Cluster:
+    """L, the largest of ``clusters`` (not empty); ties go to the smaller ``|centroid y|``,
+    then to the first.
+
+    The same as ``max(clusters, key=lambda c: (c.size, -abs(c.centroid_m[1])))``, as
+    one loop without a key tuple per cluster: every robot asks every step, and at 64
+    robots in view of one another the key function and its tuples cost several
+    microseconds (``tests/test_fast_paths.py`` checks it against that ``max``).
+    """
+    best = clusters[0]
+    best_size, best_ay = best.size, abs(best.centroid_m[1])
+    for c in clusters[1:]:
+        size = c.size
+        if size > best_size or (size == best_size and abs(c.centroid_m[1]) < best_ay):
+            best, best_size, best_ay = c, size, abs(c.centroid_m[1])
+    return best
+
+
 @register("cachecons")
 class CacheCons(FSMBehaviour[CacheConsView]):
     """The CACHECONS finite-state machine.
@@ -315,8 +333,7 @@ class CacheCons(FSMBehaviour[CacheConsView]):
         if not lm.clusters:
             return []
         if self.params.candidate == "largest_overall":
-            best = max(lm.clusters, key=lambda c: (c.size, -abs(c.centroid_m[1])))
-            return [best]
+            return [largest_overall(lm.clusters)]
         out: dict[int, Cluster] = {}
         for c in lm.clusters:
             b = out.get(c.colour_index)

@@ -66,6 +66,29 @@ def _out(p: np.ndarray, *inputs: ArrayLike) -> float | np.ndarray:
     return p
 
 
+def _plain_size(size: ArrayLike, name: str) -> float | None:
+    """``size`` as a checked float when it is a plain Python int or float, else None.
+
+    The scalar fast path: behaviours ask for one probability per step (about one
+    robot in two at 64 robots), and going through a 0-d array (``asarray``, two
+    ``np.any`` checks, ``np.ndim``) costs some 10 us where plain float arithmetic
+    costs well under one.  The arithmetic is the same IEEE operations in the same
+    order: numpy's float64 scalar ``**`` and Python's ``**`` both call C ``pow``
+    (``tests/test_fast_paths.py`` checks the two paths bit for bit).
+    """
+    if type(size) is not float and type(size) is not int:
+        return None
+    s = float(size)
+    if not (math.isfinite(s) and s >= 0.0):
+        raise ValueError(f"{name} must be finite and >= 0, got {s}")
+    return s
+
+
+def _plain_saturating(s: float, k: float) -> float:
+    """:func:`_saturating` of plain floats (see :func:`_plain_size`)."""
+    return 1.0 if k < 0 else (s / (k + s)) ** 2
+
+
 def pick_up_probability(size: ArrayLike, *, k1: float = K1_DEFAULT) -> float | np.ndarray:
     """Return ``(k1 / (k1 + size))**2``, the probability of targeting a cluster for pick-up.
 
@@ -90,6 +113,10 @@ def pick_up_probability(size: ArrayLike, *, k1: float = K1_DEFAULT) -> float | n
     >>> pick_up_probability(5, k1=-1)
     1.0
     """
+    plain = _plain_size(size, "size")
+    if plain is not None:
+        kp = _check_k(k1, "k1")
+        return 1.0 if kp < 0 else (kp / (kp + plain)) ** 2
     s = _check_size(size, "size")
     k = _check_k(k1, "k1")
     p = np.ones_like(s) if k < 0 else (k / (k + s)) ** 2
@@ -118,6 +145,9 @@ def deposit_probability(size: ArrayLike, *, k2: float = K2_DEFAULT) -> float | n
     >>> deposit_probability(0, k2=-1)
     1.0
     """
+    plain = _plain_size(size, "size")
+    if plain is not None:
+        return _plain_saturating(plain, _check_k(k2, "k2"))
     return _out(_saturating(_check_size(size, "size"), _check_k(k2, "k2")), size)
 
 
@@ -142,6 +172,9 @@ def absolute_cache_probability(
     >>> absolute_cache_probability(40)
     0.25
     """
+    plain = _plain_size(size, "size")
+    if plain is not None:
+        return _plain_saturating(plain, _check_k(k, "k"))
     return _out(_saturating(_check_size(size, "size"), _check_k(k, "k")), size)
 
 

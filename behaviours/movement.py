@@ -87,10 +87,29 @@ def approach_command(target_xy_m: tuple[float, float] | np.ndarray) -> Command:
     >>> approach_command((0.1, 0.1))
     Command(forward=1.0, turn_rad=0.7853981633974483)
     """
+    plain = _plain_point(target_xy_m)
+    if plain is not None and math.isfinite(plain[0]) and math.isfinite(plain[1]):
+        return Command(1.0, math.atan2(plain[1], plain[0]))
     xy = np.asarray(target_xy_m, dtype=float)
     if xy.shape != (2,) or not np.all(np.isfinite(xy)):
         raise ValueError(f"target_xy_m must be a finite (x, y) pair in metres, got {target_xy_m!r}")
     return Command(1.0, math.atan2(float(xy[1]), float(xy[0])))
+
+
+def _plain_point(xy_m: object) -> tuple[float, float] | None:
+    """``xy_m`` itself when it is a tuple of two floats (as perception gives points), else None.
+
+    The scalar fast path of :func:`approach_command` and :func:`is_reachable`:
+    behaviours test one point at a time, several times a step, and an array of
+    one point costs some 10 us of numpy calls where float arithmetic costs about
+    one.  The same IEEE operations run in the same order either way
+    (``tests/test_fast_paths.py`` checks both paths against each other).
+    """
+    if type(xy_m) is tuple and len(xy_m) == 2:
+        x, y = xy_m
+        if isinstance(x, float) and isinstance(y, float):
+            return xy_m
+    return None
 
 
 def _check_side(side: int) -> int:
@@ -212,6 +231,13 @@ def is_reachable(
         raise ValueError(f"turn_radius_m must be finite and > 0, got {turn_radius_m}")
     if not math.isfinite(centre_x_m):
         raise ValueError(f"centre_x_m must be finite, got {centre_x_m}")
+    plain = _plain_point(xy_m)
+    if plain is not None:
+        # The array code below for one point: min of two non-NaN floats is np.minimum,
+        # and np.hypot of floats runs the same C hypot.
+        dx = plain[0] - centre_x_m
+        dy = min(abs(turn_radius_m - plain[1]), abs(turn_radius_m + plain[1]))
+        return bool(np.hypot(dx, dy) > turn_radius_m)
     xy = np.asarray(xy_m, dtype=float)
     single = xy.shape == (2,)
     if not (single or (xy.ndim == 2 and xy.shape[1] == 2)):
