@@ -26,6 +26,7 @@ from test_perception_oracle import (
 
 from visionmap import blobs as B
 from visionmap import labels as L
+from visionmap.clusters import LINK_DISTANCE_M, clusters_of
 from visionmap.perceive import PerceptionParams, _stacked_view, _tables, perceive_samples_batch
 
 
@@ -180,3 +181,60 @@ def test_large_batches_match_the_reference_image_by_image(seed, n_robots, n_col,
     assert sum(len(g.pucks) for g in got) > B.FEW_BLOBS
     for g, lab, p in zip(got, labs, prev, strict=True):
         assert_same_map(g, reference_perceive(lab, cal, pal, params=params, previous_carried=p))
+
+
+def reference_clusters_of(xs, ys, colour_index, gripper, colours, link2):
+    """Clusters the plain way: per puck, a search through its colour's pucks nearer
+    than ``sqrt(link2)``; members in index order, centroids summed from 0.0 in that
+    order; by colour, then lowest member."""
+    n = len(xs)
+
+    def linked(i, j):
+        dx, dy = xs[i] - xs[j], ys[i] - ys[j]
+        return i != j and colour_index[i] == colour_index[j] and dx * dx + dy * dy < link2
+
+    seen, out = set(), []
+    for start in range(n):
+        if start in seen:
+            continue
+        members, todo = {start}, [start]
+        while todo:
+            i = todo.pop()
+            for j in range(n):
+                if j not in members and linked(i, j):
+                    members.add(j)
+                    todo.append(j)
+        seen |= members
+        ms = sorted(members)
+        sx = sy = 0.0
+        for k in ms:
+            sx += xs[k]
+            sy += ys[k]
+        degrees = tuple(sum(linked(k, j) for j in range(n)) for k in ms)
+        c = colour_index[start]
+        out.append(
+            (colours[c], c, len(ms), (sx / len(ms), sy / len(ms)), tuple(ms), degrees)
+            + (any(gripper[k] for k in ms),)
+        )
+    return sorted(out, key=lambda c: (c[1], c[4][0]))
+
+
+_COORD = st.sampled_from([0.0, -0.0, 0.05, -0.05, 0.1]) | st.floats(-0.3, 0.3)
+
+
+@settings(max_examples=300, deadline=None)
+@given(pucks=st.lists(st.tuples(_COORD, _COORD, st.integers(0, 2), st.booleans()), max_size=7))
+def test_clusters_of_few_pucks_is_the_plain_search(pucks):
+    """``clusters_of``, with its short cuts for no puck, one puck and no edges, gives
+    exactly the clusters of a plain search (signed zeros too)."""
+    xs, ys, ci, grip = ([p[k] for p in pucks] for k in range(4))
+    link2 = LINK_DISTANCE_M**2
+    got = clusters_of(xs, ys, ci, grip, ("r", "g", "b"), link2)
+    want = reference_clusters_of(xs, ys, ci, grip, ("r", "g", "b"), link2)
+    as_tuples = [
+        (c.colour, c.colour_index, c.size, c.centroid_m, c.members, c.degrees)
+        + (c.contains_gripper,)
+        for c in got
+    ]
+    assert repr(as_tuples) == repr(want)
+    assert all(type(c.contains_gripper) is bool for c in got)

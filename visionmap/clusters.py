@@ -193,7 +193,15 @@ def clusters_of(
 ) -> tuple[Cluster, ...]:
     """:func:`find_clusters` for pucks given as plain lists (a robot's few pucks, where
     plain Python beats numpy): an edge wherever two pucks of one colour are closer
-    than ``sqrt(link2)``, with ``(x_i - x_j)^2 + (y_i - y_j)^2`` in that order."""
+    than ``sqrt(link2)``, with ``(x_i - x_j)^2 + (y_i - y_j)^2`` in that order.
+
+    No puck and one puck, the views of most robots in a crowd, take a short cut to
+    what ``_assemble`` builds for them (``tests/test_perception_batching.py``)."""
+    n = len(xs)
+    if n == 0:
+        return ()
+    if n == 1:
+        return (_single(0, xs, ys, colour_index, gripper, colours),)
     return _assemble(
         _list_edges(xs, ys, colour_index, link2), xs, ys, colour_index, gripper, colours
     )
@@ -207,8 +215,18 @@ def _assemble(
     gripper: list[bool],
     colours: Sequence[str],
 ) -> tuple[Cluster, ...]:
-    """The clusters (connected components) of the puck graph with ``edges``."""
+    """The clusters (connected components) of the puck graph with ``edges``.
+
+    Without edges (most robots' views) every puck is a cluster of its own: a short
+    cut to the same clusters, in the same order (by colour, then index)."""
     n = len(xs)
+    if not edges:
+        return tuple(
+            [
+                _single(k, xs, ys, colour_index, gripper, colours)
+                for k in sorted(range(n), key=colour_index.__getitem__)
+            ]
+        )
     comp, degree = _components(n, edges)
     groups: dict[int, list[int]] = {}
     for k in range(n):
@@ -238,6 +256,31 @@ def _assemble(
             )
         )
     return tuple(out)
+
+
+def _single(
+    k: int,
+    xs: list[float],
+    ys: list[float],
+    colour_index: list[int],
+    gripper: list[bool],
+    colours: Sequence[str],
+) -> Cluster:
+    """The cluster of puck ``k`` alone, exactly as ``_assemble`` builds it (the same
+    sums from 0.0, divided by a size of 1)."""
+    c = colour_index[k]
+    return _instance_without_init(
+        Cluster,
+        {
+            "colour": colours[c],
+            "colour_index": c,
+            "size": 1,
+            "centroid_m": ((0.0 + xs[k]) / 1, (0.0 + ys[k]) / 1),
+            "members": (k,),
+            "degrees": (0,),
+            "contains_gripper": any([gripper[k]]),
+        },
+    )
 
 
 def _pick(clusters: Iterable[Cluster], colour: str | None, largest: bool) -> Cluster | None:

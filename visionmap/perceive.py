@@ -46,6 +46,7 @@ Ground distances are compared squared, ``dx * dx + dy * dy < d**2`` with ``dx = 
 from __future__ import annotations
 
 import functools
+import itertools
 import math
 from dataclasses import dataclass
 
@@ -677,38 +678,19 @@ def _local_maps(
 ) -> list[LocalMap]:
     """Step 7: per robot, its local map: the kept blobs as pucks, their clusters."""
     link2 = params.link_distance_m**2
-    row0 = float(t.rows.start)
-    xs, ys, colour, area, uv = blobs.xs, blobs.ys, blobs.colour, blobs.area, blobs.uv
+    pucks, ends = _kept_pucks(blobs, keep, gripper, names, float(t.rows.start))
+    kx, ky, kc, kg = (
+        [p.xy_m[0] for p in pucks],
+        [p.xy_m[1] for p in pucks],
+        [p.colour_index for p in pucks],
+        [p.in_gripper for p in pucks],
+    )
     # (The hot path's result objects are built without their __init__; see
     # types._instance_without_init.)
     new = _instance_without_init
     out = []
-    for r, of_robot in enumerate(blobs.of_robot):
-        kept = [i for i in of_robot if keep[i]]
-        pucks = tuple(
-            [
-                new(
-                    Puck,
-                    {
-                        "xy_m": (xs[i], ys[i]),
-                        "colour": names[colour[i]],
-                        "colour_index": colour[i],
-                        "uv_px": (uv[i][0], uv[i][1] + row0),
-                        "area_px": area[i],
-                        "in_gripper": gripper[i],
-                    },
-                )
-                for i in kept
-            ]
-        )
-        clusters = clusters_of(
-            [xs[i] for i in kept],
-            [ys[i] for i in kept],
-            [colour[i] for i in kept],
-            [gripper[i] for i in kept],
-            names,
-            link2,
-        )
+    a = 0
+    for r, b in enumerate(ends):
         frac = fractions[r]
         grid = new(
             OccupancyGrid,
@@ -724,8 +706,8 @@ def _local_maps(
                 LocalMap,
                 {
                     "grid": grid,
-                    "pucks": pucks,
-                    "clusters": clusters,
+                    "pucks": tuple(pucks[a:b]),
+                    "clusters": clusters_of(kx[a:b], ky[a:b], kc[a:b], kg[a:b], names, link2),
                     "carried": carried[r],
                     "hole_fraction": max(frac),
                     "removed_near_robot": removed[r],
@@ -733,7 +715,44 @@ def _local_maps(
                 },
             )
         )
+        a = b
     return out
+
+
+def _kept_pucks(
+    blobs: Blobs, keep: list[bool], gripper: list[bool], names: tuple[str, ...], row0: float
+) -> tuple[list[Puck], list[int]]:
+    """Step 7: the kept blobs of the whole batch as pucks, in blob order (robot by
+    robot), and per robot the end of its pucks in that list.  (One pass over the
+    batch: the same pucks as robot by robot, without a pass per robot.)"""
+    xs, ys, colour, area, uv, robot = (
+        blobs.xs,
+        blobs.ys,
+        blobs.colour,
+        blobs.area,
+        blobs.uv,
+        blobs.robot,
+    )
+    new = _instance_without_init
+    kept = [i for i, k in enumerate(keep) if k]
+    pucks = [
+        new(
+            Puck,
+            {
+                "xy_m": (xs[i], ys[i]),
+                "colour": names[colour[i]],
+                "colour_index": colour[i],
+                "uv_px": (uv[i][0], uv[i][1] + row0),
+                "area_px": area[i],
+                "in_gripper": gripper[i],
+            },
+        )
+        for i in kept
+    ]
+    ends = [0] * len(blobs.of_robot)
+    for i in kept:
+        ends[robot[i]] += 1
+    return pucks, list(itertools.accumulate(ends))
 
 
 # --------------------------------------------------------------------------- colours
