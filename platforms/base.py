@@ -82,6 +82,14 @@ class WorldState:
     step: int
 
 
+def replayable(platform_cls: type) -> bool:
+    """Whether a trial on this platform class replays the same from the same seed.
+
+    A simulator does; real robots do not.  Only a replayable trial can be
+    resumed (the trial loop replays it up to where it stopped)."""
+    return bool(getattr(platform_cls, "replayable", True))
+
+
 @runtime_checkable
 class Platform(Protocol):
     """A world of robots that can be observed and driven, one control step at a time.
@@ -98,6 +106,10 @@ class Platform(Protocol):
     timings : dict of str to float
         Seconds spent so far in each part of the platform's work (for
         reports; any keys).
+
+    A platform class may set ``replayable = False`` (see :func:`replayable`):
+    the same commands do not give the same world again (real robots), so a
+    trial on it cannot be resumed by replaying it.
     """
 
     n_robots: int

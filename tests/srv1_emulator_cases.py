@@ -29,7 +29,7 @@ from platforms import PLATFORMS, WorldSpec, make_platform
 from platforms.conformance import check_platform
 from platforms.srv1 import SRV1Platform, WorldLost
 from platforms.srv1.config import parse_config
-from tools.config import config_from_dict
+from tools.config import ConfigError, config_from_dict
 from tools.srv1_emulator import (
     Emulator,
     emulator_config_from_dict,
@@ -302,6 +302,12 @@ def test_an_overhead_camera_lost_mid_trial_stops_the_robots_and_fails_the_trial(
     assert len(pc) >= 2 and min(pc) > 0  # the pucks last seen are held, not dropped to 0 %
     trace = read_trace(out)
     assert len(trace.steps) >= 2 and np.isfinite(trace.puck_xy_m).all()
+    # Real robots cannot replay the trial: no resume, and no refusal that suggests one.
+    with pytest.raises(ConfigError, match=r"srv1 platform cannot be resumed.*--overwrite"):
+        run_trial(cfg, out, resume=True)
+    with pytest.raises(ConfigError, match="already holds a trial") as refused:
+        run_trial(cfg, out)
+    assert "--resume" not in str(refused.value)
 
 
 def test_every_robot_lost_mid_trial_fails_the_trial_naming_them(tmp_path, caplog):

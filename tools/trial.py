@@ -54,7 +54,8 @@ import numpy as np
 import yaml
 
 from behaviours import BehaviourContext, make_behaviour
-from platforms import Disturbances, FaultCounting, Platform, make_platform
+from platforms import PLATFORMS, Disturbances, FaultCounting, Platform, make_platform
+from platforms.base import replayable
 from tools.config import (
     ConfigError,
     DisturbanceConfig,
@@ -81,6 +82,7 @@ from tools.rundir import (
     atomic_write,
     commit,
     csv_text,
+    read_config,
     read_rows,
     read_summary,
     remove_temporaries,
@@ -522,12 +524,19 @@ def _check_out_dir(
 
     The caller holds ``out``'s lock, so no live trial runs there."""
     held = [f for f in TRIAL_FILES if (out / f).exists()]
+    can_resume = replayable(PLATFORMS.get(cfg.platform.name))
+    if resume and held and not can_resume:
+        raise ConfigError(
+            f"{out}: --resume: a trial on the {cfg.platform.name} platform cannot be resumed "
+            "(it would be replayed, and real robots do not repeat their steps); start it "
+            "again with --overwrite"
+        )
     if resume:
         return _read_for_resume(out, cfg) if held else []
     if held and not overwrite:
         st = trial_status(out, probe=False)
         what = "--overwrite to replace it"
-        if not st.complete:
+        if not st.complete and can_resume:
             what = "--resume to continue it, " + what
         raise ConfigError(
             f"{out}: already holds a trial (status {st.describe()}); use {what}, or another --out"
@@ -755,7 +764,18 @@ def _failed_message(args: argparse.Namespace, out: Path, e: Exception) -> str:
     where += f" (status {st.status} in {out / SUMMARY})"
     if isinstance(e, ReplayMismatch):
         return f"{where}; it cannot be resumed: start it again with --overwrite"
+    if not _resumable(out):
+        return f"{where}; once the cause is fixed, start it again with --overwrite"
     return f"{where}; once the cause is fixed, continue with: {resume_command(args, out)}"
+
+
+def _resumable(out: Path) -> bool:
+    """Whether the trial in ``out`` (its config.yaml) ran on a replayable platform."""
+    try:
+        name = read_config(out)["config"]["platform"]["name"]
+        return replayable(PLATFORMS.get(name))
+    except (ConfigError, LookupError, TypeError):  # unreadable: as for a simulated trial
+        return True
 
 
 def _main(args: argparse.Namespace) -> int:
@@ -771,10 +791,12 @@ def _main(args: argparse.Namespace) -> int:
         )
     except KeyboardInterrupt:
         if (out / CONFIG).is_file():
-            print(
-                f"interrupted: partial results in {out} (status interrupted); "
+            then = (
                 f"continue with: {resume_command(args, out)}"
+                if _resumable(out)
+                else "start it again with --overwrite"
             )
+            print(f"interrupted: partial results in {out} (status interrupted); {then}")
         else:
             print("interrupted before the trial started: nothing was written")
         return 130

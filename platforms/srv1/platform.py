@@ -168,6 +168,9 @@ class SRV1Platform:
         The trial's; ``n_robots`` must be the number of robots in ``config``.
     """
 
+    replayable = False
+    """Real robots do not repeat a trial's steps: a trial here cannot be resumed."""
+
     def __init__(self, config: SRV1Config, spec: WorldSpec) -> None:
         self.config = config
         self.spec = spec
