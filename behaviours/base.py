@@ -273,6 +273,7 @@ class FSMBehaviour(Behaviour, Generic[View]):
         missing = [s.name for s in self.State if s not in self._handlers]
         if missing:
             raise TypeError(f"{type(self).__name__}.handlers() has no handler for {missing}")
+        self._by_id = handlers_by_identity(self._handlers)
 
     @abstractmethod
     def prepare(self, observation: Observation, rng: np.random.Generator) -> View | None:
@@ -296,16 +297,17 @@ class FSMBehaviour(Behaviour, Generic[View]):
         if view is None:
             return STOP
         m = self.mem
+        by_id = self._by_id
         forced = self.forced_state(view)
         if forced is not None:
             self._enter(forced)
-            handler = self._handlers[forced]
+            handler = by_id[id(forced)]
         else:
-            handler = self._handlers[m.state]
+            handler = by_id[id(m.state)]
             following = handler.next_state(view, rng)
             if following is not m.state:
                 self._enter(following)
-                handler = self._handlers[following]
+                handler = by_id[id(following)]
         m.timer += 1
         return handler.act(view, rng)
 
@@ -317,6 +319,19 @@ class FSMBehaviour(Behaviour, Generic[View]):
         """Switch state and restart the state timer."""
         self.mem.state = state
         self.mem.timer = 0
+
+
+def handlers_by_identity(handlers: Mapping[enum.Enum, Handler[View]]) -> dict[int, Handler[View]]:
+    """The dispatch table keyed by ``id(state)``, for :meth:`FSMBehaviour.step`.
+
+    ``Enum.__hash__`` is a Python function (``hash(self._name_)``), so every lookup
+    by state runs one more Python frame; ``step`` looks up one or two states a robot
+    per control step.  Enum members are singletons that live as long as their class,
+    so their ids are stable and equal exactly when the members are identical, which
+    is how ``step`` compares states.  A state with no handler raises ``KeyError``
+    either way (the constructor has checked that every state has one).
+    """
+    return {id(state): handler for state, handler in handlers.items()}
 
 
 def check_behaviour(cls: type[Behaviour], *, steps: int = 60, seed: int = 0) -> None:

@@ -322,6 +322,8 @@ class CacheCons(FSMBehaviour[CacheConsView]):
     def _update_memory(self, lm: LocalMap, pose: Pose) -> None:
         """Equation 5: m_j = max(m_j, size(C_j)) for every colour whose cache cluster is in view."""
         m, p = self.mem, self.params
+        if not lm.clusters:
+            return  # nothing in view can be a cache cluster
         for k, cp in enumerate(m.caches_m):
             if cp is None:
                 continue

@@ -15,6 +15,7 @@ import numpy as np
 from behaviours.contract import Command
 from behaviours.movement import is_reachable, turn_duration_steps, wander_angle
 from behaviours.vfh import VFHPlus, freer_side, obstacle_label_set
+from visionmap import labels as L
 from visionmap.clusters import LINK_DISTANCE_M
 from visionmap.types import Cluster, LocalMap, OccupancyGrid, Puck
 
@@ -24,6 +25,11 @@ TARGET_MATCH_M = 0.10
 
 PUCK_OBSTACLES = obstacle_label_set(pucks=True)
 """What PROBSEEK and CACHECONS avoid: walls, robots and pucks of every colour."""
+
+_PUCK_OBSTACLES_BUT: tuple[frozenset[int], ...] = tuple(
+    obstacle_label_set(pucks=True, exclude_colour_index=k) for k in range(L.MAX_PUCK_COLOURS)
+)
+"""``obstacle_label_set(pucks=True, exclude_colour_index=k)`` by ``k`` (:func:`_puck_obstacles`)."""
 
 
 def wander(vfh: VFHPlus, lm: LocalMap, rng: np.random.Generator, *, sigma_rad: float) -> Command:
@@ -38,8 +44,21 @@ def steer_towards(
 ) -> Command:
     """VFH+ towards ``bearing_rad``, avoiding walls, robots and pucks, except those of
     ``ignore_colour_index`` (CACHECONS' HOMING does not avoid its own cache cluster)."""
-    labels = obstacle_label_set(pucks=True, exclude_colour_index=ignore_colour_index)
-    return vfh.steer(lm.grid, bearing_rad, obstacle_labels=labels)
+    return vfh.steer(lm.grid, bearing_rad, obstacle_labels=_puck_obstacles(ignore_colour_index))
+
+
+def _puck_obstacles(ignore_colour_index: int | None) -> frozenset[int]:
+    """``obstacle_label_set(pucks=True, exclude_colour_index=ignore_colour_index)``, made once.
+
+    HOMING and EXILE steer every step; building the set anew (two frozenset
+    operations) and hashing the new set in VFH+'s finder cache cost about 1.5 us
+    a call, where these sets are constants.  Out-of-range indices still raise.
+    """
+    if ignore_colour_index is None:
+        return PUCK_OBSTACLES
+    if type(ignore_colour_index) is int and 0 <= ignore_colour_index < len(_PUCK_OBSTACLES_BUT):
+        return _PUCK_OBSTACLES_BUT[ignore_colour_index]
+    return obstacle_label_set(pucks=True, exclude_colour_index=ignore_colour_index)
 
 
 @dataclass(frozen=True)

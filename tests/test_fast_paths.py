@@ -119,3 +119,31 @@ def test_largest_overall_is_max_with_the_key(specs):
     expected = max(clusters, key=lambda c: (c.size, -abs(c.centroid_m[1])))
     assert largest_overall(clusters) is expected
     assert largest_overall(tuple(clusters)) is expected
+
+
+# ---------------------------------------------------------------- dispatch and label sets
+
+
+def test_puck_obstacles_are_the_label_sets_they_stand_for():
+    from behaviours.common import _puck_obstacles
+    from behaviours.vfh import obstacle_label_set
+
+    assert _puck_obstacles(None) == obstacle_label_set(pucks=True)
+    for k in range(8):
+        assert _puck_obstacles(k) == obstacle_label_set(pucks=True, exclude_colour_index=k)
+    for bad in (-1, 8):
+        with pytest.raises(ValueError, match="exclude_colour_index"):
+            _puck_obstacles(bad)
+
+
+@pytest.mark.parametrize("name", ["cachecons", "probseek", "bhd"])
+def test_dispatch_by_identity_is_the_handler_table(name):
+    from behaviours import BehaviourContext, get_behaviour
+    from behaviours.base import handlers_by_identity
+
+    b = get_behaviour(name)(context=BehaviourContext(colours=("red", "green")))
+    table = b.handlers()
+    by_id = handlers_by_identity(table)
+    assert len(by_id) == len(table) == len(b.State)
+    for state in b.State:
+        assert by_id[id(state)] == table[state]
