@@ -27,7 +27,15 @@ from test_perception_oracle import (
 from visionmap import blobs as B
 from visionmap import labels as L
 from visionmap.clusters import LINK_DISTANCE_M, clusters_of
-from visionmap.perceive import PerceptionParams, _stacked_view, _tables, perceive_samples_batch
+from visionmap.perceive import (
+    PerceptionParams,
+    _puck_samples,
+    _robot_and_puck_samples,
+    _robot_view,
+    _stacked_view,
+    _tables,
+    perceive_samples_batch,
+)
 
 
 def _sparse_image(rows: np.ndarray, keep_rows: np.ndarray) -> np.ndarray:
@@ -238,3 +246,36 @@ def test_clusters_of_few_pucks_is_the_plain_search(pucks):
     ]
     assert repr(as_tuples) == repr(want)
     assert all(type(c.contains_gripper) is bool for c in got)
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    n_robots=st.integers(1, 20),
+    n_col=st.integers(1, 8),
+    robot_share=st.sampled_from([0.0, 0.001, 0.3]),
+)
+def test_the_many_robots_way_finds_the_same_samples(seed, n_robots, n_col, robot_share):
+    """``_puck_samples`` and ``_robot_view`` from the whole ``ROBOT`` mask give the
+    puck samples and the marked view that ``_robot_and_puck_samples`` and the robot
+    samples one by one give (every label value, including the ones that wrap)."""
+    cal = CALIBRATIONS["sim"]
+    t = _tables(cal, 0.01)
+    rng = np.random.default_rng(seed)
+    flat = rng.integers(0, 256, n_robots * len(t.valid_pix)).astype(np.uint8)
+    flat[rng.random(len(flat)) < robot_share] = L.ROBOT
+    if robot_share == 0.0:
+        flat[flat == L.ROBOT] = L.FLOOR
+    robot_s, puck_s, puck_labels = _robot_and_puck_samples(flat, n_col)
+    got_s, got_labels = _puck_samples(flat, n_col)
+    assert np.array_equal(got_s, puck_s) and np.array_equal(got_labels, puck_labels)
+    assert np.array_equal(robot_s, np.flatnonzero(flat == L.ROBOT))
+    view = _stacked_view(t, n_robots, 2)
+    size = n_robots * view.rows_per_robot * t.width
+    want = _robot_view(flat, robot_s, view, size)
+    got = _robot_view(flat, None, view, size)
+    if want is None:
+        assert got is None and robot_share == 0.0
+    else:
+        assert got is not None and np.array_equal(got, want)
+        assert want.sum() == len(robot_s)

@@ -435,14 +435,18 @@ def _perceive_samples(
     # Step 2: the occupancy grids.
     grids = _fill_grids(flat, t, nr)
     # Step 3: the blobs, their ground points, and the rules on size and fragments.
-    robot_s, puck_s, puck_labels = _robot_and_puck_samples(flat, len(names))
+    if nr < MANY_ROBOTS:
+        robot_s, puck_s, puck_labels = _robot_and_puck_samples(flat, len(names))
+    else:
+        robot_s = None  # (_near_other_robots marks them from ``flat``)
+        puck_s, puck_labels = _puck_samples(flat, len(names))
     blobs = _find_blobs(puck_s, puck_labels, t, nr)
     keep = _keep_large_and_seen(blobs, min_area)
     keep = _drop_fragments(blobs, keep, params)
     # Step 4: the gripper pucks.
     gripper, keep = _gripper_pucks(blobs, keep, params)
     # Step 5: pucks next to other robots.
-    near = _near_other_robots(blobs, robot_s, puck_s, t, nr, params, lin_scale)
+    near = _near_other_robots(blobs, flat, robot_s, puck_s, t, nr, params, lin_scale)
     keep, removed = _drop_near_robots(blobs, keep, near, gripper)
     # Step 6: the carried colours.
     fractions = _hole_fractions(puck_s, puck_labels, t, nr, len(names))
@@ -468,6 +472,7 @@ def _palette_rules(
 _UNSEEN_ONLY = np.full(1, L.UNSEEN, np.uint8)
 _UNSEEN_ONLY.flags.writeable = False
 _ROBOT_U8 = np.uint8(L.ROBOT)
+_PUCK_BASE_U8 = np.uint8(L.PUCK_BASE)
 
 
 def _fill_grids(flat: np.ndarray, t: _Tables, nr: int) -> np.ndarray:
@@ -477,21 +482,39 @@ def _fill_grids(flat: np.ndarray, t: _Tables, nr: int) -> np.ndarray:
     return with_unseen.take(_grid_gather(t, nr)).reshape(nr, *t.grid_shape)
 
 
+MANY_ROBOTS = 16
+"""From this many robots in a batch on, perception finds the puck samples alone and
+marks the robot samples in the view by one scatter of the whole batch's ``ROBOT``
+mask (``_puck_samples``, ``_robot_view``); below it, one pass finds both kinds of
+samples and the robot samples are scattered one by one (``_robot_and_puck_samples``),
+which is cheaper for a few robots.  At 64 robots in a crowd, with some 68,000 robot
+samples of 300,000, the whole-mask way takes about 0.75 of the time."""
+
+
 def _robot_and_puck_samples(
     flat: np.ndarray, n_col: int
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The indices in ``flat`` of its ``ROBOT`` samples and of its puck samples of the
     first ``n_col`` colours, and those puck samples' labels.
 
-    One pass over the batch's samples (about 19,000 a step for 4 robots) finds both; two
-    would cost twice as much: ``ROBOT`` and the puck labels are one range of labels
-    (``labels.PUCK_BASE`` follows ``labels.ROBOT``), and uint8 subtraction wraps the
-    labels below it past the top of that range, so one comparison tests the range.
+    For batches below ``MANY_ROBOTS``.  One pass over the batch's samples (about 19,000
+    a step for 4 robots) finds both; two would cost twice as much: ``ROBOT`` and the
+    puck labels are one range of labels (``labels.PUCK_BASE`` follows ``labels.ROBOT``),
+    and uint8 subtraction wraps the labels below it past the top of that range, so one
+    comparison tests the range.
     """
     sel = (flat - _ROBOT_U8 <= n_col).nonzero()[0]
     sel_labels = flat[sel]
     is_puck = sel_labels != L.ROBOT
     return sel[~is_puck], sel[is_puck], sel_labels[is_puck]
+
+
+def _puck_samples(flat: np.ndarray, n_col: int) -> tuple[np.ndarray, np.ndarray]:
+    """The indices in ``flat`` of its puck samples of the first ``n_col`` colours, and
+    their labels (as ``_robot_and_puck_samples`` finds them: uint8 subtraction wraps
+    the labels below ``labels.PUCK_BASE`` past the top of the range)."""
+    puck_s = np.flatnonzero(flat - _PUCK_BASE_U8 < n_col)
+    return puck_s, flat[puck_s]
 
 
 def _find_blobs(puck_s: np.ndarray, puck_labels: np.ndarray, t: _Tables, nr: int) -> Blobs:
@@ -580,7 +603,8 @@ def _gripper_pucks(
 
 def _near_other_robots(
     blobs: Blobs,
-    robot_s: np.ndarray,
+    flat: np.ndarray,
+    robot_s: np.ndarray | None,
     puck_s: np.ndarray,
     t: _Tables,
     nr: int,
@@ -588,23 +612,45 @@ def _near_other_robots(
     lin_scale: float,
 ) -> list[bool]:
     """Step 5: per blob, whether one of its pixels lies within ``r`` rows and columns of
-    a robot pixel that is not on the robot's own edge: the robot samples ``robot_s``
-    marked in a stacked view with ``r`` blank rows between robots, dilated by ``r`` and
-    read at the puck samples ``puck_s``."""
+    a robot pixel that is not on the robot's own edge: the robot samples (``robot_s``,
+    or where ``flat`` is ``ROBOT`` when that is None) marked in a stacked view with
+    ``r`` blank rows between robots, dilated by ``r`` and read at the puck samples
+    ``puck_s``."""
     nb = len(blobs.area)
     near = [False] * nb
-    if not nb or params.robot_clearance_px <= 0 or not len(robot_s):
+    if not nb or params.robot_clearance_px <= 0:
         return near
     r = max(1, round(params.robot_clearance_px * lin_scale))
     view = _stacked_view(t, nr, r)
-    robot = np.zeros(nr * view.rows_per_robot * t.width, np.uint8)
-    robot[view.to_view[robot_s]] = 1
+    robot = _robot_view(flat, robot_s, view, nr * view.rows_per_robot * t.width)
+    if robot is None:
+        return near
     if len(view.own_edge):
         robot[view.own_edge] = 0  # (each pixel of the view is at most one sample's)
     grown = cv2.dilate(robot.reshape(-1, t.width), _square(2 * r + 1))
     for i in blobs.pixel_blob[grown.take(view.to_view[puck_s]) > 0].tolist():
         near[i] = True
     return near
+
+
+def _robot_view(
+    flat: np.ndarray, robot_s: np.ndarray | None, view: _View, size: int
+) -> np.ndarray | None:
+    """The flat ``(size,) uint8`` stacked view with 1 at every ``ROBOT`` sample, 0
+    elsewhere, or None without robot samples: from the robot samples ``robot_s``
+    one by one, or (None, ``MANY_ROBOTS``) by one scatter of the whole mask."""
+    if robot_s is not None:
+        if not len(robot_s):
+            return None
+        robot = np.zeros(size, np.uint8)
+        robot[view.to_view[robot_s]] = 1
+        return robot
+    is_robot = flat == _ROBOT_U8
+    if not is_robot.any():
+        return None
+    robot = np.zeros(size, np.uint8)
+    robot[view.to_view] = is_robot.view(np.uint8)
+    return robot
 
 
 @functools.cache
