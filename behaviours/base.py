@@ -393,8 +393,6 @@ def check_behaviour(cls: type[Behaviour], *, steps: int = 60, seed: int = 0) -> 
         fail("reset() did not restore the memory it had after construction")
     # A pose-less observation must not crash (the robot may stop).
     b.step(dataclasses.replace(obs_seq[0], pose_m_rad=None), np.random.default_rng(seed))
-    if STOP.forward != 0.0:
-        fail("internal: STOP changed")
 
 
 def _memory_of(b: Behaviour) -> Any:

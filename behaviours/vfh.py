@@ -67,6 +67,7 @@ Decisions on the original's bugs and edge cases (REFERENCE section 8)
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
@@ -90,8 +91,6 @@ ALL_PUCK_LABELS: frozenset[int] = frozenset(L.PUCK_BASE + k for k in range(L.MAX
 _INDEX_TOLERANCE = 1e-9
 _GEOMETRY_CACHE_SIZE = 8
 _FINDER_CACHE_SIZE = 64
-_SHARED_GEOMETRIES: dict[tuple, _Geometry] = {}
-"""Geometries by grid geometry and parameters, shared by all instances (the newest 8)."""
 
 
 def _put(cache: dict, key: Any, value: Any, size: int) -> None:
@@ -285,11 +284,6 @@ class VFHParams:
         half = (self.sector_count - 1) // 2
         return (half - np.arange(self.sector_count)) * self.sector_width_rad
 
-    def sector_of(self, angle_rad: float) -> int:
-        """Return ``trunc((pi/2 - angle_rad) / alpha)``; may lie outside ``0..N-1``."""
-        half = (self.sector_count - 1) // 2
-        return math.trunc(half - angle_rad / self.sector_width_rad + _INDEX_TOLERANCE)
-
 
 def _unpack(bits: int, n: int) -> np.ndarray:
     """Return ``(n,) bool``: bit ``k`` of ``bits`` as element ``k``."""
@@ -454,6 +448,24 @@ def _build_geometry(
     )
 
 
+@functools.lru_cache(maxsize=_GEOMETRY_CACHE_SIZE)
+def shared_geometry(
+    shape: tuple[int, int], cell_m: float, x_min_m: float, y_max_m: float, p: VFHParams
+) -> _Geometry:
+    """The geometry of one grid and parameter set (:func:`_build_geometry`), built once.
+
+    Every robot of a swarm has the same grid and parameters, so all their
+    VFH+ instances read one table, which stays in the CPU caches.  The cache
+    belongs to this function (the newest 8 geometries; ``cache_clear()``
+    empties it), and the arrays are read-only, so sharing them is safe.
+    """
+    geo = _build_geometry(shape, cell_m, x_min_m, y_max_m, p)
+    for value in vars(geo).values():
+        if isinstance(value, np.ndarray):
+            value.setflags(write=False)
+    return geo
+
+
 class _Decision(NamedTuple):
     """What one call decided (sector, or None), and what it saw, for :meth:`VFHPlus.evaluate`."""
 
@@ -598,19 +610,13 @@ class VFHPlus:
         key = (rows, cols, grid.cell_m, grid.x_min_m, grid.y_max_m)
         geo = self._geometries.get(key)
         if geo is None:
-            # Shared by every instance with the same parameters (robots of one
-            # swarm read one table, which stays in the CPU caches).
-            shared = (key, self.params)
-            geo = _SHARED_GEOMETRIES.get(shared)
-            if geo is None:
-                geo = _build_geometry(
-                    (rows, cols),
-                    float(grid.cell_m),
-                    float(grid.x_min_m),
-                    float(grid.y_max_m),
-                    self.params,
-                )
-                _put(_SHARED_GEOMETRIES, shared, geo, _GEOMETRY_CACHE_SIZE)
+            geo = shared_geometry(
+                (rows, cols),
+                float(grid.cell_m),
+                float(grid.x_min_m),
+                float(grid.y_max_m),
+                self.params,
+            )
             # (The instance's own cache saves hashing the parameters every step.)
             _put(self._geometries, key, geo, _GEOMETRY_CACHE_SIZE)
         return geo

@@ -342,3 +342,36 @@ def test_only_the_rendered_camera_builds_visual_only_bodies():
         n_robots=2, n_pucks=10, camera="projected", seed=0, physics={"visuals": True}
     ) as sim:
         assert sim.world.visuals
+
+
+def test_the_lazy_label_observation_has_exactly_the_fields_of_observation():
+    # _LabelObservation.make fills the instance's __dict__ itself (no dataclass __init__):
+    # a field added to Observation must be added there too, or behaviours would miss it.
+    import dataclasses
+    import inspect
+    import pickle
+
+    from behaviours.contract import Observation
+    from platforms.pybullet_sim.sim import _LabelObservation
+
+    names = [f.name for f in dataclasses.fields(Observation)]
+    assert list(inspect.signature(_LabelObservation.__init__).parameters)[1:] == names
+    made = list(inspect.signature(_LabelObservation.make).parameters)
+    assert made[:2] == ["source", "robot"] and ["image", *made[2:]] == names
+
+    class Labels:
+        def image(self, robot):
+            return np.full((2, 3), robot, np.uint8)
+
+    o = _LabelObservation.make(Labels(), 5, (0.1, 0.2, 0.3), 7, None)
+    assert {n: getattr(o, n) is not None for n in names} == {
+        "image": True,
+        "pose_m_rad": True,
+        "step": True,
+        "local_map": False,
+    }
+    assert o.image.tolist() == [[5, 5, 5], [5, 5, 5]] and o.step == 7
+    moved = dataclasses.replace(o, step=8)
+    assert moved.step == 8 and moved.image.tolist() == o.image.tolist()
+    copy = pickle.loads(pickle.dumps(o))
+    assert type(copy) is Observation and copy.pose_m_rad == (0.1, 0.2, 0.3)

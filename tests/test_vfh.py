@@ -395,7 +395,8 @@ def test_target_behind_gives_border_candidates_and_ties_go_left():
 def test_target_angle_is_wrapped():
     vfh = VFHPlus()
     res = vfh.evaluate(empty_grid(), 2 * math.pi - 0.3, obstacle_labels=ALL_OBSTACLES)
-    assert res.target_sector == VFHParams().sector_of(-0.3)
+    unwrapped = VFHPlus().evaluate(empty_grid(), -0.3, obstacle_labels=ALL_OBSTACLES)
+    assert res.target_sector == unwrapped.target_sector == 42  # trunc(36 + 0.3 / (pi / 72))
     assert res.sector == res.target_sector
 
 

@@ -25,14 +25,6 @@ def global_clusters(
     return find_clusters(puck_xy_m, puck_colour, colours=colours, link_distance_m=link_distance_m)
 
 
-def largest_per_colour(clusters: Sequence[Cluster], n_colours: int) -> np.ndarray:
-    """(n_colours,) int: size of the largest cluster of each colour, A_j (0 when none)."""
-    out = np.zeros(n_colours, int)
-    for c in clusters:
-        out[c.colour_index] = max(out[c.colour_index], c.size)
-    return out
-
-
 def percentage_completion(
     puck_xy_m: np.ndarray,
     puck_colour: np.ndarray,

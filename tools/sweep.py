@@ -67,7 +67,8 @@ import sys
 import time
 import uuid
 from collections.abc import Iterator
-from concurrent.futures import Future, ProcessPoolExecutor, as_completed
+from concurrent.futures import CancelledError, Future, ProcessPoolExecutor, as_completed
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -753,14 +754,14 @@ def _run_sweep(
             log.error("%s seed %d: not run here: %s", cond.label, seed, e)
             rows[key] = _row(sweep, cond, seed, None, "pending")
             counts["locked"] = counts.get("locked", 0) + 1
+        except CancelledError:  # dask's FutureCancelledError is one too
+            rows[key] = _row(sweep, cond, seed, None, "interrupted")
+            return
+        except BrokenProcessPool as e:
+            log.error("%s seed %d: its worker process died (%s)", cond.label, seed, e)
+            rows[key] = _row(sweep, cond, seed, None, "interrupted")
+            return
         except Exception as e:
-            if "Cancelled" in type(e).__name__:
-                rows[key] = _row(sweep, cond, seed, None, "interrupted")
-                return
-            if type(e).__name__ == "BrokenProcessPool":
-                log.error("%s seed %d: its worker process died (%s)", cond.label, seed, e)
-                rows[key] = _row(sweep, cond, seed, None, "interrupted")
-                return
             d = out / sweep.trial_dir(cond, seed)
             log.error("%s seed %d failed (%s): %s: %s", cond.label, seed, d, type(e).__name__, e)
             rows[key] = _row(sweep, cond, seed, None, "failed")

@@ -252,7 +252,6 @@ class PyBulletSim:
             raise ValueError(f"camera must be one of {CAMERAS}, got {camera!r}")
         if not (isinstance(arena_scale, int | float) and arena_scale > 0):
             raise ValueError(f"arena_scale must be > 0, got {arena_scale!r}")
-        self.camera_type = camera
         self.view = (
             view if isinstance(view, ViewRegion) else ViewRegion(mode=view, max_range_m=max_range_m)
         )
