@@ -3,6 +3,7 @@ module's own error, naming the file and the field; pickled data is never loaded.
 
 import json
 import pickle
+import zlib
 
 import cv2
 import numpy as np
@@ -428,10 +429,13 @@ def test_image_of_the_wrong_size_is_refused_from_its_header(tmp_path):
         C.read_image(p, image_size=(320, 240))
     p = tmp_path / "huge.png"
     # A PNG header claiming 100000 x 100000 pixels: refused before anything is decoded.
+    # (Its checksum is right: Pillow, which reads the header, checks it.)
+    ihdr = b"IHDR" + (100000).to_bytes(4, "big") * 2 + b"\x08\x02\x00\x00\x00"
     p.write_bytes(
-        b"\x89PNG\r\n\x1a\n\x00\x00\x00\rIHDR"
-        + (100000).to_bytes(4, "big") * 2
-        + b"\x08\x02\x00\x00\x00\x00\x00\x00\x00IEND"
+        b"\x89PNG\r\n\x1a\n\x00\x00\x00\r"
+        + ihdr
+        + zlib.crc32(ihdr).to_bytes(4, "big")
+        + b"\x00\x00\x00\x00IEND"
     )
     with pytest.raises(
         C.CalibrationInputError, match=r"huge\.png: image is 100000x100000: too large"
