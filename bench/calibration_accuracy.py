@@ -144,7 +144,7 @@ def main() -> int:
         return 1
     rows = real_robots()
     print(
-        "targets (issue 2): model median <= 0.4 cm at 320x240 with max <= 2.5 cm; "
+        "targets: model median <= 0.4 cm at 320x240 with max <= 2.5 cm; "
         "<= 0.6 cm at 160x120"
     )
     small = [r for r in rows if r["size"] == "160x120"]

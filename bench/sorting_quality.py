@@ -1,6 +1,6 @@
 """Sorting quality: do the behaviours sort like the paper's?
 
-Runs the acceptance trials of issue 4 with the projected camera, seeds 0-4 and
+Runs the acceptance trials with the projected camera, seeds 0-4 and
 20,000 steps (two trials at a time), and prints STC and TWC per seed with
 medians, then checks:
 

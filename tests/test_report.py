@@ -372,3 +372,11 @@ def test_a_partial_sweep_reports_its_finished_trials_without_numpy_warnings(tiny
     # pytest turns any warning into an error here
     res = make_report([d], tmp_path / "rep", snapshot_steps_=[0])
     assert "| PROBSEEK | PROBSEEK | 1 |" in (res.out_dir / "report.md").read_text()
+
+
+def test_a_committed_report_names_no_local_path():
+    from tools.report import shown_path
+
+    assert shown_path("/home/someone/runs/pucks") == "pucks"
+    assert shown_path("runs/pucks") == "runs/pucks"
+    assert shown_path("../elsewhere/pucks") == "pucks"

@@ -881,6 +881,15 @@ def trial_length_note(planned_steps: set[Any]) -> str | None:
     )
 
 
+def shown_path(path: str | Path) -> str:
+    """A path as a committed report names it: as given if relative, else by its name only.
+
+    A report is often committed beside the code; the absolute path of the machine
+    that made it means nothing to its readers."""
+    p = Path(path)
+    return str(p) if not p.is_absolute() and ".." not in p.parts else p.name
+
+
 def _markdown(
     dirs: Sequence[str | Path],
     conds: Sequence[ConditionData],
@@ -898,7 +907,7 @@ def _markdown(
         sw = yaml.safe_load((d / "sweep.yaml").read_text()) or {}
         planned_steps.add(sw.get("steps"))
         lines.append(
-            f"- `{d}`: {sw.get('description') or Path(str(sw.get('source', d))).name}; "
+            f"- `{shown_path(d)}`: {sw.get('description') or Path(str(sw.get('source', d))).name}; "
             f"{len(sw.get('conditions', []))} conditions, {sw.get('trials')} trials of "
             f"{sw.get('steps')} steps planned (sweep version {sw.get('version', '?')})"
         )
@@ -1016,8 +1025,8 @@ def _main(args: argparse.Namespace) -> int:
         args.out,
         snapshot_steps_=steps,
         command=shlex.join(
-            ["cachecons", "report", *args.dirs]
-            + (["--out", args.out] if args.out else [])
+            ["cachecons", "report", *map(shown_path, args.dirs)]
+            + (["--out", shown_path(args.out)] if args.out else [])
             + (["--snapshot-steps", args.snapshot_steps] if args.snapshot_steps else [])
         ),
     )
