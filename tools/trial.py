@@ -58,7 +58,6 @@ from platforms import PLATFORMS, Disturbances, FaultCounting, Platform, make_pla
 from platforms.base import replayable
 from tools.config import (
     ConfigError,
-    DisturbanceConfig,
     TrialConfig,
     config_changes,
     config_from_dict,
@@ -91,6 +90,7 @@ from tools.rundir import (
     trial_status,
     write_json,
 )
+from tools.steploop import Moment, Observer, StepLoop, Swarm, disturb
 from tools.trace import TRACE_DIR, start_trace
 from visionmap.geometry import ARENA_WIDTH_M
 
@@ -181,16 +181,6 @@ def check_capabilities(cfg: TrialConfig, platform: Platform) -> Disturbances | N
             "(no shift_pucks/reinsert_pucks); set shift_every and shuffle_every to 0"
         )
     return platform
-
-
-def disturb(
-    platform: Disturbances, d: DisturbanceConfig, step: int, rng: np.random.Generator
-) -> None:
-    """The disturbances due before step ``step`` (never at step 0, unlike the original)."""
-    if d.shift_every and step % d.shift_every == 0:
-        platform.shift_pucks(d.shift_distance_m, rng)
-    if d.shuffle_every and step % d.shuffle_every == 0:
-        platform.reinsert_pucks(rng)
 
 
 def fault_counts(platform: Platform) -> dict[str, int]:
@@ -369,8 +359,9 @@ def _reason(e: BaseException) -> str:
 
 
 class _Loop:
-    """One trial's step loop (disturb, observe, act, step, with its records, snapshots,
-    video, trace and progress) and its ending, which writes the status it can."""
+    """One trial's step loop (:class:`tools.steploop.StepLoop`, with its records,
+    snapshots, video, trace and progress as observers) and its ending, which writes
+    the status it can."""
 
     def __init__(
         self,
@@ -383,11 +374,12 @@ class _Loop:
         t_start: float,
     ) -> None:
         self.cfg, self.out, self.sim, self.trace = cfg, out, sim, trace
-        self.behaviours, self.disturbed = behaviours, disturbed
         self.rec = _Recorder(out, cfg.colour_names(), list(fault_counts(sim)))
         self.steps: list[int] = []
         self.pc: list[float] = []
-        self.step = 0
+        rngs, dist_rng = trial_generators(cfg.seed, cfg.robots.count)
+        swarm = Swarm(sim, cfg.disturbances, disturbed, dist_rng, last_step=cfg.steps)
+        self.loop = StepLoop(swarm, behaviours, rngs, observers=())
         self.t_start = t_start
         self.t_loop = time.perf_counter()  # set again once the progress bar and video are made
         self.bar: Any = None
@@ -410,12 +402,7 @@ class _Loop:
         return TrialResult(out_dir=self.out, summary=summary, steps=self.steps, pc=self.pc)
 
     def _steps(self, done_before: list[list[str]], show: bool, stop_after: int | None) -> None:
-        cfg, sim, trace, rec, behaviours = self.cfg, self.sim, self.trace, self.rec, self.behaviours
-        colours = cfg.colour_names()
-        rngs, dist_rng = trial_generators(cfg.seed, cfg.robots.count)
-        replay_until = int(done_before[-1][0]) if done_before else -1
-        expected = {int(r[0]): r for r in done_before}
-        obs: list = []  # the robots' last observations (the trace takes carried colours from them)
+        cfg = self.cfg
         if show:
             from tqdm import tqdm
 
@@ -423,48 +410,28 @@ class _Loop:
                 total=cfg.steps, unit="step", dynamic_ncols=True, desc=cfg.behaviour.name
             )
         if cfg.outputs.video:
-            self.video = _Video(self.out / "video.mp4", sim)
-        bar, video = self.bar, self.video
+            self.video = _Video(self.out / "video.mp4", every=cfg.outputs.video_every)
+        self.loop.observers = self._observers(done_before, stop_after)
         self.t_loop = time.perf_counter()
-        for step in range(cfg.steps + 1):
-            self.step = step
-            replaying = step <= replay_until
-            record = step % cfg.outputs.every == 0 or step == cfg.steps
-            snap = step in cfg.outputs.snapshots and not replaying
-            frame = video is not None and step % cfg.outputs.video_every == 0
-            traced = trace is not None and trace.due(step)
-            reports = [b.report() for b in behaviours] if record or snap or frame or traced else []
-            if traced:
-                trace.record(step, sim.world_state(), reports, obs)
-            if record:
-                got = _record(rec, sim, reports, step, colours)
-                self.steps.append(step)
-                self.pc.append(float(got[1]))
-                if replaying and step in expected and got != expected[step]:
-                    raise ReplayMismatch(
-                        f"{self.out}: resuming, step {step} gave {got[:4]}..., "
-                        f"the record says {expected[step][:4]}..."
-                    )
-                if bar is not None:
-                    bar.set_postfix(pc=f"{self.pc[-1]:.1f}", refresh=False)
-            if snap:
-                _snapshot(self.out, sim, reports, step, cfg)
-            if frame:
-                video.frame(sim, reports, step)
-            if step == cfg.steps:
-                break
-            if stop_after is not None and step >= stop_after:
-                raise TrialInterrupted(f"stopped after step {stop_after} (stop_after)")
-            if step > 0 and self.disturbed is not None:
-                disturb(self.disturbed, cfg.disturbances, step, dist_rng)
-            obs = sim.observe_all()
-            for i, b in enumerate(behaviours):
-                sim.act(i, b.step(obs[i], rngs[i]))
-            sim.step()
-            if bar is not None:
-                bar.update(1)
-            if not replaying and time.monotonic() - rec.last_flush > cfg.outputs.flush_every_s:
-                rec.flush(self._summary("running", None))
+        self.loop.run()
+
+    def _observers(self, done_before: list[list[str]], stop_after: int | None) -> list[Observer]:
+        """The observers, in the order they record at a step: progress, flushing (of the
+        steps before), the trace, the records, snapshots, video, and ``stop_after``."""
+        cfg = self.cfg
+        replay_until = int(done_before[-1][0]) if done_before else -1
+        progress = None if self.bar is None else _Progress(self.bar)
+        records = _Records(self, {int(r[0]): r for r in done_before}, replay_until, progress)
+        observers: list[Any] = [
+            progress,
+            _Flush(self, replay_until),
+            None if self.trace is None else _TraceObserver(self.trace),
+            records,
+            _Snapshots(self.out, cfg, replay_until),
+            self.video,
+            None if stop_after is None else _StopAfter(stop_after, cfg.steps),
+        ]
+        return [o for o in observers if o is not None]
 
     def _end(self, status: str, reason: str | None) -> dict[str, Any]:
         """Close everything and write the results with ``status``; return the summary.
@@ -502,13 +469,15 @@ class _Loop:
             log.warning("%s: while saving the trial's results: %s", self.out, _reason(e))
         return summary
 
-    def _summary(self, status: str, reason: str | None) -> dict[str, Any]:
+    def _summary(
+        self, status: str, reason: str | None, *, steps_done: int | None = None
+    ) -> dict[str, Any]:
         return _summary(
             self.rec,
             self.sim,
             self.steps,
             self.pc,
-            self.step,
+            self.loop.step if steps_done is None else steps_done,
             self.t_start,
             self.t_loop,
             status,
@@ -673,12 +642,14 @@ def _snapshot(out: Path, sim: Platform, reports: list, step: int, cfg: TrialConf
 
 
 class _Video:
-    """An overhead MP4 of the trial, drawn with OpenCV."""
+    """An overhead MP4 of the trial, drawn with OpenCV: an observer, due every
+    ``outputs.video_every`` steps."""
 
-    def __init__(self, path: Path, sim: Platform, size_px: int = 480) -> None:
+    def __init__(self, path: Path, *, every: int, size_px: int = 480) -> None:
         import cv2
 
         self.path = path
+        self.every = every
         self.size = size_px
         self.tmp = temp_path(path, suffix=".mp4")
         self.writer = cv2.VideoWriter(
@@ -687,16 +658,130 @@ class _Video:
         if not self.writer.isOpened():
             raise OSError(f"{path}: OpenCV cannot write MP4 here")
 
-    def frame(self, sim: Platform, reports: list, step: int) -> None:
+    def due(self, step: int) -> bool:
+        return step % self.every == 0
+
+    def record(self, moment: Moment) -> None:
         from tools.snapshot import draw_frame
 
-        img = draw_frame(self.size, text=f"step {step}", **_scene(sim, reports))
-        self.writer.write(img)
+        scene = _scene(moment.platform, moment.reports)
+        self.writer.write(draw_frame(self.size, text=f"step {moment.step}", **scene))
 
     def close(self) -> None:
         self.writer.release()
         if self.tmp.exists():
             commit(self.tmp, self.path)
+
+
+# --------------------------------------------------------------------------- observers
+
+
+class _Progress:
+    """The progress bar: one tick per step done, and the PC recorded last."""
+
+    def __init__(self, bar: Any) -> None:
+        self.bar = bar
+
+    def due(self, step: int) -> bool:
+        return step > 0
+
+    def record(self, moment: Moment) -> None:
+        self.bar.update(1)
+
+    def show_pc(self, pc: float) -> None:
+        self.bar.set_postfix(pc=f"{pc:.1f}", refresh=False)
+
+
+class _Flush:
+    """Writes the results so far at least every ``outputs.flush_every_s`` (not while a
+    resumed trial is replayed), after each step done."""
+
+    def __init__(self, loop: _Loop, replay_until: int) -> None:
+        self.loop = loop
+        self.rec = loop.rec
+        self.replay_until = replay_until
+        self.every_s = loop.cfg.outputs.flush_every_s
+
+    def due(self, step: int) -> bool:
+        return (
+            step - 1 > self.replay_until and time.monotonic() - self.rec.last_flush > self.every_s
+        )
+
+    def record(self, moment: Moment) -> None:
+        self.rec.flush(self.loop._summary("running", None, steps_done=moment.step - 1))
+
+
+class _TraceObserver:
+    """The viewer's trace (:class:`tools.trace.TraceWriter`), at the steps it is due."""
+
+    def __init__(self, trace: Any) -> None:
+        self.trace = trace
+        self.due = trace.due
+
+    def record(self, moment: Moment) -> None:
+        sim = moment.platform
+        self.trace.record(moment.step, sim.world_state(), moment.reports, moment.observations)
+
+
+class _Records:
+    """The rows of ``metrics.csv``, ``robots.csv`` and ``pucks.csv`` every ``outputs.every``
+    steps and at the last; while a resumed trial is replayed, checked against its record."""
+
+    def __init__(
+        self,
+        loop: _Loop,
+        expected: dict[int, list[str]],
+        replay_until: int,
+        progress: _Progress | None,
+    ) -> None:
+        self.rec, self.out, self.steps, self.pc = loop.rec, loop.out, loop.steps, loop.pc
+        self.colours = loop.cfg.colour_names()
+        self.every, self.last = loop.cfg.outputs.every, loop.cfg.steps
+        self.expected, self.replay_until, self.progress = expected, replay_until, progress
+
+    def due(self, step: int) -> bool:
+        return step % self.every == 0 or step == self.last
+
+    def record(self, moment: Moment) -> None:
+        step = moment.step
+        got = _record(self.rec, moment.platform, moment.reports, step, self.colours)
+        self.steps.append(step)
+        self.pc.append(float(got[1]))
+        if step <= self.replay_until and step in self.expected and got != self.expected[step]:
+            raise ReplayMismatch(
+                f"{self.out}: resuming, step {step} gave {got[:4]}..., "
+                f"the record says {self.expected[step][:4]}..."
+            )
+        if self.progress is not None:
+            self.progress.show_pc(self.pc[-1])
+
+
+class _Snapshots:
+    """Overhead pictures at ``outputs.snapshots`` (not of the steps a resumed trial replays)."""
+
+    def __init__(self, out: Path, cfg: TrialConfig, replay_until: int) -> None:
+        self.out, self.cfg = out, cfg
+        self.at = cfg.outputs.snapshots
+        self.replay_until = replay_until
+
+    def due(self, step: int) -> bool:
+        return step in self.at and step > self.replay_until
+
+    def record(self, moment: Moment) -> None:
+        _snapshot(self.out, moment.platform, moment.reports, moment.step, self.cfg)
+
+
+class _StopAfter:
+    """Stops the trial as if interrupted once ``stop_after`` steps are done (for tests)."""
+
+    def __init__(self, stop_after: int, last_step: int) -> None:
+        self.stop_after, self.last_step = stop_after, last_step
+
+    def due(self, step: int) -> bool:
+        return self.stop_after <= step < self.last_step
+
+    def record(self, moment: Moment) -> None:
+        raise TrialInterrupted(f"stopped after step {self.stop_after} (stop_after)")
 
 
 # --------------------------------------------------------------------------- command line
