@@ -1,16 +1,16 @@
-"""The world under both learning environments: a platform stepped as the trial loop steps it.
+"""The world under both learning environments: the trial's swarm, one step per action.
 
-:class:`SortingWorld` does what ``tools.trial`` does in one iteration of its
-loop, in the same order and with the same random generators, and nothing
-more: so an episode whose commands are a behaviour's is that behaviour's
-trial.  Per step ``k`` (after the robots' commands of step ``k - 1``):
+:class:`SortingWorld` steps the platform with :class:`tools.steploop.Swarm`,
+the trial loop's own stepping, with the same random generators, and adds only
+the reward: so an episode whose commands are a behaviour's is that
+behaviour's trial.  Per step ``k`` (given the robots' commands of step ``k - 1``):
 
-1. the platform advances one control step;
+1. the robots act and the platform advances one control step
+   (:meth:`~tools.steploop.Swarm.act`);
 2. percentage completion of the world is measured (the trial's ``metrics.csv``
    records this value at its recorded steps), and the reward is its change;
-3. the disturbances due at step ``k`` move pucks (never at step 0, never after
-   the last step);
-4. every robot observes.
+3. the disturbances due at step ``k`` move pucks (never at step 0, never at
+   the last step) and every robot observes (:meth:`~tools.steploop.Swarm.observe`).
 
 The world side (puck positions, PC, fault counts) goes only into ``info``
 and the reward, never into an observation.
@@ -28,9 +28,9 @@ from behaviours.contract import Command, Observation
 from platforms import FaultCounting, Platform
 from tools.metrics import percentage_completion
 from tools.rl.config import EnvConfig
+from tools.steploop import Swarm
 from tools.trial import (
     check_capabilities,
-    disturb,
     make_platform_for,
     trial_generators,
 )
@@ -98,7 +98,7 @@ class SortingWorld:
         self.cfg = cfg
         self.platform: Platform = make_platform_for(cfg.trial)
         try:
-            self._disturbed = check_capabilities(cfg.trial, self.platform)
+            disturbed = check_capabilities(cfg.trial, self.platform)
         except BaseException:
             self.platform.close()
             raise
@@ -110,9 +110,13 @@ class SortingWorld:
         self.colours: tuple[str, ...] = tuple(self.platform.colours)
         self.n_robots = self.platform.n_robots
         self.seed = cfg.trial.seed
-        self.step_count = 0
-        self.observations: list[Observation] = []
-        self._dist_rng = trial_generators(self.seed, self.n_robots)[1]
+        self.swarm = Swarm(
+            self.platform,
+            cfg.trial.disturbances,
+            disturbed,
+            trial_generators(self.seed, self.n_robots)[1],
+            last_step=cfg.max_steps,
+        )
         self._value = 0.0
         self.pc = 0.0
         self._closed = False
@@ -121,11 +125,9 @@ class SortingWorld:
         """Start an episode from ``seed`` (the trial with ``seed`` starts from the same state)."""
         self.platform.reset(seed)
         self.seed = seed
-        self.step_count = 0
-        self._dist_rng = trial_generators(seed, self.n_robots)[1]
+        self.swarm.reset(trial_generators(seed, self.n_robots)[1])
         self._measure()
-        self.observations = self.platform.observe_all()
-        return self.observations, self.info()
+        return self.swarm.observe(), self.info()
 
     def step(self, commands: Sequence[Command]) -> StepOutcome:
         """Drive every robot with its command for one control step."""
@@ -135,18 +137,22 @@ class SortingWorld:
             raise RuntimeError(
                 f"the episode ended at max_steps={self.cfg.max_steps}; call reset() first"
             )
-        for i, command in enumerate(commands):
-            self.platform.act(i, command)
-        self.platform.step()
-        self.step_count += 1
+        self.swarm.act(commands)
         before = self._value
         self._measure()
         reward = self._reward(self._value - before)
         truncated = self.step_count >= self.cfg.max_steps
-        if not truncated and self._disturbed is not None:
-            disturb(self._disturbed, self.cfg.trial.disturbances, self.step_count, self._dist_rng)
-        self.observations = self.platform.observe_all()
-        return StepOutcome(self.observations, reward, truncated, self.info())
+        return StepOutcome(self.swarm.observe(), reward, truncated, self.info())
+
+    @property
+    def step_count(self) -> int:
+        """The steps done in this episode."""
+        return self.swarm.step_count
+
+    @property
+    def observations(self) -> list[Observation]:
+        """Every robot's last observation."""
+        return self.swarm.observations
 
     def info(self) -> dict[str, Any]:
         """The world side of this step: ``step``, ``seed``, ``pc`` and the fault counts."""
