@@ -1,6 +1,6 @@
 """The whole hardware path without hardware: the srv1 platform against the SRV-1 emulator.
 
-Real sockets on loopback: the emulator (``tools.srv1_emulator``) serves
+Real sockets on loopback: the emulator (``platforms.srv1.emulator``) serves
 emulated robots and an overhead camera from threads of the test process, or
 from a ``cachecons srv1-emulator`` subprocess, and the platform talks to them
 as it would to robots.  The emulator advances its world per command, so
@@ -29,14 +29,14 @@ from platforms import PLATFORMS, WorldSpec, make_platform
 from platforms.conformance import check_platform
 from platforms.srv1 import SRV1Platform, WorldLost
 from platforms.srv1.config import parse_config
-from tools.config import ConfigError, config_from_dict
-from tools.srv1_emulator import (
+from platforms.srv1.emulator import (
     Emulator,
     emulator_config_from_dict,
     load_emulator_config,
     make_sim_calibration,
     sim_calibration_path,
 )
+from tools.config import ConfigError, config_from_dict
 from tools.trace import read_trace
 from tools.trial import run_trial
 from visionmap import calibration as C

@@ -24,14 +24,14 @@ from platforms import WorldSpec, check_platform_spec
 from platforms.srv1 import DriveMapping, SRV1Platform, load_homography, save_homography
 from platforms.srv1.config import config_from_params, load_config, parse_config
 from platforms.srv1.drive import command_for_velocities
-from platforms.srv1.overhead import FolderSource, OverheadError, UrlSource, open_source
-from tools.config import ConfigError, config_from_dict
-from tools.srv1_emulator import (
+from platforms.srv1.emulator import (
     emulator_config_from_dict,
     load_emulator_config,
     overhead_camera,
     sim_calibration_path,
 )
+from platforms.srv1.overhead import FolderSource, OverheadError, UrlSource, open_source
+from tools.config import ConfigError, config_from_dict
 from visionmap.geometry import ARENA_WIDTH_M, PUCK_HEIGHT_M
 
 SRV1 = REPO / "configs" / "srv1"

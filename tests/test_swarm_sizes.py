@@ -24,11 +24,11 @@ pytest.importorskip("pettingzoo")
 
 from behaviours import BehaviourReport  # noqa: E402
 from platforms.base import WorldState  # noqa: E402
+from platforms.srv1.emulator import OverheadSpec, overhead_camera  # noqa: E402
 from platforms.srv1.platform import smallest_tag_side_px  # noqa: E402
 from platforms.srv1.tracker import MIN_DECIMATED_TAG_PX  # noqa: E402
 from tools.config import config_from_dict  # noqa: E402
 from tools.rl import SortingEnv, SortingParallelEnv, behaviour_policy  # noqa: E402
-from tools.srv1_emulator import OverheadSpec, overhead_camera  # noqa: E402
 from tools.trace import TraceWriter, read_trace  # noqa: E402
 from tools.trial import run_trial  # noqa: E402
 from visionmap.geometry import ARENA_CORNER_RADIUS_M, ARENA_WIDTH_M  # noqa: E402
