@@ -105,104 +105,37 @@ def _pair(where: str, v: Any) -> tuple[float, float]:
     return _num(where, v[0], -math.inf), _num(where, v[1], -math.inf)
 
 
+_TOP = (
+    "format",
+    "description",
+    "seed",
+    "arena",
+    "pucks",
+    "robots",
+    "host",
+    "reply",
+    "drive",
+    "tag_offset_m",
+    "jpeg_quality",
+    "overhead",
+    "faults",
+)
+
+
 def emulator_config_from_dict(d: Any) -> EmulatorConfig:
     """Check plain data (the YAML) into an :class:`EmulatorConfig`; ``ValueError`` names the key."""
-    top = _check_keys(
-        "",
-        d,
-        (
-            "format",
-            "description",
-            "seed",
-            "arena",
-            "pucks",
-            "robots",
-            "host",
-            "reply",
-            "drive",
-            "tag_offset_m",
-            "jpeg_quality",
-            "overhead",
-            "faults",
-        ),
-    )
+    top = _check_keys("", d, _TOP)
     if top.get("format", FORMAT) != FORMAT:
         raise ValueError(f"format: must be {FORMAT!r}, got {top.get('format')!r}")
-    robots_raw = top.get("robots")
-    if not (isinstance(robots_raw, list) and robots_raw):
-        raise ValueError(f"robots: must be a non-empty list, got {robots_raw!r}")
-    robots = []
-    for i, r in enumerate(robots_raw):
-        r = _check_keys(f"robots[{i}]", r, ("port", "tag"))
-        robots.append(
-            (
-                _int(f"robots[{i}].port", r.get("port", 0), 0, 65535),
-                _int(f"robots[{i}].tag", r.get("tag", i), 0, 586),
-            )
-        )
-    tags = [t for _, t in robots]
-    if len(set(tags)) != len(tags):
-        raise ValueError(f"robots: every robot needs its own tag, got {tags}")
+    robots = _robots(top.get("robots"))
     arena = _check_keys("arena", top.get("arena", {}), ("scale",))
     pucks = _check_keys("pucks", top.get("pucks", {}), ("count", "colours"))
-    reply = top.get("reply", "at_once")
-    if reply not in REPLIES:
-        raise ValueError(
-            f"reply: must be one of {', '.join(REPLIES)}, got {reply!r}"
-            f"{did_you_mean(str(reply), REPLIES)}"
-        )
-    drive_raw = _check_keys("drive", top.get("drive", {}), tuple(DriveMapping.__dataclass_fields__))
-    try:
-        drive = DriveMapping(**{k: _num(f"drive.{k}", v) for k, v in drive_raw.items()})
-    except ValueError as e:
-        raise ValueError(f"drive.{e}") from None
-    ov_raw = _check_keys(
-        "overhead", top.get("overhead", {}), tuple(OverheadSpec.__dataclass_fields__)
-    )
-    o = OverheadSpec()
-    size = ov_raw.get("image_size", list(o.image_size))
-    if not (isinstance(size, list | tuple) and len(size) == 2):
-        raise ValueError(f"overhead.image_size: must be [width, height], got {size!r}")
-    overhead = OverheadSpec(
-        port=_int("overhead.port", ov_raw.get("port", o.port), 0, 65535),
-        image_size=(
-            _int("overhead.image_size", size[0], 64, 8192),
-            _int("overhead.image_size", size[1], 64, 8192),
-        ),
-        height_m=_num("overhead.height_m", ov_raw.get("height_m", o.height_m), 0.5, 20.0),
-        position_xy_m=_pair("overhead.position_xy_m", ov_raw.get("position_xy_m", o.position_xy_m)),
-        tilt_deg=_num("overhead.tilt_deg", ov_raw.get("tilt_deg", o.tilt_deg), -45.0, 45.0),
-        yaw_deg=_num("overhead.yaw_deg", ov_raw.get("yaw_deg", o.yaw_deg), -360.0, 360.0),
-        margin_m=_num("overhead.margin_m", ov_raw.get("margin_m", o.margin_m), 0.0, 5.0),
-        tag_size_m=_num("overhead.tag_size_m", ov_raw.get("tag_size_m", o.tag_size_m), 0.01, 0.114),
-        tag_height_m=_num(
-            "overhead.tag_height_m", ov_raw.get("tag_height_m", o.tag_height_m), 0.0, 0.4
-        ),
-        jpeg_quality=_int(
-            "overhead.jpeg_quality", ov_raw.get("jpeg_quality", o.jpeg_quality), 10, 100
-        ),
-    )
-    faults = []
-    for i, f in enumerate(top.get("faults") or []):
-        f = _check_keys(f"faults[{i}]", f, ("robot", "kind", "after", "count", "delay_s"))
-        kind = f.get("kind")
-        if kind not in FAULT_KINDS:
-            raise ValueError(
-                f"faults[{i}].kind: must be one of {', '.join(FAULT_KINDS)}, got {kind!r}"
-                f"{did_you_mean(str(kind), FAULT_KINDS)}"
-            )
-        count = f.get("count")
-        faults.append(
-            FaultSpec(
-                robot=_int(f"faults[{i}].robot", f.get("robot"), 0, len(robots) - 1),
-                kind=kind,
-                after=_int(f"faults[{i}].after", f.get("after", 0)),
-                count=None if count is None else _int(f"faults[{i}].count", count, 1),
-                delay_s=_num(f"faults[{i}].delay_s", f.get("delay_s", 0.5), 0.0, 60.0),
-            )
-        )
+    reply = _one_of("reply", top.get("reply", "at_once"), REPLIES)
+    drive = _drive(top.get("drive", {}))
+    overhead = _overhead(top.get("overhead", {}))
+    faults = _faults(top.get("faults") or [], len(robots))
     return EmulatorConfig(
-        robots=tuple(robots),
+        robots=robots,
         seed=_int("seed", top.get("seed", 0)),
         arena_scale=_num("arena.scale", arena.get("scale", 1.0), 0.1, 16.0),
         n_pucks=_int("pucks.count", pucks.get("count", 40), 0, 5000),
@@ -213,8 +146,91 @@ def emulator_config_from_dict(d: Any) -> EmulatorConfig:
         tag_offset_m=_pair("tag_offset_m", top.get("tag_offset_m", [-0.05, 0.0])),
         jpeg_quality=_int("jpeg_quality", top.get("jpeg_quality", 85), 10, 100),
         overhead=overhead,
-        faults=tuple(faults),
+        faults=faults,
     )
+
+
+def _one_of(where: str, v: Any, allowed: tuple[str, ...]) -> str:
+    if v not in allowed:
+        raise ValueError(
+            f"{where}: must be one of {', '.join(allowed)}, got {v!r}"
+            f"{did_you_mean(str(v), allowed)}"
+        )
+    return str(v)
+
+
+def _robots(raw: Any) -> tuple[tuple[int, int], ...]:
+    """``robots``: ``(port, tag)`` per robot, each with its own tag."""
+    if not (isinstance(raw, list) and raw):
+        raise ValueError(f"robots: must be a non-empty list, got {raw!r}")
+    robots = []
+    for i, r in enumerate(raw):
+        r = _check_keys(f"robots[{i}]", r, ("port", "tag"))
+        robots.append(
+            (
+                _int(f"robots[{i}].port", r.get("port", 0), 0, 65535),
+                _int(f"robots[{i}].tag", r.get("tag", i), 0, 586),
+            )
+        )
+    tags = [t for _, t in robots]
+    if len(set(tags)) != len(tags):
+        raise ValueError(f"robots: every robot needs its own tag, got {tags}")
+    return tuple(robots)
+
+
+def _drive(raw: Any) -> DriveMapping:
+    """``drive``: the emulated robots' :class:`DriveMapping`."""
+    d = _check_keys("drive", raw, tuple(DriveMapping.__dataclass_fields__))
+    try:
+        return DriveMapping(**{k: _num(f"drive.{k}", v) for k, v in d.items()})
+    except ValueError as e:
+        raise ValueError(f"drive.{e}") from None
+
+
+def _overhead(raw: Any) -> OverheadSpec:
+    """``overhead``: the emulated overhead camera."""
+    ov = _check_keys("overhead", raw, tuple(OverheadSpec.__dataclass_fields__))
+    o = OverheadSpec()
+    size = ov.get("image_size", list(o.image_size))
+    if not (isinstance(size, list | tuple) and len(size) == 2):
+        raise ValueError(f"overhead.image_size: must be [width, height], got {size!r}")
+
+    def num(key: str, lo: float, hi: float) -> float:
+        return _num(f"overhead.{key}", ov.get(key, getattr(o, key)), lo, hi)
+
+    return OverheadSpec(
+        port=_int("overhead.port", ov.get("port", o.port), 0, 65535),
+        image_size=(
+            _int("overhead.image_size", size[0], 64, 8192),
+            _int("overhead.image_size", size[1], 64, 8192),
+        ),
+        height_m=num("height_m", 0.5, 20.0),
+        position_xy_m=_pair("overhead.position_xy_m", ov.get("position_xy_m", o.position_xy_m)),
+        tilt_deg=num("tilt_deg", -45.0, 45.0),
+        yaw_deg=num("yaw_deg", -360.0, 360.0),
+        margin_m=num("margin_m", 0.0, 5.0),
+        tag_size_m=num("tag_size_m", 0.01, 0.114),
+        tag_height_m=num("tag_height_m", 0.0, 0.4),
+        jpeg_quality=_int("overhead.jpeg_quality", ov.get("jpeg_quality", o.jpeg_quality), 10, 100),
+    )
+
+
+def _faults(raw: Any, n_robots: int) -> tuple[FaultSpec, ...]:
+    """``faults``: the injected faults, each naming one of the ``n_robots`` robots."""
+    faults = []
+    for i, f in enumerate(raw):
+        f = _check_keys(f"faults[{i}]", f, ("robot", "kind", "after", "count", "delay_s"))
+        count = f.get("count")
+        faults.append(
+            FaultSpec(
+                kind=_one_of(f"faults[{i}].kind", f.get("kind"), FAULT_KINDS),
+                robot=_int(f"faults[{i}].robot", f.get("robot"), 0, n_robots - 1),
+                after=_int(f"faults[{i}].after", f.get("after", 0)),
+                count=None if count is None else _int(f"faults[{i}].count", count, 1),
+                delay_s=_num(f"faults[{i}].delay_s", f.get("delay_s", 0.5), 0.0, 60.0),
+            )
+        )
+    return tuple(faults)
 
 
 def load_emulator_config(path: str | Path) -> EmulatorConfig:
