@@ -304,42 +304,32 @@ def parse_config(data: Any, *, base: str | Path = ".", source: str = "<inline>")
     fmt = top.get("format", FORMAT)
     if fmt != FORMAT:
         raise ValueError(f"format: must be {FORMAT!r}, got {fmt!r}")
-    resolution = _resolution(top, "resolution", [320, 240])
-    robots_raw = top.get("robots")
-    if not (isinstance(robots_raw, list) and robots_raw):
-        raise ValueError(f"robots: must be a non-empty list of robots, got {robots_raw!r}")
-    robots = []
-    for i, raw in enumerate(robots_raw):
-        r = _Reader(raw, f"robots[{i}]", top.base)
-        r.only(_ROBOT)
-        rid = r.get("id", i)
-        if isinstance(rid, bool) or not isinstance(rid, int | str) or rid == "":
-            raise ValueError(f"robots[{i}].id: must be a number or a name, got {rid!r}")
-        size = _resolution(r, "resolution", list(resolution))
-        cal_path = r.file("calibration")
-        try:
-            cal = C.load(cal_path)
-        except ValueError as e:
-            raise ValueError(f"robots[{i}].calibration: {e}") from None
-        if cal.image_size != size:
-            raise ValueError(
-                f"robots[{i}].calibration: {cal_path} is for "
-                f"{cal.image_size[0]}x{cal.image_size[1]}, the robot's resolution is "
-                f"{size[0]}x{size[1]}"
-            )
-        robots.append(
-            RobotSpec(
-                id=str(rid),
-                host=r.text("host"),
-                port=r.integer("port", DEFAULT_PORT, lo=1, hi=65535),
-                tag=r.integer("tag", lo=0, hi=586),
-                calibration=cal,
-                palette=_palette(r, "palette", "srv1"),
-                resolution=size,
-                tag_offset_m=r.pair("tag_offset_m", (0.0, 0.0)),
-                tag_yaw_rad=r.number("tag_yaw_rad", 0.0, lo=-math.inf),
-            )
-        )
+    robots = _robots(top, _resolution(top, "resolution", [320, 240]))
+    overhead = _overhead(top)
+    drive = _drive(top)
+    retry = _retry(top)
+    timeout = top.number("timeout_s", 1.0, hi=60.0)
+    return SRV1Config(
+        robots=robots,
+        overhead=overhead,
+        drive=drive,
+        timeout_s=timeout,
+        connect_timeout_s=top.number("connect_timeout_s", timeout, hi=60.0),
+        retry=retry,
+        log_every_s=top.number("log_every_s", 10.0, hi=1e6),
+        lost_after_s=top.number("lost_after_s", 5.0, hi=3600.0),
+        source=source,
+    )
+
+
+def _robots(top: _Reader, resolution: tuple[int, int]) -> tuple[RobotSpec, ...]:
+    """``robots``: each robot (at ``resolution`` unless it says otherwise), each one distinct."""
+    raw = top.get("robots")
+    if not (isinstance(raw, list) and raw):
+        raise ValueError(f"robots: must be a non-empty list of robots, got {raw!r}")
+    robots = tuple(
+        _robot(_Reader(r, f"robots[{i}]", top.base), i, resolution) for i, r in enumerate(raw)
+    )
     for what, key in (
         ("id", lambda s: s.id),
         ("tag", lambda s: s.tag),
@@ -351,20 +341,45 @@ def parse_config(data: Any, *, base: str | Path = ".", source: str = "<inline>")
             if k in seen:
                 raise ValueError(f"robots[{i}]: the same {what} as robots[{seen[k]}] ({k!r})")
             seen[k] = i
+    return robots
+
+
+def _robot(r: _Reader, i: int, resolution: tuple[int, int]) -> RobotSpec:
+    """``robots[i]``, with its calibration loaded and checked against its resolution."""
+    r.only(_ROBOT)
+    rid = r.get("id", i)
+    if isinstance(rid, bool) or not isinstance(rid, int | str) or rid == "":
+        raise ValueError(f"robots[{i}].id: must be a number or a name, got {rid!r}")
+    size = _resolution(r, "resolution", list(resolution))
+    cal_path = r.file("calibration")
+    try:
+        cal = C.load(cal_path)
+    except ValueError as e:
+        raise ValueError(f"robots[{i}].calibration: {e}") from None
+    if cal.image_size != size:
+        raise ValueError(
+            f"robots[{i}].calibration: {cal_path} is for "
+            f"{cal.image_size[0]}x{cal.image_size[1]}, the robot's resolution is "
+            f"{size[0]}x{size[1]}"
+        )
+    return RobotSpec(
+        id=str(rid),
+        host=r.text("host"),
+        port=r.integer("port", DEFAULT_PORT, lo=1, hi=65535),
+        tag=r.integer("tag", lo=0, hi=586),
+        calibration=cal,
+        palette=_palette(r, "palette", "srv1"),
+        resolution=size,
+        tag_offset_m=r.pair("tag_offset_m", (0.0, 0.0)),
+        tag_yaw_rad=r.number("tag_yaw_rad", 0.0, lo=-math.inf),
+    )
+
+
+def _overhead(top: _Reader) -> OverheadSpec:
+    """``overhead``: its source, the tags' tracking and, if given, the pucks'."""
     ov = top.sub("overhead")
     ov.only(_OVERHEAD)
-    src = ov.get("source")
-    if isinstance(src, bool) or not (
-        (isinstance(src, int) and src >= 0) or (isinstance(src, str) and src)
-    ):
-        raise ValueError(
-            f"overhead.source: must be a capture device number, a URL or a folder, got {src!r}"
-        )
-    if isinstance(src, str) and "://" not in src:
-        folder = Path(src) if Path(src).is_absolute() else top.base / src
-        if not folder.is_dir():
-            raise ValueError(f"overhead.source: {folder} is not a folder (nor a URL)")
-        src = str(folder)
+    src = _overhead_source(ov)
     tg = ov.sub("tags")
     tg.only(_TAGS)
     if "homography" not in tg.data:
@@ -380,7 +395,28 @@ def parse_config(data: Any, *, base: str | Path = ".", source: str = "<inline>")
         pk = ov.sub("pucks")
         pk.only(_PUCKS)
         pucks = PucksSpec(_homography(pk, "homography"), _palette(pk, "palette"))
-    overhead = OverheadSpec(src, tags, pucks, ov.number("timeout_s", 2.0, hi=60.0))
+    return OverheadSpec(src, tags, pucks, ov.number("timeout_s", 2.0, hi=60.0))
+
+
+def _overhead_source(ov: _Reader) -> int | str:
+    """``overhead.source``: a capture device, a URL, or a folder (made absolute)."""
+    src = ov.get("source")
+    if isinstance(src, bool) or not (
+        (isinstance(src, int) and src >= 0) or (isinstance(src, str) and src)
+    ):
+        raise ValueError(
+            f"overhead.source: must be a capture device number, a URL or a folder, got {src!r}"
+        )
+    if isinstance(src, str) and "://" not in src:
+        folder = Path(src) if Path(src).is_absolute() else ov.base / src
+        if not folder.is_dir():
+            raise ValueError(f"overhead.source: {folder} is not a folder (nor a URL)")
+        src = str(folder)
+    return src
+
+
+def _drive(top: _Reader) -> DriveSpec:
+    """``drive``: the command mapping and ``wait_for_run``."""
     dr = top.sub("drive")
     dr.only(_DRIVE)
     defaults = DriveMapping()
@@ -394,6 +430,11 @@ def parse_config(data: Any, *, base: str | Path = ".", source: str = "<inline>")
         )
     except ValueError as e:
         raise ValueError(f"drive.{e}") from None
+    return DriveSpec(mapping, dr.flag("wait_for_run", True))
+
+
+def _retry(top: _Reader) -> RetrySpec:
+    """``retry``: the reconnect back-off, its longest delay no shorter than its first."""
     rt = top.sub("retry")
     rt.only(("first_s", "longest_s"))
     retry = RetrySpec(
@@ -403,18 +444,7 @@ def parse_config(data: Any, *, base: str | Path = ".", source: str = "<inline>")
         raise ValueError(
             f"retry.longest_s: must be >= first_s ({retry.first_s:g}), got {retry.longest_s:g}"
         )
-    timeout = top.number("timeout_s", 1.0, hi=60.0)
-    return SRV1Config(
-        robots=tuple(robots),
-        overhead=overhead,
-        drive=DriveSpec(mapping, dr.flag("wait_for_run", True)),
-        timeout_s=timeout,
-        connect_timeout_s=top.number("connect_timeout_s", timeout, hi=60.0),
-        retry=retry,
-        log_every_s=top.number("log_every_s", 10.0, hi=1e6),
-        lost_after_s=top.number("lost_after_s", 5.0, hi=3600.0),
-        source=source,
-    )
+    return retry
 
 
 def load_config(path: str | Path) -> SRV1Config:
