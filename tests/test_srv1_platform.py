@@ -74,6 +74,7 @@ def test_a_minimal_config_and_its_defaults():
         ({"timeout_s": 0}, r"timeout_s: must be a number in \(0, 60\]"),
         ({"drive": {"run_s": 3.0}}, r"drive.run_s must be in \[0.01, 2.55\]"),
         ({"drive": {"run": 0.1}}, r"drive.run: unknown setting; did you mean 'run_s'"),
+        ({"drive": {"run_s": "fast"}}, r"^drive.run_s: must be a number > 0, got 'fast'$"),
         ({"retry": {"first_s": 2, "longest_s": 1}}, r"retry.longest_s: must be >= first_s"),
         ({"overhead": {"source": 0}}, r"overhead.tags.homography: required"),
         ({"overhead": {"source": True, "tags": {}}}, r"overhead.source: must be a capture"),
@@ -187,6 +188,8 @@ def test_the_emulators_platform_config_matches_the_emulator():
         ),
         ({"overhead": {"tilt": 3}}, r"overhead.tilt: unknown setting; did you mean 'tilt_deg'"),
         ({"drive": {"run_s": 9}}, r"drive.run_s must be in"),
+        ({"drive": {"run_s": "fast"}}, r"^drive.run_s: must be a number >= 0, got 'fast'$"),
+        ({"tag_offset_m": [0, None]}, r"^tag_offset_m: must be a finite number, got None$"),
     ],
 )
 def test_emulator_config_errors(change, message):

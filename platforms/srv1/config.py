@@ -420,15 +420,14 @@ def _drive(top: _Reader) -> DriveSpec:
     dr = top.sub("drive")
     dr.only(_DRIVE)
     defaults = DriveMapping()
+    values = {
+        f.name: dr.number(f.name, getattr(defaults, f.name))
+        for f in fields(DriveMapping)
+        if f.name in dr.data
+    }
     try:
-        mapping = DriveMapping(
-            **{
-                f.name: dr.number(f.name, getattr(defaults, f.name))
-                for f in fields(DriveMapping)
-                if f.name in dr.data
-            }
-        )
-    except ValueError as e:
+        mapping = DriveMapping(**values)
+    except ValueError as e:  # DriveMapping's own ranges, said as "run_s must be ..."
         raise ValueError(f"drive.{e}") from None
     return DriveSpec(mapping, dr.flag("wait_for_run", True))
 

@@ -89,7 +89,13 @@ def _num(where: str, v: Any, lo: float = 0.0, hi: float = math.inf) -> float:
         or not isinstance(v, int | float)
         or not (math.isfinite(v) and lo <= v <= hi)
     ):
-        raise ValueError(f"{where}: must be a number in [{lo:g}, {hi:g}], got {v!r}")
+        if not math.isfinite(lo):
+            what = "a finite number"
+        elif not math.isfinite(hi):
+            what = f"a number >= {lo:g}"
+        else:
+            what = f"a number in [{lo:g}, {hi:g}]"
+        raise ValueError(f"{where}: must be {what}, got {v!r}")
     return float(v)
 
 
@@ -181,9 +187,10 @@ def _robots(raw: Any) -> tuple[tuple[int, int], ...]:
 def _drive(raw: Any) -> DriveMapping:
     """``drive``: the emulated robots' :class:`DriveMapping`."""
     d = _check_keys("drive", raw, tuple(DriveMapping.__dataclass_fields__))
+    values = {k: _num(f"drive.{k}", v) for k, v in d.items()}
     try:
-        return DriveMapping(**{k: _num(f"drive.{k}", v) for k, v in d.items()})
-    except ValueError as e:
+        return DriveMapping(**values)
+    except ValueError as e:  # DriveMapping's own ranges, said as "run_s must be ..."
         raise ValueError(f"drive.{e}") from None
 
 
