@@ -6,6 +6,7 @@ import json
 import math
 import zipfile
 import zlib
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -117,27 +118,18 @@ def _read_npz(p: Path) -> dict[str, np.ndarray]:
         raise CalibrationInputError(f"{p}: not a readable calibration file ({e})") from None
 
 
-def load(path: str | Path) -> Calibration:
-    """Read a calibration written by :meth:`Calibration.save`.
-
-    Every array and metadata field is checked here, so that a malformed file
-    fails at load time, not later inside perception or a simulator.  Pickled
-    data is never loaded.
-
-    Raises
-    ------
-    CalibrationInputError
-        If the file is missing, truncated, or not a cachecons calibration; the
-        message names the file and the array or metadata field.
-    """
-    p = Path(path)
-    data = _read_npz(p)
+def _check_arrays(p: Path, data: dict[str, np.ndarray]) -> None:
+    """Every array is there, with its dtype."""
     missing = sorted(set(_ARRAYS) - set(data))
     if missing:
         raise CalibrationInputError(f"{p}: missing arrays {missing}")
     for k, (kinds, what) in _ARRAYS.items():
         if data[k].dtype.kind not in kinds:
             raise CalibrationInputError(f"{p}: {k}: must be {what}, got dtype {data[k].dtype}")
+
+
+def _read_metadata(p: Path, data: dict[str, np.ndarray]) -> dict:
+    """The metadata, a JSON object of known keys, of this format and version."""
     if data["metadata"].shape != ():
         raise CalibrationInputError(f"{p}: metadata: must be one JSON string")
     try:
@@ -159,7 +151,21 @@ def load(path: str | Path) -> Calibration:
     for k in ("image_size", "method", "max_range_m"):
         if k not in meta:
             raise CalibrationInputError(f"{p}: metadata.{k}: missing")
-    raw_size = meta["image_size"]
+    return meta
+
+
+@dataclass(frozen=True)
+class _Metadata:
+    """The metadata's fields, checked."""
+
+    image_size: tuple[int, int]
+    method: str
+    max_range_m: float
+    source: str
+    camera: FisheyeCamera | None
+
+
+def _metadata_image_size(p: Path, raw_size: object) -> tuple[int, int]:
     if not (
         isinstance(raw_size, list)
         and len(raw_size) == 2
@@ -169,10 +175,13 @@ def load(path: str | Path) -> Calibration:
             f"{p}: metadata.image_size: must be [width, height] in pixels, got {raw_size!r}"
         )
     try:
-        size = _check_image_size((raw_size[0], raw_size[1]))
+        return _check_image_size((raw_size[0], raw_size[1]))
     except ValueError as e:
         raise CalibrationInputError(f"{p}: metadata.image_size: {e}") from None
-    w, h = size
+
+
+def _check_metadata(p: Path, meta: dict) -> _Metadata:
+    size = _metadata_image_size(p, meta["image_size"])
     method = meta["method"]
     if method not in METHODS:
         raise CalibrationInputError(
@@ -194,6 +203,19 @@ def load(path: str | Path) -> Calibration:
         cam = _check_camera_dict(p, meta["camera"], size)
     elif meta.get("camera") is not None:
         raise CalibrationInputError(f"{p}: metadata.camera: must be null for method 'griddata'")
+    return _Metadata(
+        image_size=size,
+        method=str(method),
+        max_range_m=float(max_range),
+        source=source,
+        camera=cam,
+    )
+
+
+def _check_shapes(p: Path, data: dict[str, np.ndarray], size: tuple[int, int]) -> None:
+    """The tables have the image's shape, the clicked points one shape, and no table is
+    infinite."""
+    w, h = size
     shapes = {"lut": (h, w, 2), "gripper_body": (h, w), "gripper_hole": (h, w)}
     for k, shape in shapes.items():
         if data[k].shape != shape:
@@ -208,30 +230,50 @@ def load(path: str | Path) -> Calibration:
             raise CalibrationInputError(
                 f"{p}: {k} has shape {data[k].shape}, expected {shape} for {n} clicked points"
             )
+
+
+def load(path: str | Path) -> Calibration:
+    """Read a calibration written by :meth:`Calibration.save`.
+
+    Every array and metadata field is checked here, so that a malformed file
+    fails at load time, not later inside perception or a simulator.  Pickled
+    data is never loaded.
+
+    Raises
+    ------
+    CalibrationInputError
+        If the file is missing, truncated, or not a cachecons calibration; the
+        message names the file and the array or metadata field.
+    """
+    p = Path(path)
+    data = _read_npz(p)
+    _check_arrays(p, data)
+    meta = _check_metadata(p, _read_metadata(p, data))
+    _check_shapes(p, data, meta.image_size)
     uv, xy = validate_clicks(
         data["clicks_uv"].astype(float),
         data["clicks_xy_m"].astype(float),
-        image_size=size,
+        image_size=meta.image_size,
         source=f"{p}: clicks_uv, clicks_xy_m",
     )
     tri = None
-    if method == "griddata":
+    if meta.method == "griddata":
         try:
             tri = _Triangulation.build(uv, xy)
         except CalibrationInputError as e:
             raise CalibrationInputError(f"{p}: clicks_uv: {e}") from None
     lut = data["lut"].astype(np.float32)
     return Calibration(
-        image_size=size,
-        method=str(method),
+        image_size=meta.image_size,
+        method=meta.method,
         lut=lut,
         gripper_body=data["gripper_body"].astype(bool),
         gripper_hole=data["gripper_hole"].astype(bool),
         clicks_uv=uv,
         clicks_xy_m=xy,
         inliers=data["inliers"].astype(bool),
-        camera=cam,
-        max_range_m=float(max_range),
-        source=source,
+        camera=meta.camera,
+        max_range_m=meta.max_range_m,
+        source=meta.source,
         _tri=tri,
     )

@@ -18,6 +18,7 @@ from visionmap.calibration.common import (
 from visionmap.calibration.griddata import _Triangulation
 from visionmap.calibration.model import ModelOptions, fit_camera
 from visionmap.calibration.table import Calibration
+from visionmap.camera import FisheyeCamera
 
 MIN_MODEL_INLIERS = 12
 """A ``model`` fit has 12 unknowns (focal length, principal point, one radial term,
@@ -168,6 +169,84 @@ def _folded_triangles(tri: _Triangulation) -> tuple[int, int]:
     return minority, len(sign)
 
 
+def _camera_problems(cam: FisheyeCamera, fov_deg: float, image_size: tuple[int, int]) -> list[str]:
+    """Why a ``model`` fit's camera cannot be a real one: its lens, centre and height."""
+    w, h = image_size
+    problems = []
+    lo, hi = FIELD_OF_VIEW_DEG
+    if not lo <= fov_deg <= hi:
+        problems.append(
+            f"focal length {cam.f_px:.3g} px/rad spans {fov_deg:.0f} deg across the {w} px "
+            f"width (a real lens: {lo:.0f}-{hi:.0f} deg)"
+        )
+    if not (0 <= cam.cx_px <= w - 1 and 0 <= cam.cy_px <= h - 1):
+        problems.append(
+            f"principal point ({cam.cx_px:.1f}, {cam.cy_px:.1f}) px is outside the {w}x{h} image"
+        )
+    z = cam.position_m[2]
+    lo, hi = CAMERA_HEIGHT_M
+    if not lo <= z <= hi:
+        where = "below" if z < 0 else "above"
+        problems.append(
+            f"camera {abs(z) * 100:.3g} cm {where} the points' plane (a real one: "
+            f"{lo * 100:g} cm to {hi:g} m above)"
+        )
+    return problems
+
+
+def _point_problems(
+    inl: np.ndarray, r_all: np.ndarray, resid: np.ndarray, ground: np.ndarray, width: int
+) -> list[str]:
+    """Why a ``model`` fit does not explain its points: too few used, reprojected too far,
+    or not seen on the floor.
+
+    ``inl`` are the points used, ``r_all`` every point's reprojection error, and
+    ``resid`` and ``ground`` the points' reprojection and ground errors (NaN where
+    not used).
+    """
+    n = len(inl)
+    problems = []
+    k = int(inl.sum())
+    if k < MIN_MODEL_INLIERS:
+        problems.append(
+            f"only {k} points used: the model's 12 unknowns need at least "
+            f"{MIN_MODEL_INLIERS} points to show whether they fit"
+        )
+    if k < MIN_INLIER_FRACTION * n:
+        problems.append(f"the fit left out {n - k} of the {n} points (more than half)")
+    gone = inl & ~np.isfinite(r_all)
+    if gone.any():
+        problems.append(f"{_points(int(gone.sum()))} used fall outside the lens's field of view")
+    limit = max(RESIDUAL_LIMIT_PX, RESIDUAL_LIMIT_WIDTH_FRACTION * width)
+    fin = resid[np.isfinite(resid)]
+    if len(fin):
+        q = float(np.quantile(fin, RESIDUAL_QUANTILE))
+        if q > limit:
+            problems.append(
+                f"{100 * RESIDUAL_QUANTILE:.0f} % of the points used are reprojected within "
+                f"{q:.1f} px, not within {limit:g} px"
+            )
+    missed = inl & np.isfinite(r_all) & ~np.isfinite(ground)
+    if missed.any():
+        k = int(missed.sum())
+        problems.append(
+            f"{_points(k)} used: "
+            + ("its pixel's ray misses" if k == 1 else "their pixels' rays miss")
+            + " the floor"
+        )
+    return problems
+
+
+def _griddata_problems(tri: _Triangulation) -> list[str]:
+    folded, total = _folded_triangles(tri)
+    if not folded:
+        return []
+    return [
+        f"{folded} of {total} triangles of the points fold over (pixels and ground "
+        "points are not in the same order, as they are for any real camera)"
+    ]
+
+
 def assess(cal: Calibration, *, loo_m: np.ndarray | None = None) -> FitQuality:
     """Measure a calibration's quality and say why it cannot be a real camera, if so.
 
@@ -192,7 +271,6 @@ def assess(cal: Calibration, *, loo_m: np.ndarray | None = None) -> FitQuality:
     w, h = cal.image_size
     n = len(cal.clicks_uv)
     inl = cal.inliers.copy()
-    problems: list[str] = []
     fov = None
     resid = np.full(n, np.nan)
     ground = np.full(n, np.nan)
@@ -205,66 +283,14 @@ def assess(cal: Calibration, *, loo_m: np.ndarray | None = None) -> FitQuality:
         seen = cam.floor_points(cal.clicks_uv[inl])
         ground[inl] = np.linalg.norm(seen - cal.clicks_xy_m[inl], axis=1)
         fov = math.degrees(w / cam.f_px)
-        lo, hi = FIELD_OF_VIEW_DEG
-        if not lo <= fov <= hi:
-            problems.append(
-                f"focal length {cam.f_px:.3g} px/rad spans {fov:.0f} deg across the {w} px "
-                f"width (a real lens: {lo:.0f}-{hi:.0f} deg)"
-            )
-        if not (0 <= cam.cx_px <= w - 1 and 0 <= cam.cy_px <= h - 1):
-            problems.append(
-                f"principal point ({cam.cx_px:.1f}, {cam.cy_px:.1f}) px is outside the "
-                f"{w}x{h} image"
-            )
-        z = cam.position_m[2]
-        lo, hi = CAMERA_HEIGHT_M
-        if not lo <= z <= hi:
-            where = "below" if z < 0 else "above"
-            problems.append(
-                f"camera {abs(z) * 100:.3g} cm {where} the points' plane (a real one: "
-                f"{lo * 100:g} cm to {hi:g} m above)"
-            )
-        k = int(inl.sum())
-        if k < MIN_MODEL_INLIERS:
-            problems.append(
-                f"only {k} points used: the model's 12 unknowns need at least "
-                f"{MIN_MODEL_INLIERS} points to show whether they fit"
-            )
-        if k < MIN_INLIER_FRACTION * n:
-            problems.append(f"the fit left out {n - k} of the {n} points (more than half)")
-        gone = inl & ~np.isfinite(r_all)
-        if gone.any():
-            problems.append(
-                f"{_points(int(gone.sum()))} used fall outside the lens's field of view"
-            )
-        limit = max(RESIDUAL_LIMIT_PX, RESIDUAL_LIMIT_WIDTH_FRACTION * w)
-        fin = resid[np.isfinite(resid)]
-        if len(fin):
-            q = float(np.quantile(fin, RESIDUAL_QUANTILE))
-            if q > limit:
-                problems.append(
-                    f"{100 * RESIDUAL_QUANTILE:.0f} % of the points used are reprojected within "
-                    f"{q:.1f} px, not within {limit:g} px"
-                )
-        missed = inl & np.isfinite(r_all) & ~np.isfinite(ground)
-        if missed.any():
-            k = int(missed.sum())
-            problems.append(
-                f"{_points(k)} used: "
-                + ("its pixel's ray misses" if k == 1 else "their pixels' rays miss")
-                + " the floor"
-            )
+        problems = _camera_problems(cam, fov, (w, h))
+        problems += _point_problems(inl, r_all, resid, ground, w)
     else:
         if cal._tri is None:
             raise ValueError("a griddata calibration needs its triangulation")
         resid[:] = 0.0
         ground[:] = 0.0
-        folded, total = _folded_triangles(cal._tri)
-        if folded:
-            problems.append(
-                f"{folded} of {total} triangles of the points fold over (pixels and ground "
-                "points are not in the same order, as they are for any real camera)"
-            )
+        problems = _griddata_problems(cal._tri)
     valid = cal.n_valid
     if valid < MIN_VALID_FRACTION * w * h:
         problems.append(
