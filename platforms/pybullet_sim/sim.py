@@ -55,9 +55,21 @@ _CONFIG_PATHS = {
 """The trial-config path of each constructor argument that building the world checks."""
 
 
-def _with_config_path(message: str) -> str:
-    """``message`` prefixed with the config path of the first argument it names, if any."""
-    named = [(message.find(arg), path) for arg, path in _CONFIG_PATHS.items() if arg in message]
+def with_config_path(message: str, **paths: str) -> str:
+    """``message`` prefixed with the config path of the first argument it names, if any.
+
+    The paths are a trial config's; ``paths`` name the arguments that another config
+    names otherwise (the SRV-1 emulator's lists its robots: ``n_robots="robots"``).
+
+    Examples
+    --------
+    >>> with_config_path("n_robots=8 is too many to place in an arena of arena_scale=0.5")
+    'robots.count: n_robots=8 is too many to place in an arena of arena_scale=0.5'
+    >>> with_config_path("n_robots=8 is too many", n_robots="robots")
+    'robots: n_robots=8 is too many'
+    """
+    where = _CONFIG_PATHS | paths
+    named = [(message.find(arg), path) for arg, path in where.items() if arg in message]
     return f"{min(named)[1]}: {message}" if named else message
 
 
@@ -345,7 +357,7 @@ class PyBulletSim:
                 arena_scale=spec.arena_scale,
             )
         except ValueError as e:
-            raise ValueError(_with_config_path(str(e))) from None
+            raise ValueError(with_config_path(str(e))) from None
         for key, load in (("palette", load_palette), ("calibration", C.load)):
             if key not in params:
                 continue
@@ -380,7 +392,7 @@ class PyBulletSim:
                 **cam,  # view, max_range_m, face_px: the constructor's defaults where unset
             )
         except ValueError as e:
-            raise ValueError(_with_config_path(str(e))) from None
+            raise ValueError(with_config_path(str(e))) from None
 
     def reset(self, seed: int) -> None:
         """Place pucks and robots anew from ``seed``."""

@@ -268,27 +268,6 @@ class _Run:
     duration_s: float  # 0: until replaced
 
 
-_WORLD_ARGUMENTS = {
-    "n_robots": "robots",
-    "n_pucks": "pucks.count",
-    "n_colours": "pucks.colours",
-    "arena_scale": "arena.scale",
-}
-"""The physics world's arguments, by the emulator config's settings they come from."""
-
-
-def _with_config_path(message: str) -> str:
-    """A physics world's refusal, prefixed with the emulator setting it names first.
-
-    Examples
-    --------
-    >>> _with_config_path("n_robots=8 is too many to place in an arena of arena_scale=0.5")
-    'robots: n_robots=8 is too many to place in an arena of arena_scale=0.5'
-    """
-    named = [(message.find(arg), path) for arg, path in _WORLD_ARGUMENTS.items() if arg in message]
-    return f"{min(named)[1]}: {message}" if named else message
-
-
 class EmulatedArena:
     """The pybullet world behind the emulated robots, advanced per command.
 
@@ -300,6 +279,7 @@ class EmulatedArena:
 
         from platforms.pybullet_sim.motion import CONTROL_STEP_S
         from platforms.pybullet_sim.physics import PUCK_COLOURS_RGB, PhysicsWorld
+        from platforms.pybullet_sim.sim import with_config_path
 
         self.cfg = cfg
         self.control_step_s = CONTROL_STEP_S
@@ -317,7 +297,7 @@ class EmulatedArena:
             ).result()
         except ValueError as e:  # what does not fit: name the emulator config's settings
             self._pybullet.shutdown()
-            raise ValueError(_with_config_path(str(e))) from None
+            raise ValueError(with_config_path(str(e), n_robots="robots")) from None
         except BaseException:
             self._pybullet.shutdown()
             raise
