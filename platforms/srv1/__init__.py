@@ -11,7 +11,9 @@
 * :mod:`platforms.srv1.platform`: :class:`SRV1Platform`, the platform.
 
 ``docs/hardware.md`` says how to set up real robots, and how to run the
-emulator (``cachecons srv1-emulator``) that stands in for them.
+emulator (``cachecons srv1-emulator``) that stands in for them:
+:mod:`platforms.srv1.emulator`, which this package does not import (its
+world is a pybullet one).
 
 Importing this package imports neither pybullet nor pupil-apriltags (the
 tracker loads the latter when it is built).
