@@ -35,6 +35,7 @@ robots:
 overhead:
   source: http://127.0.0.1:10100/frame.jpg
   timeout_s: 2.0
-  tags: {homography: emulator_platform_tags_homography.yaml, hold_s: 1.0, size_m: 0.08}
+  tags: {homography: emulator_platform_tags_homography.yaml, hold_s: 1.0, size_m: 0.08,
+    quad_decimate: 2.0}
   pucks: {homography: emulator_platform_pucks_homography.yaml, palette: sim}
 drive: {run_s: 0.075, speed_at_100_m_s: 0.201, track_m: 0.1, wait_for_run: false}
