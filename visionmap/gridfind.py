@@ -652,6 +652,195 @@ def _measure(
     return _Disc(observed - (predicted - centre), total, float(seen.sum()), frac, "found", "")
 
 
+@dataclass(frozen=True, eq=False)
+class _Scene:
+    """What the image shows, for measuring discs.
+
+    ``labels`` is the segmented image; ``saturation`` its HSV saturation,
+    ``(H, W) float``; ``visible`` 1 where a pixel is in view and 0 behind the
+    gripper, ``(H, W) float``; ``components`` numbers each pixel's candidate disc
+    (0: none) across colours, ``(H, W) int32``; ``component_area`` their areas by
+    number, ``(K + 1,) float``; ``centres`` the candidates large enough to count,
+    ``(M, 2) float``.
+    """
+
+    labels: np.ndarray
+    saturation: np.ndarray
+    visible: np.ndarray
+    components: np.ndarray
+    component_area: np.ndarray
+    centres: np.ndarray
+
+
+def _scene(img: np.ndarray, palette: Palette, visible: np.ndarray) -> _Scene:
+    """Step 1: segment the image; every puck colour's components are candidate discs."""
+    from visionmap.perceive import segment
+
+    h, w = img.shape[:2]
+    labels = segment(img, palette)
+    saturation = cv2.cvtColor(img, cv2.COLOR_BGR2HSV)[..., 1].astype(float)
+    centres_l: list[np.ndarray] = []
+    areas_l: list[np.ndarray] = []
+    comps = np.zeros((h, w), np.int32)
+    base = 0
+    for k in range(len(palette.pucks)):
+        mask = (labels == L.puck_label(k)).astype(np.uint8)
+        count, comp_k, stats, cents = cv2.connectedComponentsWithStats(mask, connectivity=8)
+        comps[comp_k > 0] = comp_k[comp_k > 0] + base
+        base += count - 1
+        centres_l.append(cents[1:count])
+        areas_l.append(stats[1:count, cv2.CC_STAT_AREA])
+    centres = np.concatenate(centres_l).reshape(-1, 2)
+    areas = np.concatenate(areas_l)
+    comp_area = np.concatenate([[0], areas]).astype(float)  # by component number
+    min_area = max(2.0, 2.0 * (w / 160.0) ** 2)
+    centres = centres[areas >= min_area]
+    if len(centres) < C.MIN_POINTS:
+        raise GridNotFoundError(
+            f"only {len(centres)} discs of the palette's puck colours "
+            f"({', '.join(palette.colours)}) in the image: is it the grid, and the right palette?"
+        )
+    return _Scene(labels, saturation, visible, comps, comp_area, centres)
+
+
+def _settle_pairs(
+    cam: FisheyeCamera, centres: np.ndarray, xy: np.ndarray, size: tuple[int, int]
+) -> tuple[FisheyeCamera, np.ndarray]:
+    """Step 3: pair the places with discs and refit the camera until the pairs settle.
+
+    Returns the camera and the ``(N,)`` disc index of each place (-1: none).
+    """
+    n = len(xy)
+    pairs = -np.ones(n, int)
+    for it in range(12):
+        new = _pair(cam, centres, xy, size)
+        m = new >= 0
+        if m.sum() < C.MIN_POINTS:
+            raise GridNotFoundError(
+                f"only {int(m.sum())} of the grid's {n} pucks could be paired with discs in the "
+                f"image (need {C.MIN_POINTS}): is the layout right?"
+            )
+        cam = _fit(centres[new[m]], xy[m], size).camera
+        if it > 0 and np.array_equal(new, pairs):
+            break
+        pairs = new
+    return cam, pairs
+
+
+def _mark_unsure(discs: list[_Disc]) -> list[_Disc]:
+    """Step 5, in part: a found disc whose coloured area is under half or over twice what
+    the other discs' areas predict is unsure."""
+    used = np.array([d.status == "found" for d in discs])
+    if used.sum() < 3:
+        return discs
+    ratio = np.array([d.area_px / d.predicted_px if d.predicted_px > 0 else 0.0 for d in discs])
+    typical = float(np.median(ratio[used]))
+    out = list(discs)
+    for i in np.flatnonzero(used):
+        rel = ratio[i] / typical
+        if not 0.5 <= rel <= 2.0:
+            d = out[i]
+            out[i] = _Disc(
+                d.centre_uv,
+                d.area_px,
+                d.predicted_px,
+                d.visible,
+                "unsure",
+                f"its colour covers {rel:.2f} times the area the other discs predict "
+                "(merged with something, or partly hidden)",
+            )
+    return out
+
+
+def _refine(
+    cam: FisheyeCamera,
+    pairs: np.ndarray,
+    xy: np.ndarray,
+    radius_m: float,
+    scene: _Scene,
+    size: tuple[int, int],
+) -> tuple[FisheyeCamera, list[_Disc], np.ndarray]:
+    """Step 4: measure the paired discs where the camera predicts them and refit, thrice.
+
+    Returns the camera, each place's disc, and the ``(N,) bool`` places the last fit
+    kept.
+    """
+    n = len(xy)
+    discs: list[_Disc] = []
+    inliers = np.zeros(n, bool)
+    paired = pairs >= 0
+    for _ in range(3):
+        discs = [
+            _measure(
+                cam,
+                xy[i],
+                radius_m,
+                scene.labels,
+                scene.saturation,
+                scene.visible,
+                scene.components,
+                scene.component_area,
+            )
+            if paired[i]
+            else _Disc(
+                np.full(2, np.nan), 0.0, 0.0, 0.0, "missing", "no disc where the fit puts it"
+            )
+            for i in range(n)
+        ]
+        discs = _mark_unsure(discs)
+        used = np.array([d.status == "found" for d in discs])
+        if used.sum() < C.MIN_POINTS:
+            break
+        uv_used = np.array([discs[i].centre_uv for i in np.flatnonzero(used)])
+        fit = _fit(uv_used, xy[used], size)
+        cam = fit.camera
+        inliers = np.zeros(n, bool)
+        inliers[np.flatnonzero(used)[fit.inliers]] = True
+    return cam, discs, inliers
+
+
+def _grid_points(
+    cam: FisheyeCamera,
+    layout: GridLayout,
+    xy: np.ndarray,
+    discs: list[_Disc],
+    inliers: np.ndarray,
+) -> tuple[GridPoint, ...]:
+    """Step 5: the places, and why any is left out."""
+    n = len(xy)
+    resid = np.linalg.norm(
+        cam.project(np.c_[xy, np.zeros(n)])
+        - np.array([d.centre_uv if d.status == "found" else (np.nan, np.nan) for d in discs]),
+        axis=1,
+    )
+    points = []
+    for k, ((row, col), d) in enumerate(zip(layout.places(), discs, strict=True)):
+        status, detail = d.status, d.detail
+        if status == "found" and not inliers[k]:
+            status = "off-model"
+            detail = (
+                f"{resid[k]:.1f} px from where the fit to the others puts it"
+                if np.isfinite(resid[k])
+                else "the fit to the others puts it outside the lens"
+            )
+        uv = (
+            None
+            if not np.isfinite(d.centre_uv).all()
+            else (float(d.centre_uv[0]), float(d.centre_uv[1]))
+        )
+        points.append(
+            GridPoint(
+                row=row,
+                column=col,
+                ground_xy_m=(float(xy[k, 0]), float(xy[k, 1])),
+                pixel_uv=uv,
+                status=status,
+                detail=detail,
+            )
+        )
+    return tuple(points)
+
+
 def find_grid(
     image_bgr: np.ndarray,
     *,
@@ -684,8 +873,6 @@ def find_grid(
     GridNotFoundError
         When fewer than ``calibration.MIN_POINTS`` places can be paired.
     """
-    from visionmap.perceive import segment
-
     img = np.asarray(image_bgr)
     if img.ndim != 3 or img.shape[2] != 3 or img.dtype != np.uint8:
         raise ValueError(f"image_bgr must be (H, W, 3) uint8, got {img.shape} {img.dtype}")
@@ -697,127 +884,16 @@ def find_grid(
         if body.shape != (h, w):
             raise ValueError(f"gripper_body must have shape {(h, w)}, got {body.shape}")
         visible = (~body).astype(float)
-    labels = segment(img, palette)
-    saturation = cv2.cvtColor(img, cv2.COLOR_BGR2HSV)[..., 1].astype(float)
+    scene = _scene(img, palette, visible)
     xy = layout.points_m()
-    n = len(xy)
-
-    # 1. Candidate discs: every puck colour's components (numbered across colours).
-    centres_l: list[np.ndarray] = []
-    areas_l: list[np.ndarray] = []
-    comps = np.zeros((h, w), np.int32)
-    base = 0
-    for k in range(len(palette.pucks)):
-        mask = (labels == L.puck_label(k)).astype(np.uint8)
-        count, comp_k, stats, cents = cv2.connectedComponentsWithStats(mask, connectivity=8)
-        comps[comp_k > 0] = comp_k[comp_k > 0] + base
-        base += count - 1
-        centres_l.append(cents[1:count])
-        areas_l.append(stats[1:count, cv2.CC_STAT_AREA])
-    centres = np.concatenate(centres_l).reshape(-1, 2)
-    areas = np.concatenate(areas_l)
-    comp_area = np.concatenate([[0], areas]).astype(float)  # by component number
-    min_area = max(2.0, 2.0 * (w / 160.0) ** 2)
-    centres = centres[areas >= min_area]
-    if len(centres) < C.MIN_POINTS:
-        raise GridNotFoundError(
-            f"only {len(centres)} discs of the palette's puck colours "
-            f"({', '.join(palette.colours)}) in the image: is it the grid, and the right palette?"
-        )
-
-    # 2-3. A first camera, then pairing and refitting until the pairs settle.
-    cam, _ = _first_camera(size, centres, xy)
-    pairs = -np.ones(n, int)
-    for it in range(12):
-        new = _pair(cam, centres, xy, size)
-        m = new >= 0
-        if m.sum() < C.MIN_POINTS:
-            raise GridNotFoundError(
-                f"only {int(m.sum())} of the grid's {n} pucks could be paired with discs in the "
-                f"image (need {C.MIN_POINTS}): is the layout right?"
-            )
-        cam = _fit(centres[new[m]], xy[m], size).camera
-        if it > 0 and np.array_equal(new, pairs):
-            break
-        pairs = new
-
-    # 4. Sub-pixel points, measured where the camera predicts them; refit, thrice.
-    discs: list[_Disc] = []
-    used = np.zeros(n, bool)
-    inliers = np.zeros(n, bool)
-    paired = pairs >= 0
-    for _ in range(3):
-        discs = [
-            _measure(
-                cam, xy[i], layout.disc_radius_m, labels, saturation, visible, comps, comp_area
-            )
-            if paired[i]
-            else _Disc(
-                np.full(2, np.nan), 0.0, 0.0, 0.0, "missing", "no disc where the fit puts it"
-            )
-            for i in range(n)
-        ]
-        used = np.array([d.status == "found" for d in discs])
-        ratio = np.array([d.area_px / d.predicted_px if d.predicted_px > 0 else 0.0 for d in discs])
-        if used.sum() >= 3:
-            typical = float(np.median(ratio[used]))
-            for i in np.flatnonzero(used):
-                rel = ratio[i] / typical
-                if not 0.5 <= rel <= 2.0:
-                    d = discs[i]
-                    discs[i] = _Disc(
-                        d.centre_uv,
-                        d.area_px,
-                        d.predicted_px,
-                        d.visible,
-                        "unsure",
-                        f"its colour covers {rel:.2f} times the area the other discs predict "
-                        "(merged with something, or partly hidden)",
-                    )
-            used = np.array([d.status == "found" for d in discs])
-        if used.sum() < C.MIN_POINTS:
-            break
-        uv_used = np.array([discs[i].centre_uv for i in np.flatnonzero(used)])
-        fit = _fit(uv_used, xy[used], size)
-        cam = fit.camera
-        inliers = np.zeros(n, bool)
-        inliers[np.flatnonzero(used)[fit.inliers]] = True
-
-    # 5. The places and why any is left out.
-    resid = np.linalg.norm(
-        cam.project(np.c_[xy, np.zeros(n)])
-        - np.array([d.centre_uv if d.status == "found" else (np.nan, np.nan) for d in discs]),
-        axis=1,
-    )
-    points = []
-    for k, ((row, col), d) in enumerate(zip(layout.places(), discs, strict=True)):
-        status, detail = d.status, d.detail
-        if status == "found" and not inliers[k]:
-            status = "off-model"
-            detail = (
-                f"{resid[k]:.1f} px from where the fit to the others puts it"
-                if np.isfinite(resid[k])
-                else "the fit to the others puts it outside the lens"
-            )
-        uv = (
-            None
-            if not np.isfinite(d.centre_uv).all()
-            else (float(d.centre_uv[0]), float(d.centre_uv[1]))
-        )
-        points.append(
-            GridPoint(
-                row=row,
-                column=col,
-                ground_xy_m=(float(xy[k, 0]), float(xy[k, 1])),
-                pixel_uv=uv,
-                status=status,
-                detail=detail,
-            )
-        )
-    finding = GridFinding(image_size=size, layout=layout, points=tuple(points), camera=cam)
+    cam, _ = _first_camera(size, scene.centres, xy)
+    cam, pairs = _settle_pairs(cam, scene.centres, xy, size)
+    cam, discs, inliers = _refine(cam, pairs, xy, layout.disc_radius_m, scene, size)
+    points = _grid_points(cam, layout, xy, discs, inliers)
+    finding = GridFinding(image_size=size, layout=layout, points=points, camera=cam)
     if len(finding.used()) < C.MIN_POINTS:
         raise GridNotFoundError(
-            f"only {len(finding.used())} of the grid's {n} pucks were found with confidence "
-            f"(need {C.MIN_POINTS}): " + "; ".join(finding.report_lines()[1:])
+            f"only {len(finding.used())} of the grid's {len(xy)} pucks were found with "
+            f"confidence (need {C.MIN_POINTS}): " + "; ".join(finding.report_lines()[1:])
         )
     return finding
