@@ -3,7 +3,10 @@
 The trial loop owns the world side: it builds the platform and one behaviour
 per robot, steps them, and records metrics, robot states and cache points
 every ``outputs.every`` steps, snapshots at chosen steps and, on request, an
-MP4.  Results go to one directory:
+MP4.  It steps them with :class:`tools.steploop.StepLoop`, whose observers
+are the records, flushing, snapshots, video, the viewer's trace and progress
+(the learning environments step the same :class:`tools.steploop.Swarm`).
+Results go to one directory:
 
 ``config.yaml``
     the resolved config, with its seed and the package version;
