@@ -204,28 +204,8 @@ _LAYOUT_KEYS = {"format", "description", "units", "rows", "columns", "absent", "
 _UNITS = {"m": 1.0, "cm": 0.01, "mm": 0.001}
 
 
-def load_grid_layout(path: str | Path) -> GridLayout:
-    """Read a grid layout from YAML.
-
-    The form, with the paper's grid as the example::
-
-        format: cachecons-grid/1
-        units: cm                              # m, cm or mm
-        rows: [35.56, 25.40, 15.24, 5.08]       # ground x of each row, ahead
-        columns: [30.48, 20.32, 10.16, 0, -10.16, -20.32, -30.48]  # ground y, left +
-        absent: [[4, 4]]                        # optional: [row, column] without a
-                                                # puck, counted from 1
-        disc_radius: 2.1                        # optional: the coloured disc's radius
-
-    Rows and columns are numbered in the order given; the clicks file that
-    ``calibrate --write-clicks`` writes lists the places in that order.
-
-    Raises
-    ------
-    GridLayoutError
-        Naming the file and the field.
-    """
-    p = Path(path)
+def _read_layout_mapping(p: Path) -> dict:
+    """A layout file's YAML: a mapping of known keys, of this format."""
     if not p.is_file():
         raise GridLayoutError(
             f"{p}: " + ("is a directory, not a grid layout" if p.is_dir() else "no such file")
@@ -252,32 +232,59 @@ def load_grid_layout(path: str | Path) -> GridLayout:
             )
     if "format" in d and d["format"] != LAYOUT_FORMAT:
         raise GridLayoutError(f"{p}: format: must be {LAYOUT_FORMAT!r}, got {d['format']!r}")
+    return d
+
+
+def _layout_numbers(p: Path, d: dict, key: str, unit: str) -> tuple[float, ...]:
+    """``d[key]``, a list of numbers in ``unit``, in metres."""
+    v = d.get(key)
+    if not isinstance(v, list) or not v or len(v) > MAX_GRID_POINTS:
+        raise GridLayoutError(
+            f"{p}: {key}: must be a list of 1 to {MAX_GRID_POINTS} numbers ({unit})"
+        )
+    out = []
+    for x in v:
+        # Numbers written 1e3 are strings to YAML 1.1: strings that read as numbers count.
+        try:
+            if isinstance(x, bool) or not isinstance(x, int | float | str):
+                raise ValueError
+            out.append(float(x) * _UNITS[unit])
+        except (ValueError, OverflowError):
+            raise GridLayoutError(f"{p}: {key}: must be numbers ({unit}), got {v!r}") from None
+    return tuple(out)
+
+
+def load_grid_layout(path: str | Path) -> GridLayout:
+    """Read a grid layout from YAML.
+
+    The form, with the paper's grid as the example::
+
+        format: cachecons-grid/1
+        units: cm                              # m, cm or mm
+        rows: [35.56, 25.40, 15.24, 5.08]       # ground x of each row, ahead
+        columns: [30.48, 20.32, 10.16, 0, -10.16, -20.32, -30.48]  # ground y, left +
+        absent: [[4, 4]]                        # optional: [row, column] without a
+                                                # puck, counted from 1
+        disc_radius: 2.1                        # optional: the coloured disc's radius
+
+    Rows and columns are numbered in the order given; the clicks file that
+    ``calibrate --write-clicks`` writes lists the places in that order.
+
+    Raises
+    ------
+    GridLayoutError
+        Naming the file and the field.
+    """
+    p = Path(path)
+    d = _read_layout_mapping(p)
     unit = d.get("units", "m")
     if not isinstance(unit, str) or unit not in _UNITS:
         raise GridLayoutError(f"{p}: units: must be one of {list(_UNITS)}, got {unit!r}")
     scale = _UNITS[unit]
-
-    def numbers(key: str) -> tuple[float, ...]:
-        v = d.get(key)
-        if not isinstance(v, list) or not v or len(v) > MAX_GRID_POINTS:
-            raise GridLayoutError(
-                f"{p}: {key}: must be a list of 1 to {MAX_GRID_POINTS} numbers ({unit})"
-            )
-        out = []
-        for x in v:
-            # Numbers written 1e3 are strings to YAML 1.1: strings that read as numbers count.
-            try:
-                if isinstance(x, bool) or not isinstance(x, int | float | str):
-                    raise ValueError
-                out.append(float(x) * scale)
-            except (ValueError, OverflowError):
-                raise GridLayoutError(f"{p}: {key}: must be numbers ({unit}), got {v!r}") from None
-        return tuple(out)
-
     for key in ("rows", "columns"):
         if key not in d:
             raise GridLayoutError(f"{p}: {key}: missing")
-    rows, cols = numbers("rows"), numbers("columns")
+    rows, cols = _layout_numbers(p, d, "rows", unit), _layout_numbers(p, d, "columns", unit)
     absent_raw = d.get("absent", [])
     if not isinstance(absent_raw, list) or not all(
         isinstance(a, list)
