@@ -124,3 +124,33 @@ def test_observers_record_in_their_order_when_due_before_the_step_with_reports_m
         ("c", 2, ["obs0@1"], ["report"]),
     ]
     assert loop.step == 2
+
+
+def test_the_trial_flushes_after_steps_done_and_ticks_progress_once_per_step(tmp_path, monkeypatch):
+    import tools.trial as T
+    from tools.config import config_from_dict
+
+    flushed: list[tuple[str, int, int]] = []
+    flush = T._Recorder.flush
+
+    def spy(self, summary):
+        flushed.append((summary["status"], summary["steps_done"], int(self.metrics[-1][0])))
+        flush(self, summary)
+
+    ticks: list[int] = []
+    monkeypatch.setattr(T._Recorder, "flush", spy)
+    monkeypatch.setattr(T._Progress, "record", lambda self, moment: ticks.append(moment.step))
+    cfg = config_from_dict(
+        {
+            "steps": 30,
+            "pucks": {"count": 8, "colours": 2},
+            "robots": {"count": 2},
+            "outputs": {"every": 10, "snapshots": [], "flush_every_s": 0.001},
+        }
+    )
+    T.run_trial(cfg, tmp_path / "t", progress=True)
+    assert ticks == list(range(1, 31))  # one per step done
+    running = [f for f in flushed if f[0] == "running"]
+    assert running and flushed[-1] == ("complete", 30, 30)
+    for _, done, last_row in running:  # steps 0..done recorded, step done + 1 not yet
+        assert 0 <= done < 30 and last_row == done - done % 10
