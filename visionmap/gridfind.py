@@ -81,6 +81,7 @@ from visionmap.geometry import PUCK_DOT_RADIUS_M
 from visionmap.palette import Palette
 from visionmap.suggest import did_you_mean
 from visionmap.synthetic import GRID_X_M, GRID_Y_M
+from visionmap.textfile import read_utf8
 
 MAX_GRID_POINTS = 400
 """The most places a layout may have (the paper's has 28)."""
@@ -210,14 +211,7 @@ def _read_layout_mapping(p: Path) -> dict:
         raise GridLayoutError(
             f"{p}: " + ("is a directory, not a grid layout" if p.is_dir() else "no such file")
         )
-    raw = p.read_bytes()
-    try:
-        text = raw.decode("utf-8-sig")
-    except UnicodeDecodeError as e:
-        line = raw[: e.start].count(b"\n") + 1
-        raise GridLayoutError(
-            f"{p}: line {line}: not UTF-8 text (byte 0x{raw[e.start]:02x} at offset {e.start})"
-        ) from None
+    text = read_utf8(p, error=GridLayoutError)
     try:
         d = yaml.safe_load(text)
     except (yaml.YAMLError, RecursionError) as e:

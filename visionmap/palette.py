@@ -28,6 +28,7 @@ import yaml
 from visionmap import labels as L
 from visionmap.errors import InputError
 from visionmap.suggest import did_you_mean
+from visionmap.textfile import read_utf8
 
 
 class PaletteError(InputError):
@@ -225,14 +226,7 @@ def load_palette(path: str | Path) -> Palette:
         raise PaletteError(
             f"{p}: " + ("is a directory, not a palette" if p.is_dir() else "no such file")
         )
-    raw = p.read_bytes()
-    try:
-        text = raw.decode("utf-8-sig")
-    except UnicodeDecodeError as e:
-        line = raw[: e.start].count(b"\n") + 1
-        raise PaletteError(
-            f"{p}: line {line}: not UTF-8 text (byte 0x{raw[e.start]:02x} at offset {e.start})"
-        ) from None
+    text = read_utf8(p, error=PaletteError)
     try:
         d = yaml.load(text, Loader=_StrictLoader)  # a SafeLoader: no Python objects
     except (yaml.YAMLError, RecursionError) as e:

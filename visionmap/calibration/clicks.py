@@ -27,6 +27,7 @@ from visionmap.calibration.common import (
     _check_image_size,
 )
 from visionmap.suggest import did_you_mean
+from visionmap.textfile import read_utf8
 
 
 def validate_clicks(
@@ -106,18 +107,6 @@ def validate_clicks(
     return uv, xy
 
 
-def _read_text(path: Path) -> str:
-    """A file's text, UTF-8 (a byte-order mark is allowed); other bytes are an error."""
-    data = path.read_bytes()
-    try:
-        return data.decode("utf-8-sig")
-    except UnicodeDecodeError as e:
-        line = data[: e.start].count(b"\n") + 1
-        raise CalibrationInputError(
-            f"{path}: line {line}: not UTF-8 text (byte 0x{data[e.start]:02x} at offset {e.start})"
-        ) from None
-
-
 def _lines(text: str) -> list[str]:
     # Only \n, \r\n and \r end a line, as editors count them (str.splitlines also
     # splits at form feeds and other separators, which would shift line numbers).
@@ -125,7 +114,7 @@ def _lines(text: str) -> list[str]:
 
 
 def _load_clicks_csv(path: Path) -> tuple[np.ndarray, np.ndarray, list[int]]:
-    return _parse_clicks_csv(_read_text(path), path)
+    return _parse_clicks_csv(read_utf8(path, error=CalibrationInputError), path)
 
 
 def _parse_clicks_csv(text: str, path: str | Path) -> tuple[np.ndarray, np.ndarray, list[int]]:
@@ -213,7 +202,7 @@ def _yaml_mapping_keys(path: Path, node: yaml.Node) -> dict[str, yaml.Node]:
 def _load_clicks_yaml(
     path: Path, image_size: tuple[int, int] | None
 ) -> tuple[np.ndarray, np.ndarray, list[int]]:
-    text = _read_text(path)
+    text = read_utf8(path, error=CalibrationInputError)
     try:
         node = yaml.compose(text, Loader=yaml.SafeLoader)
         data = yaml.safe_load(text)
@@ -388,7 +377,7 @@ def load_phase2(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
     if not p.is_file():
         what = "is a directory, not a phase2 table" if p.is_dir() else "no such file"
         raise CalibrationInputError(f"{p}: {what}")
-    text = _read_text(p)
+    text = read_utf8(p, error=CalibrationInputError)
     header, _, body = text.partition("\n")
     if header.strip().lower().lstrip("#").strip() != "xi,yi,xr,yr":
         raise CalibrationInputError(f"{p}: line 1: wrong header, expected xi,yi,Xr,Yr")
