@@ -156,8 +156,6 @@ def _parse_clicks_csv(text: str, path: str | Path) -> tuple[np.ndarray, np.ndarr
 
 
 _YAML_GROUND_UNITS = {"m": 1.0, "cm": 0.01, "mm": 0.001}
-
-
 CLICKS_FORMAT = "cachecons-clicks/1"
 
 

@@ -13,14 +13,8 @@ import numpy as np
 from visionmap.errors import InputError
 
 METHODS = ("model", "griddata")
-
-
 MIN_POINTS = 6
-
-
 FORMAT_VERSION = 1
-
-
 DEFAULT_MAX_RANGE_M = 1.0
 """How far the ``model`` calibration sees by default, metres from the robot origin."""
 
@@ -31,21 +25,13 @@ class CalibrationInputError(InputError):
 
 MAX_IMAGE_SIDE_PX = 16384
 """The largest image width or height a calibration accepts."""
-
-
 MAX_IMAGE_PIXELS = 4096 * 4096
 """The most pixels a calibration accepts: its tables take about 100 bytes a pixel
 while they are built, 1.7 GB at this size."""
-
-
 MAX_POINTS = 10_000
 """The most clicked points a file may hold (a calibration grid has a few dozen)."""
-
-
 MAX_GROUND_M = 1000.0
 """Ground points further than this from the robot (in x or y) are an error."""
-
-
 MAX_PIXEL_PX = 1e6
 """Pixel coordinates beyond this (in u or v) are an error, even without an image size."""
 

@@ -36,8 +36,6 @@ _ARRAYS = {
 
 
 _META_KEYS = {"format", "version", "image_size", "method", "max_range_m", "source", "camera"}
-
-
 _CAMERA_KEYS = {
     "image_size",
     "f_px",

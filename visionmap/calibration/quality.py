@@ -24,33 +24,19 @@ MIN_MODEL_INLIERS = 12
 """A ``model`` fit has 12 unknowns (focal length, principal point, one radial term,
 aspect, and the 6-DoF pose); with fewer points than unknowns its residual cannot
 show that it is wrong (six points are fitted exactly by almost any camera)."""
-
-
 FIELD_OF_VIEW_DEG = (10.0, 360.0)
 """The span across the image width, ``width / f_px`` radians, of a real lens: from a
 narrow lens to a circular fisheye whose image circle covers half the width."""
-
-
 CAMERA_HEIGHT_M = (0.005, 5.0)
 """The camera's height above the plane of the points (the floor or the pucks' tops)."""
-
-
 RESIDUAL_QUANTILE = 0.8
-
-
 RESIDUAL_LIMIT_PX = 2.0
-
-
 RESIDUAL_LIMIT_WIDTH_FRACTION = 0.01
 """Most points used (``RESIDUAL_QUANTILE`` of them) must be reprojected within
 ``max(RESIDUAL_LIMIT_PX, RESIDUAL_LIMIT_WIDTH_FRACTION * width)`` pixels: a click is
 good to a pixel or two, or to a hundredth of the width of a large image."""
-
-
 MIN_INLIER_FRACTION = 0.5
 """A fit that has to leave out more than half of the points explains none of them."""
-
-
 MIN_VALID_FRACTION = 0.02
 """At least this fraction of the image must see the floor."""
 
