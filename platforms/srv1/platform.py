@@ -500,6 +500,9 @@ class SRV1Platform:
             if k.down_since is not None:
                 down = time.monotonic() - k.down_since
                 k.down_total_s += down
+                # Also when no grab saw it down (it went down in a drive and the next
+                # grab reached it): the time is counted here, not only in _sense.
+                self.timings[f"robot_{k.spec.id}_down"] = k.down_total_s
                 log.warning("srv1: robot %s is back after %.1f s down", k.spec.id, down)
             k.up = True
             k.down_since = None
