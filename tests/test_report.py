@@ -380,3 +380,21 @@ def test_a_committed_report_names_no_local_path():
     assert shown_path("/home/someone/runs/pucks") == "pucks"
     assert shown_path("runs/pucks") == "runs/pucks"
     assert shown_path("../elsewhere/pucks") == "pucks"
+
+
+def test_a_sweep_with_a_condition_not_yet_run_reports_without_numpy_warnings(tiny_sweep, tmp_path):
+    import json
+    import shutil
+
+    d = tmp_path / "sweep"
+    shutil.copytree(tiny_sweep, d)
+    p = d / "trials.csv"
+    text = p.read_text()
+    for _ in range(3):  # none of PROBSEEK's trials done: its group's ANOVA has no seeds
+        text = _one_trial_pending(text)
+    p.write_text(text)
+    for seed in (0, 1, 2):
+        s = d / "trials" / "probseek" / f"seed_{seed:03d}" / "summary.json"
+        s.write_text(json.dumps(json.loads(s.read_text()) | {"status": "interrupted"}))
+    res = make_report([d], tmp_path / "rep", snapshot_steps_=[0])  # warnings are errors here
+    assert "| PROBSEEK | PROBSEEK | 0 |" in (res.out_dir / "report.md").read_text()

@@ -364,10 +364,11 @@ def _group_tests(out: Stats, g: Group, scope: str) -> None:
     vals = [c.values("stc") for c in conds]
     seeds = sorted(set.intersection(*(set(v) for v in vals)))
     y = np.array([[v[s] for s in seeds] for v in vals])  # (conditions, seeds)
-    resid = y - y.mean(axis=1, keepdims=True) - y.mean(axis=0, keepdims=True) + y.mean()
     if len(seeds) < 2:
         out.skip(what, f"needs at least 2 seeds done in every condition, has {len(seeds)}")
-    elif np.ptp(y) == 0:
+        return
+    resid = y - y.mean(axis=1, keepdims=True) - y.mean(axis=0, keepdims=True) + y.mean()
+    if np.ptp(y) == 0:
         out.skip(what, f"all {y.size} STC values are equal")
     elif float((resid**2).sum()) <= 1e-12 * float(((y - y.mean()) ** 2).sum()):
         out.skip(what, "the STC values leave no residual variance (F is undefined)")
