@@ -1,7 +1,7 @@
 format: cachecons-sweep/1
 source: configs/experiments/robots.yaml
 description: PROBSEEK and CACHECONS with 1, 2, 3, 4, 7, 8 and 64 robots
-trials: 5
+trials: 10
 steps: 20000
 columns:
 - behaviour.name
