@@ -125,15 +125,17 @@ def evaluate(model, args: argparse.Namespace):
 
 
 def write_results(args, argv, curve, wall, episodes) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from tools.report import describe
-
+    """Write the episodes and the training curve (CSV), the figure and results.md."""
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
+    _write_tables(out, curve, episodes)
+    _plot(out, curve, episodes)
+    (out / "results.md").write_text("\n".join(_results_lines(args, argv, wall, episodes)))
+    print((out / "results.md").read_text())
+
+
+def _write_tables(out: Path, curve, episodes) -> None:
+    """episodes.csv (one row per policy and seed) and training.csv (the curve)."""
     with open(out / "episodes.csv", "w", newline="") as fh:
         w = csv.writer(fh, lineterminator="\n")
         w.writerow(["policy", "seed", "stc", "twc", "first_pc", "final_pc"])
@@ -146,6 +148,14 @@ def write_results(args, argv, curve, wall, episodes) -> None:
         w = csv.writer(fh, lineterminator="\n")
         w.writerow(["timesteps", "mean_episode_return", "episodes_in_window"])
         w.writerows([[t, f"{r:.6f}", n] for t, r, n in curve])
+
+
+def _plot(out: Path, curve, episodes) -> None:
+    """pc.png: PC against step per policy (mean, 1.96 SE) beside the training curve."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
 
     colours = {"ppo": "tab:blue", "random": "tab:grey", "cachecons": "tab:red"}
     fig, (ax, ax2) = plt.subplots(1, 2, figsize=(11, 4.2))
@@ -171,6 +181,11 @@ def write_results(args, argv, curve, wall, episodes) -> None:
     fig.tight_layout()
     fig.savefig(out / "pc.png", dpi=110)
     plt.close(fig)
+
+
+def _results_lines(args, argv, wall, episodes) -> list[str]:
+    """The lines of results.md: the command, the task and the results table."""
+    from tools.report import describe
 
     n_steps = args.eval_steps
     lines = [
@@ -219,8 +234,7 @@ def write_results(args, argv, curve, wall, episodes) -> None:
             f"{final:.1f} | {censored} of {len(eps)} |"
         )
     lines += ["", "![PC against step, and the training curve](pc.png)", ""]
-    (out / "results.md").write_text("\n".join(lines))
-    print((out / "results.md").read_text())
+    return lines
 
 
 def main(argv: list[str] | None = None) -> int:

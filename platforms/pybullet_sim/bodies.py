@@ -465,27 +465,10 @@ def _robot_visuals(client: int, mesh_dir: str) -> tuple[int, int, int]:
     return top, treads, gripper
 
 
-def _build_robots(
-    client: int, poses: np.ndarray, mesh_dir: str
-) -> tuple[list[int], tuple[int, ...]]:
-    """Create the robots: one rigid body each, with a compound collision shape.
-
-    The compound has two layers.  The lower one (6 to 16 cm above the
-    floor) holds the hull, the shoulders and the 10 arc boxes that pucks
-    meet.  The upper *bow layer*, above the pucks' tall capsules, holds a
-    copy of the hull and a solid disc filling the gripper, so that robots
-    meet robots and walls with their bows, as in the original.
-
-    Returns
-    -------
-    robots : list of int
-        The robot bodies.
-    part_visuals : tuple of int
-        The visual shapes of the treads and the gripper, for
-        :func:`_build_robot_parts` (empty without robots).
-    """
-    if len(poses) == 0:
-        return [], ()
+def _robot_collision_shape(client: int, mesh_dir: str) -> int:
+    """The robots' compound collision shape (see :func:`_build_robots`): the two
+    hull prisms (their meshes written to ``mesh_dir`` once), the arc boxes and the
+    bow layer's gripper disc."""
     boxes = robot_collision_boxes()
     hull = offset_convex_polygon(HULL, MESH_MARGIN_M)
     low_obj = os.path.join(mesh_dir, "robot_hull_low.obj")
@@ -521,6 +504,31 @@ def _build_robots(
         + [identity],
         physicsClientId=client,
     )
+    return collision
+
+
+def _build_robots(
+    client: int, poses: np.ndarray, mesh_dir: str
+) -> tuple[list[int], tuple[int, ...]]:
+    """Create the robots: one rigid body each, with a compound collision shape.
+
+    The compound has two layers.  The lower one (6 to 16 cm above the
+    floor) holds the hull, the shoulders and the 10 arc boxes that pucks
+    meet.  The upper *bow layer*, above the pucks' tall capsules, holds a
+    copy of the hull and a solid disc filling the gripper, so that robots
+    meet robots and walls with their bows, as in the original.
+
+    Returns
+    -------
+    robots : list of int
+        The robot bodies.
+    part_visuals : tuple of int
+        The visual shapes of the treads and the gripper, for
+        :func:`_build_robot_parts` (empty without robots).
+    """
+    if len(poses) == 0:
+        return [], ()
+    collision = _robot_collision_shape(client, mesh_dir)
     visual, treads, gripper = _robot_visuals(client, mesh_dir)
     ids = []
     for pose in poses:

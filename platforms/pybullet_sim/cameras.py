@@ -566,6 +566,18 @@ _SHADING = {
 """getCameraImage options of the rendered camera's colour images."""
 
 
+def _best_face_dot(rays: np.ndarray, ok: np.ndarray, names: list[str]) -> np.ndarray:
+    """Per ray, its largest dot product with the axes of the faces ``names``: every
+    output pixel takes the face whose axis is closest to its ray (-inf where the
+    ray is not ``ok``)."""
+    best = np.full(len(rays), -np.inf)
+    for nm in names:
+        dot = rays @ np.array(FACES[nm][0])
+        take = ok & (dot > best)
+        best[take] = dot[take]
+    return best
+
+
 @dataclass(frozen=True)
 class _Face:
     name: str
@@ -641,65 +653,78 @@ class RenderedCamera:
         rays = camera.rays(np.c_[u.ravel(), v.ravel()])  # robot frame
         names = ["front", "left", "right", "down"] + ([] if floor_only else ["up", "back"])
         ok = np.isfinite(rays).all(axis=1)
-        axes = {nm: np.array(FACES[nm][0]) for nm in names}
-        # Every output pixel takes the face whose axis is closest to its ray.
-        best = np.full(len(rays), -np.inf)
-        for nm in names:
-            dot = rays @ axes[nm]
-            take = ok & (dot > best)
-            best[take] = dot[take]
+        best = _best_face_dot(rays, ok, names)
         mx = np.full(len(rays), -1.0, np.float32)
         my = np.full(len(rays), -1.0, np.float32)
         faces: list[_Face] = []
         x0 = 0
         for nm in names:
-            f, up = (np.array(a) for a in FACES[nm])
-            right = np.cross(f, up)
-            lower = floor_only and nm in ("front", "left", "right", "back")
             frac = {"front": 1.0, "down": down_fraction}.get(nm, side_fraction)
             size = max(8, 2 * round(face_px * frac / 2))
-            dot = rays @ f
-            sel = np.flatnonzero(ok & (dot >= best - 1e-12) & (dot > 0))
-            tx = (rays[sel] @ right) / dot[sel]
-            ty = (rays[sel] @ up) / dot[sel]
-            if lower:
-                sel, tx, ty = sel[ty <= 0], tx[ty <= 0], ty[ty <= 0]  # above: not rendered
-            if len(sel) == 0:
+            lower = floor_only and nm in ("front", "left", "right", "back")
+            placed = self._place_face(nm, size, lower, rays, ok, best, x0)
+            if placed is None:
                 continue  # the lens sees nothing through this face (the back one)
-            # Full-face pixel coordinates.  TinyRenderer samples pixel (i, j) at
-            # viewport coordinate (i, j), not (i + 0.5, j + 0.5), and flips rows as
-            # size - 1 - y (measured); the atlas border adds the other half pixel.
-            col = (tx + 1.0) * 0.5 * size
-            row = (1.0 - ty) * 0.5 * size
-            # Render only the window of the face that the lens uses (the sides beyond
-            # the lens's 93.5 degrees, and the sky of the lower-only faces, are left
-            # out): a window of whole pixels, so its pixels are the full face's.
-            c0 = min(max(math.floor(col.min()) - 1, 0), size - 1)
-            c1 = min(math.floor(col.max()) + 2, size)
-            r0 = size // 2 if lower else min(max(math.floor(row.min()) - 1, 0), size - 1)
-            r1 = min(math.floor(row.max()) + 2, size)
-            n = near_m
-            projection = p.computeProjectionMatrix(
-                n * (-1.0 + 2.0 * c0 / size),
-                n * (-1.0 + 2.0 * c1 / size),
-                n * (1.0 - 2.0 * r1 / size),
-                n * (1.0 - 2.0 * r0 / size),
-                near_m,
-                far_m,
-                physicsClientId=client,
-            )
-            # Each face sits in the atlas with a 1-pixel border that repeats its own
-            # edge, so that interpolation at a face's edge never reads its neighbour.
-            fc = _Face(nm, f, up, size, x0 + 1, (c0, c1), (r0, r1), projection)
+            fc, sel, col, row = placed
             faces.append(fc)
-            mx[sel] = col - c0 + fc.x0
-            my[sel] = row - r0
+            mx[sel] = col - fc.cols[0] + fc.x0
+            my[sel] = row - fc.rows[0]
             x0 += fc.width + 2
         self.faces = faces
         self.atlas_w = x0
         self.atlas_h = max(fc.height for fc in faces) + 2
         self.map_x = mx.reshape(h, w)
         self.map_y = my.reshape(h, w)
+
+    def _place_face(
+        self,
+        name: str,
+        size: int,
+        lower: bool,
+        rays: np.ndarray,
+        ok: np.ndarray,
+        best: np.ndarray,
+        x0: int,
+    ) -> tuple[_Face, np.ndarray, np.ndarray, np.ndarray] | None:
+        """The cube face ``name`` (``size`` pixels square, its lower half only if
+        ``lower``) placed in the atlas at column ``x0``: the face, the output pixels
+        it serves, and their columns and rows in the full face; None if the lens
+        sees nothing through it."""
+        f, up = (np.array(a) for a in FACES[name])
+        right = np.cross(f, up)
+        dot = rays @ f
+        sel = np.flatnonzero(ok & (dot >= best - 1e-12) & (dot > 0))
+        tx = (rays[sel] @ right) / dot[sel]
+        ty = (rays[sel] @ up) / dot[sel]
+        if lower:
+            sel, tx, ty = sel[ty <= 0], tx[ty <= 0], ty[ty <= 0]  # above: not rendered
+        if len(sel) == 0:
+            return None
+        # Full-face pixel coordinates.  TinyRenderer samples pixel (i, j) at
+        # viewport coordinate (i, j), not (i + 0.5, j + 0.5), and flips rows as
+        # size - 1 - y (measured); the atlas border adds the other half pixel.
+        col = (tx + 1.0) * 0.5 * size
+        row = (1.0 - ty) * 0.5 * size
+        # Render only the window of the face that the lens uses (the sides beyond
+        # the lens's 93.5 degrees, and the sky of the lower-only faces, are left
+        # out): a window of whole pixels, so its pixels are the full face's.
+        c0 = min(max(math.floor(col.min()) - 1, 0), size - 1)
+        c1 = min(math.floor(col.max()) + 2, size)
+        r0 = size // 2 if lower else min(max(math.floor(row.min()) - 1, 0), size - 1)
+        r1 = min(math.floor(row.max()) + 2, size)
+        n = self.near_m
+        projection = p.computeProjectionMatrix(
+            n * (-1.0 + 2.0 * c0 / size),
+            n * (-1.0 + 2.0 * c1 / size),
+            n * (1.0 - 2.0 * r1 / size),
+            n * (1.0 - 2.0 * r0 / size),
+            self.near_m,
+            self.far_m,
+            physicsClientId=self.client,
+        )
+        # Each face sits in the atlas with a 1-pixel border that repeats its own
+        # edge, so that interpolation at a face's edge never reads its neighbour.
+        return _Face(name, f, up, size, x0 + 1, (c0, c1), (r0, r1), projection), sel, col, row
 
     def _face_images(self, pose: tuple[float, float, float], **options):
         """Per cube face of a robot at ``pose``: ``(face, getCameraImage(...) of its window)``."""
