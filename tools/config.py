@@ -1,4 +1,4 @@
-"""Trial configuration: one YAML file, parsed once into typed frozen dataclasses.
+"""Trial configuration: one YAML file, parsed once into typed frozen models.
 
 Every section has embedded defaults, so a file only says what differs::
 
@@ -10,22 +10,28 @@ Every section has embedded defaults, so a file only says what differs::
     steps: 100000
     seed: 0
 
-Errors name the YAML path and the allowed values; an unknown key gets a
-"did you mean".  Units: metres and steps.
+The sections are the file's schema (:mod:`visionmap.schema`): each key's type,
+range and default is declared once, in its field.  Errors name the YAML path
+and the allowed values; an unknown key gets a "did you mean".  What the
+registries decide (the behaviour and its params, the platform and what it can
+build) is checked after the schema, by the behaviour and the platform.
+Units: metres and steps.
 """
 
 from __future__ import annotations
 
-import dataclasses
-from dataclasses import dataclass, field
+import contextlib
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any
 
 import yaml
+from pydantic import Field, field_validator, model_validator
 
 from platforms.base import WorldSpec
 from visionmap.errors import InputError
+from visionmap.geometry import ARENA_SCALE_MAX
 from visionmap.labels import DEFAULT_PUCK_COLOURS, MAX_PUCK_COLOURS
+from visionmap.schema import Note, Schema, parse
 from visionmap.suggest import did_you_mean
 
 
@@ -33,39 +39,34 @@ class ConfigError(InputError):
     """A configuration value is missing, unknown or out of range; names the YAML path."""
 
 
-@dataclass(frozen=True)
-class ArenaConfig:
+class ArenaConfig(Schema):
     """``arena``: the rounded-square arena, 1.87 m times ``scale``."""
 
-    scale: float = 1.0
+    scale: float = Field(1.0, gt=0, le=ARENA_SCALE_MAX)
 
 
-@dataclass(frozen=True)
-class PuckConfig:
+class PuckConfig(Schema):
     """``pucks``: how many, and how many colours (or their names, from the sim palette)."""
 
-    count: int = 40
-    colours: int = 2
+    count: int = Field(40, ge=0, le=5000)
+    colours: int = Field(2, ge=1, le=MAX_PUCK_COLOURS)
     modified_placement: bool = False
 
 
-@dataclass(frozen=True)
-class RobotConfig:
+class RobotConfig(Schema):
     """``robots``: how many."""
 
-    count: int = 4
+    count: int = Field(4, ge=1, le=256)
 
 
-@dataclass(frozen=True)
-class BehaviourConfig:
-    """``behaviour``: a registered behaviour and its parameters."""
+class BehaviourConfig(Schema):
+    """``behaviour``: a registered behaviour and its parameters (its ``Params`` checks them)."""
 
     name: str = "cachecons"
-    params: dict[str, Any] = field(default_factory=dict)
+    params: dict[str, Any] = Field(default_factory=dict)
 
 
-@dataclass(frozen=True)
-class PlatformConfig:
+class PlatformConfig(Schema):
     """``platform``: a registered platform and its own parameters.
 
     ``pybullet_sim`` (the default) takes ``calibration`` and ``palette``, the
@@ -74,17 +75,17 @@ class PlatformConfig:
     """
 
     name: str = "pybullet_sim"
-    params: dict[str, Any] = field(default_factory=dict)
+    params: dict[str, Any] = Field(default_factory=dict)
 
 
-@dataclass(frozen=True)
-class CameraConfig:
+class CameraConfig(Schema):
     """``camera``: ``projected`` (the paper's) or ``rendered`` (pybullet fisheye images).
 
     ``view`` is ``paper`` (the original's calibrated region, 2.5-35.6 cm ahead
     and +-30.5 cm to the sides) or ``range`` (everything within ``max_range_m``).
     ``face_px`` is the rendered camera's cube-face resolution.  The platform
-    checks these settings; unset (null) ones take the platform's defaults.
+    checks these settings' values (which cameras it has); unset (null) ones
+    take the platform's defaults.
     """
 
     type: str = "projected"
@@ -93,40 +94,68 @@ class CameraConfig:
     face_px: int | None = None
 
 
-@dataclass(frozen=True)
-class DisturbanceConfig:
+class DisturbanceConfig(Schema):
     """``disturbances``: cluster shift and random reinsertion every N steps (0: off).
 
     Unlike the original, neither fires at step 0.
     """
 
-    shift_every: int = 0
-    shift_distance_m: float = 1.0
-    shuffle_every: int = 0
+    shift_every: Annotated[int, Field(ge=0), Note("0: off")] = 0
+    shift_distance_m: float = Field(1.0, gt=0, le=10)
+    shuffle_every: Annotated[int, Field(ge=0), Note("0: off")] = 0
 
 
-@dataclass(frozen=True)
-class OutputConfig:
+class OutputConfig(Schema):
     """``outputs``: what the trial writes."""
 
-    every: int = 100
+    every: int = Field(100, ge=1)
     snapshots: tuple[int, ...] = ()
     video: bool = False
-    video_every: int = 20
+    video_every: int = Field(20, ge=1)
     progress: bool = True
-    flush_every_s: float = 5.0
+    flush_every_s: float = Field(5.0, gt=0, le=3600)
     """How often the partial results are written while the trial runs."""
-    trace_every: int = 10
+    trace_every: Annotated[int, Field(ge=0), Note("0: off")] = 10
     """Steps between the records of the viewer's trace (``trace/``; 0: no trace)."""
 
+    @field_validator("snapshots", mode="before")
+    @classmethod
+    def _steps(cls, value: Any) -> tuple[int, ...]:
+        """A list of steps, or a comma-separated string of them (as ``--snapshots`` gives)."""
+        steps: Any = None
+        if isinstance(value, list | tuple) and all(
+            isinstance(v, int) and not isinstance(v, bool) for v in value
+        ):
+            steps = tuple(value)
+        elif isinstance(value, str):
+            with contextlib.suppress(ValueError):
+                steps = tuple(int(v) for v in value.split(",") if v.strip())
+        if steps is None:
+            raise ValueError(f"must be a list of step numbers, got {value!r}")
+        for s in steps:  # steps past the end are simply never reached
+            if s < 0:
+                raise ValueError(f"steps must be >= 0, got {s!r}")
+        return steps
 
-@dataclass(frozen=True)
-class TrialConfig:
-    """A whole trial."""
+
+_SECTIONS = (
+    "platform",
+    "arena",
+    "pucks",
+    "robots",
+    "behaviour",
+    "camera",
+    "disturbances",
+    "outputs",
+)
+
+
+class TrialConfig(Schema):
+    """A whole trial: the schema of a trial config file."""
 
     platform: PlatformConfig = PlatformConfig()
-    seed: int = 0
-    steps: int = 100_000
+    seed: int = Field(0, ge=0)
+    steps: int = Field(100_000, ge=0)
     arena: ArenaConfig = ArenaConfig()
     pucks: PuckConfig = PuckConfig()
     robots: RobotConfig = RobotConfig()
@@ -136,8 +165,16 @@ class TrialConfig:
     outputs: OutputConfig = OutputConfig()
     description: str = ""
 
+    @model_validator(mode="before")
+    @classmethod
+    def _empty_sections(cls, data: Any) -> Any:
+        """An empty section (``pucks:`` and nothing under it) takes its defaults."""
+        if isinstance(data, dict):
+            return {k: ({} if v is None and k in _SECTIONS else v) for k, v in data.items()}
+        return data
+
     def to_dict(self) -> dict[str, Any]:
-        d = dataclasses.asdict(self)
+        d = self.model_dump()
         d["outputs"]["snapshots"] = list(self.outputs.snapshots)
         return d
 
@@ -152,88 +189,13 @@ class TrialConfig:
             n_colours=self.pucks.colours,
             arena_scale=self.arena.scale,
             seed=self.seed,
-            camera=dataclasses.asdict(self.camera),
+            camera=self.camera.model_dump(),
             modified_puck_placement=self.pucks.modified_placement,
         )
 
 
-_SECTIONS = {
-    "platform": PlatformConfig,
-    "arena": ArenaConfig,
-    "pucks": PuckConfig,
-    "robots": RobotConfig,
-    "behaviour": BehaviourConfig,
-    "camera": CameraConfig,
-    "disturbances": DisturbanceConfig,
-    "outputs": OutputConfig,
-}
-
-
-def _unknown(path: str, key: str, allowed: list[str]) -> ConfigError:
-    where = f"{path}.{key}" if path else key
-    return ConfigError(
-        f"{where}: unknown key{did_you_mean(key, allowed)} (allowed: {', '.join(sorted(allowed))})"
-    )
-
-
-def _typed(path: str, value: Any, want: str) -> Any:
-    if want.endswith(" | None"):
-        return None if value is None else _typed(path, value, want.removesuffix(" | None"))
-    if want == "bool":
-        if isinstance(value, bool):
-            return value
-    elif want == "int":
-        if isinstance(value, int) and not isinstance(value, bool):
-            return value
-    elif want == "float":
-        if isinstance(value, int | float) and not isinstance(value, bool):
-            return float(value)
-    elif want == "str":
-        if isinstance(value, str):
-            return value
-    elif want.startswith("tuple"):
-        if isinstance(value, list | tuple) and all(
-            isinstance(v, int) and not isinstance(v, bool) for v in value
-        ):
-            return tuple(value)
-        if isinstance(value, str):
-            try:
-                return tuple(int(v) for v in value.split(",") if v.strip())
-            except ValueError:
-                pass
-        raise ConfigError(f"{path}: must be a list of step numbers, got {value!r}")
-    elif want.startswith("dict"):
-        if isinstance(value, dict):
-            return dict(value)
-        raise ConfigError(f"{path}: must be a mapping, got {value!r}")
-    raise ConfigError(f"{path}: must be {want}, got {value!r}")
-
-
-def parse_section(path: str, cls: type, data: Any) -> Any:
-    """One config section (``None``: its defaults) as the frozen dataclass ``cls``.
-
-    Unknown keys get a "did you mean", wrong types name ``path.key``; the ranges
-    are for the caller to check."""
-    if data is None:
-        return cls()
-    if not isinstance(data, dict):
-        raise ConfigError(f"{path}: must be a mapping, got {data!r}")
-    fields = {f.name: f for f in dataclasses.fields(cls)}
-    kw = {}
-    for k, v in data.items():
-        if k not in fields:
-            raise _unknown(path, str(k), list(fields))
-        kw[k] = _typed(f"{path}.{k}", v, str(fields[k].type))
-    return cls(**kw)
-
-
-def _check(ok: bool, path: str, msg: str, value: Any) -> None:
-    if not ok:
-        raise ConfigError(f"{path}: {msg}, got {value!r}")
-
-
-def validate(cfg: TrialConfig) -> TrialConfig:
-    """Range checks of a whole config; returns it unchanged."""
+def _check_plugins(cfg: TrialConfig) -> TrialConfig:
+    """What the registries decide: the behaviour, its params, the platform and its world."""
     from behaviours import BEHAVIOURS, get_behaviour, params_from_dict
     from platforms import PLATFORMS, check_platform_spec
 
@@ -243,17 +205,6 @@ def validate(cfg: TrialConfig) -> TrialConfig:
             f"platform.name: unknown platform {cfg.platform.name!r}"
             f"{did_you_mean(cfg.platform.name, names)} (allowed: {', '.join(names)})"
         )
-    _check(cfg.seed >= 0, "seed", "must be >= 0", cfg.seed)
-    _check(cfg.steps >= 0, "steps", "must be >= 0", cfg.steps)
-    _check(0 < cfg.arena.scale <= 16, "arena.scale", "must be in (0, 16]", cfg.arena.scale)
-    _check(0 <= cfg.pucks.count <= 5000, "pucks.count", "must be in 0..5000", cfg.pucks.count)
-    _check(
-        1 <= cfg.pucks.colours <= MAX_PUCK_COLOURS,
-        "pucks.colours",
-        f"must be in 1..{MAX_PUCK_COLOURS}",
-        cfg.pucks.colours,
-    )
-    _check(1 <= cfg.robots.count <= 256, "robots.count", "must be in 1..256", cfg.robots.count)
     if cfg.behaviour.name not in BEHAVIOURS:
         names = BEHAVIOURS.names()
         raise ConfigError(
@@ -270,29 +221,6 @@ def validate(cfg: TrialConfig) -> TrialConfig:
         check_platform_spec(cfg.platform.name, cfg.world_spec(), cfg.platform.params)
     except (ValueError, TypeError) as e:
         raise ConfigError(str(e)) from None
-    d = cfg.disturbances
-    _check(d.shift_every >= 0, "disturbances.shift_every", "must be >= 0 (0: off)", d.shift_every)
-    _check(
-        d.shuffle_every >= 0, "disturbances.shuffle_every", "must be >= 0 (0: off)", d.shuffle_every
-    )
-    _check(
-        0 < d.shift_distance_m <= 10,
-        "disturbances.shift_distance_m",
-        "must be in (0, 10]",
-        d.shift_distance_m,
-    )
-    o = cfg.outputs
-    _check(o.every >= 1, "outputs.every", "must be >= 1", o.every)
-    _check(o.video_every >= 1, "outputs.video_every", "must be >= 1", o.video_every)
-    _check(o.trace_every >= 0, "outputs.trace_every", "must be >= 0 (0: off)", o.trace_every)
-    _check(
-        0 < o.flush_every_s <= 3600,
-        "outputs.flush_every_s",
-        "must be in (0, 3600]",
-        o.flush_every_s,
-    )
-    for s in o.snapshots:  # steps past the end are simply never reached
-        _check(s >= 0, "outputs.snapshots", "steps must be >= 0", s)
     return cfg
 
 
@@ -306,16 +234,7 @@ def config_from_dict(data: Any, *, source: str = "<config>") -> TrialConfig:
             f"{source}: the top level must be a mapping of sections (like 'steps: 1000'), "
             f"got {type(data).__name__}"
         )
-    top = {f.name: f for f in dataclasses.fields(TrialConfig)}
-    kw: dict[str, Any] = {}
-    for k, v in data.items():
-        if k not in top:
-            raise _unknown("", str(k), list(top))
-        if k in _SECTIONS:
-            kw[k] = parse_section(k, _SECTIONS[k], v)
-        else:
-            kw[k] = _typed(k, v, str(top[k].type))
-    return validate(TrialConfig(**kw))
+    return _check_plugins(parse(TrialConfig, data, error=ConfigError))
 
 
 def flatten(data: Any, prefix: str = "") -> dict[str, Any]:

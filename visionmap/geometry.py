@@ -20,3 +20,6 @@ ARENA_WIDTH_M = 1.87
 """Inner width of the square arena at scale 1."""
 ARENA_CORNER_RADIUS_M = 0.155
 """Radius of the arena's rounded corners at scale 1."""
+ARENA_SCALE_MAX = 16.0
+"""The largest arena scale (16 times 1.87 m across): a config's ``arena.scale`` is in
+``(0, ARENA_SCALE_MAX]``, and placement looks for a fitting arena up to it."""

@@ -27,10 +27,13 @@ policy drives the robots; the environment writes nothing), nor is ``steps``
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass
-from typing import Any
+from dataclasses import dataclass, field
+from typing import Any, Literal
 
-from tools.config import ConfigError, TrialConfig, config_from_dict, parse_section
+from pydantic import Field
+
+from tools.config import ConfigError, TrialConfig, config_from_dict
+from visionmap.schema import Schema, parse
 from visionmap.suggest import did_you_mean
 
 WORLD_KEYS = ("platform", "seed", "arena", "pucks", "robots", "camera", "disturbances")
@@ -47,24 +50,21 @@ NOT_ENV_KEYS = {
 }
 
 OBS_TYPES = ("map", "image")
-REWARD_KINDS = ("pc", "colour")
 
 
-@dataclass(frozen=True)
-class RewardConfig:
+class RewardConfig(Schema):
     """``reward``: what the robots are rewarded for (shared by all robots)."""
 
-    kind: str = "pc"
-    break_penalty: float = 0.0
+    kind: Literal["pc", "colour"] = "pc"
+    break_penalty: float = Field(0.0, ge=0, le=100)
 
 
-@dataclass(frozen=True)
-class MapConfig:
+class MapConfig(Schema):
     """``map``: the egocentric grid of the map observation, in the robot frame."""
 
-    cell_m: float = 0.02
-    forward_m: float = 0.4
-    side_m: float = 0.32
+    cell_m: float = Field(0.02, gt=0, le=0.2)
+    forward_m: float = Field(0.4, gt=0, le=4.0)
+    side_m: float = Field(0.32, gt=0, le=4.0)
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -87,8 +87,8 @@ class EnvConfig:
     trial: TrialConfig
     max_steps: int = 1000
     obs_type: str = "map"
-    reward: RewardConfig = RewardConfig()
-    map: MapConfig = MapConfig()
+    reward: RewardConfig = field(default_factory=RewardConfig)
+    map: MapConfig = field(default_factory=MapConfig)
 
 
 def env_config(config: Mapping[str, Any] | None = None, *, source: str = "config") -> EnvConfig:
@@ -125,21 +125,13 @@ def env_config(config: Mapping[str, Any] | None = None, *, source: str = "config
             f"obs_type: must be one of {', '.join(OBS_TYPES)}"
             f"{did_you_mean(str(obs_type), OBS_TYPES)}, got {obs_type!r}"
         )
-    reward = parse_section("reward", RewardConfig, data.pop("reward", None))
-    if reward.kind not in REWARD_KINDS:
-        raise ConfigError(
-            f"reward.kind: must be one of {', '.join(REWARD_KINDS)}"
-            f"{did_you_mean(str(reward.kind), REWARD_KINDS)}, got {reward.kind!r}"
+    reward, grid = (
+        parse(cls, {} if section is None else section, error=ConfigError, prefix=key)
+        for key, cls, section in (
+            ("reward", RewardConfig, data.pop("reward", None)),
+            ("map", MapConfig, data.pop("map", None)),
         )
-    if not 0 <= reward.break_penalty <= 100:
-        raise ConfigError(
-            f"reward.break_penalty: must be in [0, 100], got {reward.break_penalty!r}"
-        )
-    grid = parse_section("map", MapConfig, data.pop("map", None))
-    for name, hi in (("cell_m", 0.2), ("forward_m", 4.0), ("side_m", 4.0)):
-        value = getattr(grid, name)
-        if not 0 < value <= hi:
-            raise ConfigError(f"map.{name}: must be in (0, {hi:g}], got {value!r}")
+    )
     rows, cols = grid.shape
     if not (1 <= rows <= 512 and 1 <= cols <= 512):
         raise ConfigError(
