@@ -37,8 +37,8 @@ from platforms.srv1.emulator import (
     sim_calibration_path,
 )
 from tools.config import ConfigError, config_from_dict
-from tools.trace import read_trace
 from tools.trial import run_trial
+from tools.viewer.trace import read_trace
 from visionmap import calibration as C
 
 logging.getLogger("platforms.pybullet_sim.physics").setLevel(logging.ERROR)

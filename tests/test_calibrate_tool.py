@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from tools.calibrate import run_calibrate
+from tools.calibration.calibrate import run_calibrate
 from tools.cli import main
 from visionmap import calibration as C
 
@@ -51,7 +51,7 @@ def test_calibrate_synthetic_end_to_end(tmp_path, capsys, synthetic_dir):
 
 
 def test_committed_synthetic_files_are_reproducible(tmp_path, synthetic_dir):
-    from tools.synth import make_synthetic_grid
+    from tools.calibration.synth import make_synthetic_grid
 
     paths = make_synthetic_grid((160, 120), tmp_path)
     for key, p in paths.items():
@@ -238,8 +238,8 @@ def test_numeric_options_have_ranges(tmp_path, capsys, monkeypatch, argv, messag
 
 
 def test_library_ranges():
-    from tools.sim_calibrate import run_sim_calibrate
-    from tools.synth import make_synthetic_grid
+    from tools.calibration.sim_calibrate import run_sim_calibrate
+    from tools.calibration.synth import make_synthetic_grid
 
     with pytest.raises(ValueError, match=r"click_scale must be an integer in 1\.\.8, got 0"):
         run_sim_calibrate("never", click_scale=0)

@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 from tests.conftest import CALIB_DATA
+from tools.calibration.synth import GREEN_BGR, RED_BGR
 from tools.cli import main
-from tools.synth import GREEN_BGR, RED_BGR
 from visionmap import calibration as C
 from visionmap import synthetic as S
 from visionmap.geometry import PUCK_HEIGHT_M

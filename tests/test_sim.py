@@ -212,7 +212,7 @@ def test_bad_configuration_values(kwargs, message):
 
 
 def test_self_calibration_round_trip(tmp_path):
-    from tools.sim_calibrate import run_sim_calibrate
+    from tools.calibration.sim_calibrate import run_sim_calibrate
 
     rep = run_sim_calibrate(tmp_path)
     assert rep.found == 28

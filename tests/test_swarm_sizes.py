@@ -29,8 +29,8 @@ from platforms.srv1.platform import smallest_tag_side_px  # noqa: E402
 from platforms.srv1.tracker import MIN_DECIMATED_TAG_PX  # noqa: E402
 from tools.config import config_from_dict  # noqa: E402
 from tools.rl import SortingEnv, SortingParallelEnv, behaviour_policy  # noqa: E402
-from tools.trace import TraceWriter, read_trace  # noqa: E402
 from tools.trial import run_trial  # noqa: E402
+from tools.viewer.trace import TraceWriter, read_trace  # noqa: E402
 from visionmap.geometry import ARENA_CORNER_RADIUS_M, ARENA_WIDTH_M  # noqa: E402
 
 WORLD = {"pucks": {"count": 20, "colours": 2}}
@@ -148,7 +148,7 @@ def test_the_trace_keeps_puck_slots_by_colour_when_a_platform_sees_fewer_or_more
     all_five = np.arange(10).reshape(5, 2) / 10
     w.record(0, world(all_five, [0, 0, 1, 1, 1]), report)
     w.record(1, world([[1, 1], [2, 2], [3, 3]], [0, 1, 1]), report)
-    with caplog.at_level(logging.WARNING, "tools.trace"):
+    with caplog.at_level(logging.WARNING, "tools.viewer.trace"):
         w.record(2, world(np.arange(14).reshape(7, 2), [0, 0, 0, 1, 1, 1, 1]), report)
     w.close()
     t = read_trace(tmp_path)

@@ -11,7 +11,8 @@ from behaviours.base import BehaviourReport
 from behaviours.contract import Observation
 from platforms.base import WorldState
 from tools.config import ConfigError, config_from_dict
-from tools.trace import (
+from tools.trial import run_trial
+from tools.viewer.trace import (
     CARRIED_NONE,
     CARRIED_UNKNOWN,
     TRACE_DIR,
@@ -21,7 +22,6 @@ from tools.trace import (
     chunk_name,
     read_trace,
 )
-from tools.trial import run_trial
 from visionmap.geometry import ARENA_CORNER_RADIUS_M, ARENA_WIDTH_M
 from visionmap.types import LocalMap, OccupancyGrid
 

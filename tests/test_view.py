@@ -17,15 +17,15 @@ import pytest
 
 from tools.cli import main
 from tools.config import config_from_dict
-from tools.trace import TRACE_DIR, chunk_name, read_trace
 from tools.trial import run_trial
-from tools.view import (
+from tools.viewer.server import (
     ViewError,
     export_html,
     make_server,
     serving,
     trial_info,
 )
+from tools.viewer.trace import TRACE_DIR, chunk_name, read_trace
 
 logging.getLogger("platforms.pybullet_sim.physics").setLevel(logging.ERROR)
 SECRET = "top-secret-beside-the-trial"
@@ -188,7 +188,8 @@ def test_trial_files_are_served_read_only(server, trial):
         "/%2e%2e/secret.txt",
         "/secret.txt",
         "/viewer.js/../../secret.txt",
-        "/view.py",
+        "/server.py",
+        "/trace.py",
         "/viewer/viewer.js",
         "/etc/passwd",
     ],

@@ -17,9 +17,9 @@ from pathlib import Path
 import pytest
 
 from tools.config import config_from_dict
-from tools.trace import TRACE_DIR, chunk_name, read_trace
 from tools.trial import run_trial
-from tools.view import export_html, serving
+from tools.viewer.server import export_html, serving
+from tools.viewer.trace import TRACE_DIR, chunk_name, read_trace
 
 logging.getLogger("platforms.pybullet_sim.physics").setLevel(logging.ERROR)
 

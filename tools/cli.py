@@ -22,16 +22,14 @@ from collections.abc import Sequence
 def build_parser() -> argparse.ArgumentParser:
     from tools import (
         behaviours_cmd,
-        calibrate,
         report,
         rescore,
-        sim_calibrate,
         srv1_emulator,
         sweep,
-        synth,
         trial,
-        view,
     )
+    from tools.calibration import calibrate, sim_calibrate, synth
+    from tools.viewer import server
 
     p = argparse.ArgumentParser(
         prog="cachecons",
@@ -48,7 +46,7 @@ def build_parser() -> argparse.ArgumentParser:
     rescore.add_parser(sub)
     report.add_parser(sub)
     srv1_emulator.add_parser(sub)
-    view.add_parser(sub)
+    server.add_parser(sub)
     for command in sub.choices.values():  # -v also works after the subcommand
         command.add_argument(
             "-v", "--verbose", action="count", default=argparse.SUPPRESS, help="more log output"

@@ -94,7 +94,7 @@ from tools.rundir import (
     write_json,
 )
 from tools.steploop import Moment, Observer, StepLoop, Swarm, disturb
-from tools.trace import TRACE_DIR, start_trace
+from tools.viewer.trace import TRACE_DIR, start_trace
 from visionmap.geometry import ARENA_WIDTH_M
 
 log = logging.getLogger(__name__)
@@ -715,7 +715,7 @@ class _Flush:
 
 
 class _TraceObserver:
-    """The viewer's trace (:class:`tools.trace.TraceWriter`), at the steps it is due."""
+    """The viewer's trace (:class:`tools.viewer.trace.TraceWriter`), at the steps it is due."""
 
     def __init__(self, trace: Any) -> None:
         self.trace = trace

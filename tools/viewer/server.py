@@ -4,16 +4,16 @@
 default) and opens the browser; ``--export OUT.html`` writes the same page as
 one self-contained file instead (data and code inside; it needs no network).
 
-The page (``tools/viewer/``: HTML, CSS and JavaScript on a canvas, no
-libraries) draws the arena to scale, the pucks in the simulator's display
-colours, each robot with its heading and its carried puck, and each robot's
-cache points (squares in the colour they belong to, edged in the robot's
-colour); beside it, PC against step with a cursor at the shown step, the
-trial's STC, TWC and final PC, and the config.  It replays the trial's trace
-(``trace/``, every ``outputs.trace_every`` steps, see :mod:`tools.trace`);
-a trial directory without one replays ``robots.csv`` and ``pucks.csv`` at
-the metric interval.  Served against a running trial the page polls the
-server and follows the files as they grow.
+The page (``index.html``, ``viewer.css`` and ``viewer.js`` beside this module:
+HTML, CSS and JavaScript on a canvas, no libraries) draws the arena to scale,
+the pucks in the simulator's display colours, each robot with its heading and
+its carried puck, and each robot's cache points (squares in the colour they
+belong to, edged in the robot's colour); beside it, PC against step with a
+cursor at the shown step, the trial's STC, TWC and final PC, and the config.
+It replays the trial's trace (``trace/``, every ``outputs.trace_every``
+steps, see :mod:`tools.viewer.trace`); a trial directory without one replays
+``robots.csv`` and ``pucks.csv`` at the metric interval.  Served against a
+running trial the page polls the server and follows the files as they grow.
 
 The server answers GET and HEAD only, and only these paths:
 
@@ -56,7 +56,7 @@ import numpy as np
 from tools import rundir
 from tools.config import ConfigError
 from tools.rundir import atomic_write
-from tools.trace import (
+from tools.viewer.trace import (
     CARRIED_NONE,
     CARRIED_UNKNOWN,
     TRACE_DIR,
@@ -73,8 +73,8 @@ VIEW_FORMAT = "cachecons-view/1"
 """The ``format`` of ``/api/trial`` and of the data an exported page holds."""
 DEFAULT_PORT = 8765
 """The port ``cachecons view`` serves on unless told otherwise."""
-VIEWER_DIR = Path(__file__).with_name("viewer")
-"""The page's files (package data)."""
+VIEWER_DIR = Path(__file__).parent
+"""The page's files (package data, beside this module)."""
 _STATIC = {
     "/viewer.js": ("viewer.js", "text/javascript; charset=utf-8"),
     "/viewer.css": ("viewer.css", "text/css; charset=utf-8"),
@@ -374,7 +374,7 @@ class TrialSource:
         else:
             source, every = "csv", config["every"]
             key = (_mtime_ns(self.dir / "pucks.csv"), _mtime_ns(self.dir / "robots.csv"))
-            from tools.trace import robot_shape_m
+            from tools.viewer.trace import robot_shape_m
 
             shape = robot_shape_m(config["platform"])
             if self._csv_cache is None or self._csv_cache[0] != key:

@@ -336,7 +336,7 @@ def _fit_and_save(
     if phase2 is not None:
         cal.export_phase2(phase2)
     if overlay is not None and img is not None:
-        from tools.overlay import draw_calibration_overlay
+        from tools.calibration.overlay import draw_calibration_overlay
 
         draw_calibration_overlay(img, cal, overlay)
     return CalibrationReport(cal, quality, loo_m, forced=bool(quality.problems))

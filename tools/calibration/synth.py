@@ -15,7 +15,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from tools.calibrate import image_size_arg
+from tools.calibration.calibrate import image_size_arg
 from visionmap import calibration as C
 from visionmap import synthetic as S
 

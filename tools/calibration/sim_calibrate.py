@@ -227,7 +227,7 @@ CLICK_SCALE_RANGE = (1, 8)
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
-    from tools.calibrate import bounded
+    from tools.calibration.calibrate import bounded
 
     p = sub.add_parser(
         "sim-calibrate",
