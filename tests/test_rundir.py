@@ -156,7 +156,7 @@ def test_two_trials_started_at_once_on_one_out_one_runs_the_other_is_refused(tmp
 
 @pytest.mark.slow  # a real trial in a subprocess, refused three ways, killed and resumed
 def test_a_running_trial_holds_its_directory_and_a_killed_one_resumes(tmp_path, capsys):
-    from tools.viewer.server import trial_info
+    from tools.viewer.source import trial_info
 
     p = write_config(tmp_path, SMALL | {"steps": 100_000})
     out = tmp_path / "out"

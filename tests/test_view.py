@@ -18,13 +18,9 @@ import pytest
 from tools.cli import main
 from tools.config import config_from_dict
 from tools.trial import run_trial
-from tools.viewer.server import (
-    ViewError,
-    export_html,
-    make_server,
-    serving,
-    trial_info,
-)
+from tools.viewer.export import export_html
+from tools.viewer.server import make_server, serving
+from tools.viewer.source import ViewError, trial_info
 from tools.viewer.trace import TRACE_DIR, chunk_name, read_trace
 
 logging.getLogger("platforms.pybullet_sim.physics").setLevel(logging.ERROR)

@@ -18,7 +18,8 @@ import pytest
 
 from tools.config import config_from_dict
 from tools.trial import run_trial
-from tools.viewer.server import export_html, serving
+from tools.viewer.export import export_html
+from tools.viewer.server import serving
 from tools.viewer.trace import TRACE_DIR, chunk_name, read_trace
 
 logging.getLogger("platforms.pybullet_sim.physics").setLevel(logging.ERROR)
