@@ -66,10 +66,12 @@ import json
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Annotated, Any, ClassVar, Literal
 
 import cv2
 import numpy as np
 import yaml
+from pydantic import BeforeValidator, ValidationInfo, field_validator
 from scipy.optimize import linear_sum_assignment, minimize
 from scipy.spatial import cKDTree
 
@@ -79,7 +81,7 @@ from visionmap.camera import FisheyeCamera
 from visionmap.errors import InputError
 from visionmap.geometry import PUCK_DOT_RADIUS_M
 from visionmap.palette import Palette
-from visionmap.suggest import did_you_mean
+from visionmap.schema import Schema, parse
 from visionmap.synthetic import GRID_X_M, GRID_Y_M
 from visionmap.textfile import read_utf8
 
@@ -201,51 +203,70 @@ PAPER_GRID = GridLayout(GRID_X_M, GRID_Y_M)
 """The paper's grid: rows 35.56, 25.40, 15.24 and 5.08 cm ahead (far to near), columns
 every 10.16 cm from 30.48 cm left to 30.48 cm right (REFERENCE section 7)."""
 
-_LAYOUT_KEYS = {"format", "description", "units", "rows", "columns", "absent", "disc_radius"}
 _UNITS = {"m": 1.0, "cm": 0.01, "mm": 0.001}
 
 
-def _read_layout_mapping(p: Path) -> dict:
-    """A layout file's YAML: a mapping of known keys, of this format."""
-    if not p.is_file():
-        raise GridLayoutError(
-            f"{p}: " + ("is a directory, not a grid layout" if p.is_dir() else "no such file")
-        )
-    text = read_utf8(p, error=GridLayoutError)
+def _numbers(value: Any, info: ValidationInfo) -> tuple[float, ...]:
+    """``rows`` or ``columns``: a list of numbers (numbers written 1e3 are strings to
+    YAML 1.1: strings that read as numbers count)."""
+    unit = info.data.get("units", "m")
+    if not isinstance(value, list) or not value or len(value) > MAX_GRID_POINTS:
+        raise ValueError(f"must be a list of 1 to {MAX_GRID_POINTS} numbers ({unit})")
     try:
-        d = yaml.safe_load(text)
-    except (yaml.YAMLError, RecursionError) as e:
-        raise GridLayoutError(f"{p}: not valid YAML: {e}") from None
-    if not isinstance(d, dict):
-        raise GridLayoutError(f"{p}: must be a mapping with keys 'rows' and 'columns'")
-    for k in d:
-        if k not in _LAYOUT_KEYS:
-            raise GridLayoutError(
-                f"{p}: {k}: unknown key{did_you_mean(str(k), sorted(_LAYOUT_KEYS))} "
-                f"(allowed: {sorted(_LAYOUT_KEYS)})"
-            )
-    if "format" in d and d["format"] != LAYOUT_FORMAT:
-        raise GridLayoutError(f"{p}: format: must be {LAYOUT_FORMAT!r}, got {d['format']!r}")
-    return d
+        if any(isinstance(x, bool) or not isinstance(x, int | float | str) for x in value):
+            raise ValueError
+        return tuple(float(x) for x in value)
+    except (ValueError, OverflowError):
+        raise ValueError(f"must be numbers ({unit}), got {value!r}") from None
 
 
-def _layout_numbers(p: Path, d: dict, key: str, unit: str) -> tuple[float, ...]:
-    """``d[key]``, a list of numbers in ``unit``, in metres."""
-    v = d.get(key)
-    if not isinstance(v, list) or not v or len(v) > MAX_GRID_POINTS:
-        raise GridLayoutError(
-            f"{p}: {key}: must be a list of 1 to {MAX_GRID_POINTS} numbers ({unit})"
+class GridLayoutFile(Schema):
+    """The schema of a grid layout YAML file (:func:`load_grid_layout` shows one).
+
+    Lengths are in ``units``; rows and columns of ``absent`` count from 1.
+    """
+
+    say_kind: ClassVar[bool] = True
+
+    format: Literal["cachecons-grid/1"] = LAYOUT_FORMAT
+    description: str = ""
+    units: Literal["m", "cm", "mm"] = "m"
+    rows: Annotated[tuple[float, ...], BeforeValidator(_numbers)]
+    columns: Annotated[tuple[float, ...], BeforeValidator(_numbers)]
+    absent: tuple[tuple[int, int], ...] = ()
+    disc_radius: float | None = None
+    """The coloured disc's radius; :data:`PUCK_DOT_RADIUS_M` by default."""
+
+    @field_validator("absent", mode="before")
+    @classmethod
+    def _pairs(cls, value: Any) -> tuple[tuple[int, int], ...]:
+        if not isinstance(value, list) or not all(
+            isinstance(a, list)
+            and len(a) == 2
+            and all(isinstance(i, int) and not isinstance(i, bool) for i in a)
+            for a in value
+        ):
+            raise ValueError("must be a list of [row, column] pairs (from 1)")
+        return tuple((a[0], a[1]) for a in value)
+
+    @field_validator("disc_radius", mode="before")
+    @classmethod
+    def _radius(cls, value: Any, info: ValidationInfo) -> Any:
+        if value is not None and (isinstance(value, bool) or not isinstance(value, int | float)):
+            raise ValueError(f"must be a number ({info.data.get('units', 'm')}), got {value!r}")
+        return value
+
+    def layout(self) -> GridLayout:
+        """The layout in metres, 0-based (its own checks raise without the file's name)."""
+        scale = _UNITS[self.units]
+        return GridLayout(
+            rows_x_m=tuple(x * scale for x in self.rows),
+            columns_y_m=tuple(y * scale for y in self.columns),
+            absent=frozenset((r - 1, c - 1) for r, c in self.absent),
+            disc_radius_m=(
+                PUCK_DOT_RADIUS_M if self.disc_radius is None else self.disc_radius * scale
+            ),
         )
-    out = []
-    for x in v:
-        # Numbers written 1e3 are strings to YAML 1.1: strings that read as numbers count.
-        try:
-            if isinstance(x, bool) or not isinstance(x, int | float | str):
-                raise ValueError
-            out.append(float(x) * _UNITS[unit])
-        except (ValueError, OverflowError):
-            raise GridLayoutError(f"{p}: {key}: must be numbers ({unit}), got {v!r}") from None
-    return tuple(out)
 
 
 def load_grid_layout(path: str | Path) -> GridLayout:
@@ -270,33 +291,20 @@ def load_grid_layout(path: str | Path) -> GridLayout:
         Naming the file and the field.
     """
     p = Path(path)
-    d = _read_layout_mapping(p)
-    unit = d.get("units", "m")
-    if not isinstance(unit, str) or unit not in _UNITS:
-        raise GridLayoutError(f"{p}: units: must be one of {list(_UNITS)}, got {unit!r}")
-    scale = _UNITS[unit]
-    for key in ("rows", "columns"):
-        if key not in d:
-            raise GridLayoutError(f"{p}: {key}: missing")
-    rows, cols = _layout_numbers(p, d, "rows", unit), _layout_numbers(p, d, "columns", unit)
-    absent_raw = d.get("absent", [])
-    if not isinstance(absent_raw, list) or not all(
-        isinstance(a, list)
-        and len(a) == 2
-        and all(isinstance(i, int) and not isinstance(i, bool) for i in a)
-        for a in absent_raw
-    ):
-        raise GridLayoutError(f"{p}: absent: must be a list of [row, column] pairs (from 1)")
-    radius = d.get("disc_radius", PUCK_DOT_RADIUS_M / scale)
-    if isinstance(radius, bool) or not isinstance(radius, int | float):
-        raise GridLayoutError(f"{p}: disc_radius: must be a number ({unit}), got {radius!r}")
-    try:
-        return GridLayout(
-            rows_x_m=rows,
-            columns_y_m=cols,
-            absent=frozenset((r - 1, c - 1) for r, c in absent_raw),
-            disc_radius_m=float(radius) * scale,
+    if not p.is_file():
+        raise GridLayoutError(
+            f"{p}: " + ("is a directory, not a grid layout" if p.is_dir() else "no such file")
         )
+    text = read_utf8(p, error=GridLayoutError)
+    try:
+        d = yaml.safe_load(text)
+    except (yaml.YAMLError, RecursionError) as e:
+        raise GridLayoutError(f"{p}: not valid YAML: {e}") from None
+    if not isinstance(d, dict):
+        raise GridLayoutError(f"{p}: must be a mapping with keys 'rows' and 'columns'")
+    layout_file = parse(GridLayoutFile, d, error=GridLayoutError, source=str(p))
+    try:
+        return layout_file.layout()
     except GridLayoutError as e:
         raise GridLayoutError(f"{p}: {e}") from None
 

@@ -18,15 +18,17 @@ radius and minimum blob area.  Radii and areas are given for the palette's
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
+from typing import Annotated, Any, ClassVar
 
 import yaml
+from pydantic import BeforeValidator, Field, field_validator
 
 from visionmap import labels as L
 from visionmap.errors import InputError
+from visionmap.schema import Schema, parse
 from visionmap.suggest import did_you_mean
 from visionmap.textfile import read_utf8
 
@@ -112,15 +114,12 @@ class Palette:
         return Palette(self.name, self.reference_size, self.obstacle, self.robot, self.pucks[:n])
 
 
-_CLASS_KEYS = {"hsv", "erode_px", "min_area_px", "display_bgr", "name"}
-_TOP_KEYS = {"format", "name", "description", "reference_size", "obstacle", "robot", "pucks"}
+HSV_MAX = (179, 255, 255)
+"""The top of each HSV channel, in OpenCV's convention."""
+REFERENCE_SIZE_MAX = 16384
+"""The largest ``reference_size`` side, in pixels."""
 
-
-def _unknown(path: str, where: str, key: str, allowed: set[str]) -> PaletteError:
-    return PaletteError(
-        f"{path}: {where}{key}: unknown key{did_you_mean(key, sorted(allowed))} "
-        f"(allowed: {sorted(allowed)})"
-    )
+HsvRange = tuple[tuple[int, int, int], tuple[int, int, int]]
 
 
 def _ints(value: object, n: int) -> bool:
@@ -132,84 +131,116 @@ def _ints(value: object, n: int) -> bool:
     )
 
 
-def _parse_class(path: str, where: str, d: object, label: int, name: str | None) -> ColourClass:
-    if not isinstance(d, dict):
-        raise PaletteError(f"{path}: {where}: must be a mapping with keys {sorted(_CLASS_KEYS)}")
-    for k in d:
-        if k not in _CLASS_KEYS:
-            raise _unknown(path, f"{where}.", k, _CLASS_KEYS)
-    nm = d.get("name", name)
-    if not isinstance(nm, str) or not nm:
-        raise PaletteError(f"{path}: {where}.name: must be a non-empty string")
-    ranges = d.get("hsv")
-    if not isinstance(ranges, list) or not ranges:
-        raise PaletteError(f"{path}: {where}.hsv: must be a list of [[h, s, v], [h, s, v]] ranges")
-    out = []
-    for i, r in enumerate(ranges):
-        if not (isinstance(r, list) and len(r) == 2 and all(_ints(b, 3) for b in r)):
-            raise PaletteError(
-                f"{path}: {where}.hsv[{i}]: must be [[h, s, v], [h, s, v]] of integers, got {r!r}"
+def _hsv_range(r: Any) -> HsvRange:
+    """One ``[[h, s, v], [h, s, v]]`` range, low to high in every channel."""
+    if not (isinstance(r, list) and len(r) == 2 and all(_ints(b, 3) for b in r)):
+        raise ValueError(f"must be [[h, s, v], [h, s, v]] of integers, got {r!r}")
+    lo, hi = (tuple(b) for b in r)
+    for j, (a, b, top) in enumerate(zip(lo, hi, HSV_MAX, strict=True)):
+        if not (0 <= a <= b <= top):
+            raise ValueError(
+                f"channel {'hsv'[j]} must satisfy 0 <= low <= high <= {top}, got {a}..{b}"
             )
-        lo, hi = (tuple(b) for b in r)
-        for j, (a, b, top) in enumerate(zip(lo, hi, (179, 255, 255), strict=True)):
-            if not (0 <= a <= b <= top):
-                raise PaletteError(
-                    f"{path}: {where}.hsv[{i}]: channel {'hsv'[j]} must satisfy "
-                    f"0 <= low <= high <= {top}, got {a}..{b}"
-                )
-        out.append((lo, hi))
-    erode = d.get("erode_px", 0)
-    if not _ints([erode], 1) or not 0 <= erode <= 5:
-        raise PaletteError(f"{path}: {where}.erode_px: must be an integer in 0..5, got {erode!r}")
-    area = d.get("min_area_px", 0)
-    if (
-        not isinstance(area, int | float)
-        or isinstance(area, bool)
-        or not math.isfinite(area)
-        or area < 0
-    ):
-        raise PaletteError(f"{path}: {where}.min_area_px: must be a number >= 0, got {area!r}")
-    disp = d.get("display_bgr", [128, 128, 128])
-    if not _ints(disp, 3) or not all(0 <= x <= 255 for x in disp):
-        raise PaletteError(f"{path}: {where}.display_bgr: must be [b, g, r] in 0..255")
-    disp_t = tuple(disp)
-    return ColourClass(nm, label, tuple(out), erode, float(area), disp_t)  # type: ignore[arg-type]
+    return lo, hi  # type: ignore[return-value]
+
+
+class _ClassEntry(Schema):
+    """A colour class in a palette file: ``obstacle``, ``robot`` or one of ``pucks``."""
+
+    say_kind: ClassVar[bool] = True
+
+    name: str = ""
+    """The class's name (a puck colour's is required); empty when not given."""
+    hsv: list[Annotated[HsvRange, BeforeValidator(_hsv_range)]]
+    erode_px: int = Field(0, ge=0, le=5)
+    min_area_px: Annotated[float, Field(ge=0, allow_inf_nan=False)] = 0.0
+    display_bgr: tuple[int, int, int] = (128, 128, 128)
+
+    @field_validator("hsv", mode="before")
+    @classmethod
+    def _ranges(cls, value: Any) -> Any:
+        if not isinstance(value, list) or not value:
+            raise ValueError("must be a list of [[h, s, v], [h, s, v]] ranges")
+        return value
+
+    @field_validator("name")
+    @classmethod
+    def _named(cls, value: str) -> str:
+        if not value:  # a default is not validated: this is a name given empty
+            raise ValueError("must be a non-empty string")
+        return value
+
+    @field_validator("display_bgr", mode="before")
+    @classmethod
+    def _bgr(cls, value: Any) -> tuple[int, ...]:
+        if not _ints(value, 3) or not all(0 <= x <= 255 for x in value):
+            raise ValueError("must be [b, g, r] in 0..255")
+        return tuple(value)
+
+    def colour_class(self, label: int, name: str) -> ColourClass:
+        return ColourClass(
+            self.name or name,
+            label,
+            tuple(self.hsv),
+            self.erode_px,
+            self.min_area_px,
+            self.display_bgr,
+        )
+
+
+class PaletteFile(Schema):
+    """The schema of a palette YAML file (the module docstring shows one)."""
+
+    say_kind: ClassVar[bool] = True
+
+    format: str | None = None
+    name: str | None = None
+    """The palette's name; the file's stem by default."""
+    description: str = ""
+    reference_size: tuple[int, int] = (160, 120)
+    obstacle: _ClassEntry
+    robot: _ClassEntry
+    pucks: list[_ClassEntry]
+
+    @field_validator("reference_size", mode="before")
+    @classmethod
+    def _size(cls, value: Any) -> tuple[int, ...]:
+        if not _ints(value, 2) or min(value) <= 0 or max(value) > REFERENCE_SIZE_MAX:
+            raise ValueError(f"must be [width, height] > 0 in pixels, got {value!r}")
+        return tuple(value)
+
+    @field_validator("pucks", mode="before")
+    @classmethod
+    def _colours(cls, value: Any) -> Any:
+        if not isinstance(value, list) or not 1 <= len(value) <= L.MAX_PUCK_COLOURS:
+            raise ValueError(f"must be a list of 1..{L.MAX_PUCK_COLOURS} colours")
+        return value
+
+    @field_validator("pucks")
+    @classmethod
+    def _unique(cls, value: list[_ClassEntry]) -> list[_ClassEntry]:
+        names = [c.name for c in value if c.name]
+        if len(set(names)) != len(names):
+            raise ValueError(f"colour names must be unique, got {names}")
+        return value
 
 
 def palette_from_dict(d: object, *, source: str = "<dict>") -> Palette:
     """Build a palette from parsed YAML; errors name ``source`` and the field."""
     if not isinstance(d, dict):
-        raise PaletteError(f"{source}: must be a mapping with keys {sorted(_TOP_KEYS)}")
-    for k in d:
-        if k not in _TOP_KEYS:
-            raise _unknown(source, "", k, _TOP_KEYS)
-    for k in ("obstacle", "robot", "pucks"):
-        if k not in d:
-            raise PaletteError(f"{source}: {k}: missing")
-    ref = d.get("reference_size", [160, 120])
-    if not _ints(ref, 2) or min(ref) <= 0 or max(ref) > 16384:
         raise PaletteError(
-            f"{source}: reference_size: must be [width, height] > 0 in pixels, got {ref!r}"
+            f"{source}: must be a mapping with keys {sorted(PaletteFile.model_fields)}"
         )
-    ref_t = (ref[0], ref[1])
-    name = d.get("name", Path(source).stem)
-    if not isinstance(name, str):
-        raise PaletteError(f"{source}: name: must be a string, got {name!r}")
-    pucks = d["pucks"]
-    if not isinstance(pucks, list) or not 1 <= len(pucks) <= L.MAX_PUCK_COLOURS:
-        raise PaletteError(f"{source}: pucks: must be a list of 1..{L.MAX_PUCK_COLOURS} colours")
-    pcs = tuple(
-        _parse_class(source, f"pucks[{k}]", p, L.puck_label(k), None) for k, p in enumerate(pucks)
-    )
-    names = [c.name for c in pcs]
-    if len(set(names)) != len(names):
-        raise PaletteError(f"{source}: pucks: colour names must be unique, got {names}")
+    f = parse(PaletteFile, d, error=PaletteError, source=source)
+    for k, c in enumerate(f.pucks):
+        if not c.name:
+            raise PaletteError(f"{source}: pucks[{k}].name: missing")
     return Palette(
-        name=name,
-        reference_size=ref_t,
-        obstacle=_parse_class(source, "obstacle", d["obstacle"], L.OBSTACLE, "obstacle"),
-        robot=_parse_class(source, "robot", d["robot"], L.ROBOT, "robot"),
-        pucks=pcs,
+        name=Path(source).stem if f.name is None else f.name,
+        reference_size=f.reference_size,
+        obstacle=f.obstacle.colour_class(L.OBSTACLE, "obstacle"),
+        robot=f.robot.colour_class(L.ROBOT, "robot"),
+        pucks=tuple(c.colour_class(L.puck_label(k), "") for k, c in enumerate(f.pucks)),
     )
 
 

@@ -26,7 +26,7 @@ import types
 import typing
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any, TypeVar
+from typing import Any, ClassVar, TypeVar
 
 import annotated_types as at
 from pydantic import BaseModel, ConfigDict, ValidationError
@@ -40,6 +40,12 @@ class Schema(BaseModel):
     """Base of every file's schema: frozen, strict types, no unknown keys."""
 
     model_config = ConfigDict(extra="forbid", strict=True, frozen=True)
+
+    say_kind: ClassVar[bool] = False
+    """How a value of the wrong type is told about: by the kind of value wanted, with its
+    range (``must be an integer in 0..5, got True``), or by its Python type (``must be
+    int, got True``, as the trial config always has).  A value out of range is told its
+    range either way (``must be in 0..5, got 6``)."""
 
 
 @dataclass(frozen=True)
@@ -69,6 +75,7 @@ _TYPE_NAMES = {
     "finite_number": "a finite number",
 }
 _RANGE_TYPES = {"greater_than", "greater_than_equal", "less_than", "less_than_equal"}
+_KINDS = {int: "an integer", float: "a number", str: "a string", bool: "true or false"}
 
 
 def yaml_path(loc: Sequence[str | int], prefix: str = "") -> str:
@@ -134,7 +141,26 @@ def _walk(model: type[BaseModel], loc: Sequence[str | int]) -> tuple[FieldInfo |
 
 
 def _number(value: Any) -> str:
+    if value == math.pi:
+        return "pi"
     return f"{value:g}" if isinstance(value, float) else str(value)
+
+
+def _metadata(field: FieldInfo | None) -> list[Any]:
+    """A field's constraints and notes, with those inside its type (``Annotated[...] | None``)."""
+    if field is None:
+        return []
+    out = list(field.metadata)
+    todo = [field.annotation]
+    while todo:
+        tp = todo.pop()
+        if typing.get_origin(tp) is typing.Annotated:
+            for m in typing.get_args(tp)[1:]:
+                out.extend(m.metadata if isinstance(m, FieldInfo) else [m])
+            todo.append(typing.get_args(tp)[0])
+        elif typing.get_origin(tp) in (typing.Union, types.UnionType):
+            todo.extend(typing.get_args(tp))
+    return out
 
 
 def describe_range(field: FieldInfo | None, tp: Any = float) -> str:
@@ -152,7 +178,7 @@ def describe_range(field: FieldInfo | None, tp: Any = float) -> str:
     """
     bounds: dict[str, Any] = {}
     note = ""
-    for m in field.metadata if field is not None else ():
+    for m in _metadata(field):
         for kind in (at.Gt, at.Ge, at.Lt, at.Le):
             if isinstance(m, kind):
                 bounds[kind.__name__.lower()] = getattr(m, kind.__name__.lower())
@@ -199,14 +225,25 @@ def format_error(
 ) -> str:
     """The one-line message of ``error`` (its first problem), as :func:`parse` raises it.
 
+    An unknown key comes first: it is most often a misspelt one, which would
+    otherwise show as a missing or defaulted key elsewhere.
+
     ``source`` is the file (or what stands for it) and ``prefix`` the YAML path of
     ``model``'s data inside it (``platform.params``), both optional.
     """
-    e = error.errors(include_url=False)[0]
+    errors = error.errors(include_url=False)
+    e = next((e for e in errors if e["type"] == "extra_forbidden"), errors[0])
     loc, kind, value = tuple(e["loc"]), e["type"], e.get("input")
     field, tp = _walk(model, loc)
     path = yaml_path(loc, prefix)
-    if kind == "extra_forbidden":
+    parent = _unwrap(_walk(model, loc[:-1])[1]) if loc else model
+    say_kind = getattr(parent, "say_kind", False) and field is not None
+    if say_kind and kind in _TYPE_NAMES and _unwrap(tp) in _KINDS:
+        what = _KINDS[_unwrap(tp)]
+        if _unwrap(tp) in (int, float) and describe_range(field, tp) != "in range":
+            what += f" {describe_range(field, tp)}"
+        text = f"must be {what}, got {value!r}"
+    elif kind == "extra_forbidden":
         allowed = _allowed_keys(model, loc[:-1])
         key = str(loc[-1])
         text = f"unknown key{did_you_mean(key, allowed)} (allowed: {', '.join(sorted(allowed))})"
@@ -216,7 +253,8 @@ def format_error(
         text = f"must be {describe_range(field, tp)}, got {_shown(value, tp)}"
     elif kind == "literal_error":
         allowed = [str(a) for a in typing.get_args(_unwrap(tp))]
-        text = f"must be one of {', '.join(allowed)}, got {value!r}{did_you_mean(value, allowed)}"
+        one_of = f"{allowed[0]!r}" if len(allowed) == 1 else f"one of {', '.join(allowed)}"
+        text = f"must be {one_of}, got {value!r}{did_you_mean(value, allowed)}"
     elif kind in ("value_error", "assertion_error"):
         text = str(e.get("ctx", {}).get("error", e["msg"]))
     elif kind in _TYPE_NAMES:

@@ -6,10 +6,11 @@ import json
 import math
 import zipfile
 import zlib
-from dataclasses import dataclass
 from pathlib import Path
+from typing import Annotated, Any, ClassVar, Literal
 
 import numpy as np
+from pydantic import BeforeValidator, Field
 
 from visionmap.calibration.clicks import validate_clicks
 from visionmap.calibration.common import (
@@ -21,6 +22,7 @@ from visionmap.calibration.common import (
 from visionmap.calibration.griddata import _Triangulation
 from visionmap.calibration.table import Calibration
 from visionmap.camera import FisheyeCamera
+from visionmap.schema import Schema, parse
 from visionmap.suggest import did_you_mean
 
 _ARRAYS = {
@@ -35,61 +37,70 @@ _ARRAYS = {
 }
 
 
-_META_KEYS = {"format", "version", "image_size", "method", "max_range_m", "source", "camera"}
-_CAMERA_KEYS = {
-    "image_size",
-    "f_px",
-    "cx_px",
-    "cy_px",
-    "radial",
-    "tangential",
-    "aspect",
-    "rotvec",
-    "position_m",
-    "theta_max_rad",
-}
-
-
 def _real(value: object) -> bool:
     return isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
 
 
-def _check_camera_dict(p: Path, d: object, size: tuple[int, int]) -> FisheyeCamera:
-    where = f"{p}: metadata.camera"
-    if not isinstance(d, dict):
-        raise CalibrationInputError(f"{where}: must be a mapping of the camera's parameters")
-    unknown = sorted(set(d) - _CAMERA_KEYS)
-    if unknown:
-        raise CalibrationInputError(f"{where}.{unknown[0]}: unknown key")
-    for k in ("f_px", "cx_px", "cy_px", "position_m"):
-        if k not in d:
-            raise CalibrationInputError(f"{where}.{k}: missing")
-    lengths = {"image_size": 2, "tangential": 2, "rotvec": 3, "position_m": 3}
-    for k, v in d.items():
-        if k in lengths:
-            ok = isinstance(v, list) and len(v) == lengths[k] and all(map(_real, v))
-            shape = f"a list of {lengths[k]} numbers"
-        elif k == "radial":
-            ok = isinstance(v, list) and len(v) <= 6 and all(map(_real, v))
-            shape = "a list of at most 6 numbers"
-        else:
-            ok = _real(v) or (k == "theta_max_rad" and v is None)
-            shape = "a number"
-        if not ok:
-            raise CalibrationInputError(f"{where}.{k}: must be {shape}, got {v!r}")
-    if "image_size" in d and tuple(d["image_size"]) != size:
-        raise CalibrationInputError(
-            f"{where}.image_size: {d['image_size']} differs from metadata.image_size {list(size)}"
-        )
-    if not d["f_px"] > 0:
-        raise CalibrationInputError(f"{where}.f_px: must be > 0, got {d['f_px']!r}")
-    theta = d.get("theta_max_rad")
-    if theta is not None and not 0 < theta < math.pi:
-        raise CalibrationInputError(f"{where}.theta_max_rad: must be in (0, pi), got {theta!r}")
-    try:
-        return FisheyeCamera.from_dict({"image_size": list(size), **d})
-    except (KeyError, TypeError, ValueError) as e:
-        raise CalibrationInputError(f"{where}: {e}") from None
+def _reals(n: int, *, at_most: bool = False) -> Any:
+    """A list of ``n`` (or at most ``n``) finite numbers, kept as written."""
+    shape = f"a list of {'at most ' if at_most else ''}{n} numbers"
+
+    def check(v: Any) -> Any:
+        if not (
+            isinstance(v, list) and (len(v) <= n if at_most else len(v) == n) and all(map(_real, v))
+        ):
+            raise ValueError(f"must be {shape}, got {v!r}")
+        return v
+
+    return Annotated[list[Any], BeforeValidator(check)]
+
+
+_Finite = Annotated[float, Field(allow_inf_nan=False)]
+
+
+class CameraMetadata(Schema):
+    """``metadata.camera``: the ``model`` calibration's camera (:meth:`FisheyeCamera.to_dict`)."""
+
+    say_kind: ClassVar[bool] = True
+
+    # A key left out takes the camera's default; written, it must be a value (not null).
+    image_size: _reals(2) = None  # type: ignore[valid-type]
+    f_px: Annotated[float, Field(gt=0, allow_inf_nan=False)]
+    cx_px: _Finite
+    cy_px: _Finite
+    radial: _reals(6, at_most=True) = None  # type: ignore[valid-type]
+    tangential: _reals(2) = None  # type: ignore[valid-type]
+    aspect: _Finite = None  # type: ignore[assignment]
+    rotvec: _reals(3) = None  # type: ignore[valid-type]
+    position_m: _reals(3)  # type: ignore[valid-type]
+    theta_max_rad: Annotated[float, Field(gt=0, lt=math.pi, allow_inf_nan=False)] | None = None
+
+
+def _image_size(value: Any) -> tuple[int, int]:
+    if not (
+        isinstance(value, list)
+        and len(value) == 2
+        and all(isinstance(s, int) and not isinstance(s, bool) for s in value)
+    ):
+        raise ValueError(f"must be [width, height] in pixels, got {value!r}")
+    return _check_image_size((value[0], value[1]))
+
+
+class CalibrationMetadata(Schema):
+    """The schema of a calibration file's ``metadata``: a JSON object.
+
+    ``format`` and ``version`` say which file this is, and are checked first.
+    """
+
+    say_kind: ClassVar[bool] = True
+
+    format: str
+    version: int
+    image_size: Annotated[tuple[int, int], BeforeValidator(_image_size)]
+    method: Literal[METHODS]  # type: ignore[valid-type]
+    max_range_m: Annotated[float, Field(gt=0, allow_inf_nan=False)]
+    source: str = ""
+    camera: CameraMetadata | None = None
 
 
 def _read_npz(p: Path) -> dict[str, np.ndarray]:
@@ -126,8 +137,8 @@ def _check_arrays(p: Path, data: dict[str, np.ndarray]) -> None:
             raise CalibrationInputError(f"{p}: {k}: must be {what}, got dtype {data[k].dtype}")
 
 
-def _read_metadata(p: Path, data: dict[str, np.ndarray]) -> dict:
-    """The metadata, a JSON object of known keys, of this format and version."""
+def _read_metadata(p: Path, data: dict[str, np.ndarray]) -> CalibrationMetadata:
+    """The metadata: a JSON object of this format and version, of the schema's fields."""
     if data["metadata"].shape != ():
         raise CalibrationInputError(f"{p}: metadata: must be one JSON string")
     try:
@@ -136,9 +147,12 @@ def _read_metadata(p: Path, data: dict[str, np.ndarray]) -> dict:
         raise CalibrationInputError(f"{p}: metadata: not valid JSON ({e})") from None
     if not isinstance(meta, dict):
         raise CalibrationInputError(f"{p}: metadata: must be a JSON object")
-    unknown = sorted(set(meta) - _META_KEYS)
-    if unknown:
-        raise CalibrationInputError(f"{p}: metadata.{unknown[0]}: unknown key")
+    unknown = sorted(set(meta) - set(CalibrationMetadata.model_fields))
+    if unknown:  # before the format: a misspelt key is not another format
+        raise CalibrationInputError(
+            f"{p}: metadata.{unknown[0]}: unknown key"
+            f"{did_you_mean(unknown[0], CalibrationMetadata.model_fields)}"
+        )
     if meta.get("format") != "cachecons-calibration":
         raise CalibrationInputError(f"{p}: metadata.format is not 'cachecons-calibration'")
     if meta.get("version") != FORMAT_VERSION:
@@ -146,68 +160,30 @@ def _read_metadata(p: Path, data: dict[str, np.ndarray]) -> dict:
             f"{p}: metadata.version {meta.get('version')!r} is not supported "
             f"(expected {FORMAT_VERSION})"
         )
-    for k in ("image_size", "method", "max_range_m"):
-        if k not in meta:
-            raise CalibrationInputError(f"{p}: metadata.{k}: missing")
-    return meta
-
-
-@dataclass(frozen=True)
-class _Metadata:
-    """The metadata's fields, checked."""
-
-    image_size: tuple[int, int]
-    method: str
-    max_range_m: float
-    source: str
-    camera: FisheyeCamera | None
-
-
-def _metadata_image_size(p: Path, raw_size: object) -> tuple[int, int]:
-    if not (
-        isinstance(raw_size, list)
-        and len(raw_size) == 2
-        and all(isinstance(s, int) and not isinstance(s, bool) for s in raw_size)
-    ):
-        raise CalibrationInputError(
-            f"{p}: metadata.image_size: must be [width, height] in pixels, got {raw_size!r}"
-        )
-    try:
-        return _check_image_size((raw_size[0], raw_size[1]))
-    except ValueError as e:
-        raise CalibrationInputError(f"{p}: metadata.image_size: {e}") from None
-
-
-def _check_metadata(p: Path, meta: dict) -> _Metadata:
-    size = _metadata_image_size(p, meta["image_size"])
-    method = meta["method"]
-    if method not in METHODS:
-        raise CalibrationInputError(
-            f"{p}: metadata.method: must be one of {list(METHODS)}, got {method!r}"
-            f"{did_you_mean(str(method), METHODS)}"
-        )
-    max_range = meta["max_range_m"]
-    if not (_real(max_range) and max_range > 0):
-        raise CalibrationInputError(
-            f"{p}: metadata.max_range_m: must be a number > 0, got {max_range!r}"
-        )
-    source = meta.get("source", "")
-    if not isinstance(source, str):
-        raise CalibrationInputError(f"{p}: metadata.source: must be a string, got {source!r}")
-    cam = None
-    if method == "model":
-        if meta.get("camera") is None:
-            raise CalibrationInputError(f"{p}: metadata.camera: missing (the model's camera)")
-        cam = _check_camera_dict(p, meta["camera"], size)
-    elif meta.get("camera") is not None:
-        raise CalibrationInputError(f"{p}: metadata.camera: must be null for method 'griddata'")
-    return _Metadata(
-        image_size=size,
-        method=str(method),
-        max_range_m=float(max_range),
-        source=source,
-        camera=cam,
+    return parse(
+        CalibrationMetadata, meta, error=CalibrationInputError, source=str(p), prefix="metadata"
     )
+
+
+def _check_metadata(p: Path, meta: CalibrationMetadata, raw: dict) -> FisheyeCamera | None:
+    """The camera the metadata's method needs (the model's), checked against its image."""
+    where = f"{p}: metadata.camera"
+    if meta.method != "model":
+        if meta.camera is not None:
+            raise CalibrationInputError(f"{where}: must be null for method {meta.method!r}")
+        return None
+    if meta.camera is None:
+        raise CalibrationInputError(f"{where}: missing (the model's camera)")
+    size = meta.image_size
+    if meta.camera.image_size is not None and tuple(meta.camera.image_size) != size:
+        raise CalibrationInputError(
+            f"{where}.image_size: {meta.camera.image_size} differs from metadata.image_size "
+            f"{list(size)}"
+        )
+    try:  # from the values as written, as the camera saved them
+        return FisheyeCamera.from_dict({"image_size": list(size), **raw["camera"]})
+    except (KeyError, TypeError, ValueError) as e:
+        raise CalibrationInputError(f"{where}: {e}") from None
 
 
 def _check_shapes(p: Path, data: dict[str, np.ndarray], size: tuple[int, int]) -> None:
@@ -246,7 +222,8 @@ def load(path: str | Path) -> Calibration:
     p = Path(path)
     data = _read_npz(p)
     _check_arrays(p, data)
-    meta = _check_metadata(p, _read_metadata(p, data))
+    meta = _read_metadata(p, data)
+    camera = _check_metadata(p, meta, json.loads(str(data["metadata"])))
     _check_shapes(p, data, meta.image_size)
     uv, xy = validate_clicks(
         data["clicks_uv"].astype(float),
@@ -270,7 +247,7 @@ def load(path: str | Path) -> Calibration:
         clicks_uv=uv,
         clicks_xy_m=xy,
         inliers=data["inliers"].astype(bool),
-        camera=meta.camera,
+        camera=camera,
         max_range_m=meta.max_range_m,
         source=meta.source,
         _tri=tri,
