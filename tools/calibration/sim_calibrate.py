@@ -21,6 +21,7 @@ import argparse
 import logging
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import cv2
 import numpy as np
@@ -64,10 +65,50 @@ def run_sim_calibrate(
     resolution, as a careful person would click on a zoomed picture, so that
     the clicks are sub-pixel exact at 160x120.
     """
-    from platforms.pybullet_sim.cameras import RenderedCamera
-    from platforms.pybullet_sim.physics import GRIPPER_CENTRE_XY_M, PhysicsWorld
-    from platforms.pybullet_sim.sim import IMAGE_SIZE, SIM_CAMERA
+    from platforms.pybullet_sim.physics import GRIPPER_CENTRE_XY_M
+    from platforms.pybullet_sim.sim import IMAGE_SIZE
 
+    _check_options(face_px=face_px, click_scale=click_scale, max_range_m=max_range_m)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    xy, col = _grid_world(GRIPPER_CENTRE_XY_M[0])
+    pal = load_palette(builtin_palette_path("sim")).with_colours(2)
+    image, big, body, hole = _render_grid(xy, col, face_px=face_px, click_scale=click_scale)
+    uv = _click_pucks(big, pal, xy, col, click_scale=click_scale)
+    found = np.isfinite(uv[:, 0])
+    if found.sum() < 20:
+        raise ValueError(
+            f"sim-calibrate found only {int(found.sum())} of 28 grid pucks in the rendered view "
+            f"(face_px {face_px}, click_scale {click_scale}); a larger --face-px shows more"
+        )
+    paths = _output_paths(out, IMAGE_SIZE)
+    clicks_text = _clicks_text(uv[found], xy[found])
+    # The fit reads the clicks as written (3 decimals), exactly as `cachecons calibrate`
+    # would read the file.
+    uv2, xy2 = C.load_clicks_text(clicks_text, source=str(paths["clicks"]), image_size=IMAGE_SIZE)
+    cal = C.fit(
+        uv2,
+        xy2,
+        IMAGE_SIZE,
+        "model",
+        gripper_body=body,
+        gripper_hole=hole,
+        max_range_m=max_range_m,
+        source=f"cachecons sim-calibrate ({paths['clicks'].name})",
+    )
+    quality = C.assess(cal)
+    if quality.problems:
+        raise ValueError(
+            "sim-calibrate: the fit cannot be a real camera: " + "; ".join(quality.problems)
+        )
+    _write_outputs(paths, image=image, body=body, hole=hole, clicks_text=clicks_text, xy=xy)
+    cal.save(paths["calibration"])
+    loo = C.leave_one_out(uv2, xy2, IMAGE_SIZE, "model")
+    return SimCalibrationReport(cal, paths, loo, _error_against_truth(cal), int(found.sum()))
+
+
+def _check_options(*, face_px: int, click_scale: int, max_range_m: float) -> None:
+    """Raise ``ValueError`` naming the first option out of its range."""
     lo, hi = FACE_PX_RANGE
     if not (isinstance(face_px, int) and lo <= face_px <= hi):
         raise ValueError(f"face_px must be an integer in {lo}..{hi}, got {face_px!r}")
@@ -76,22 +117,24 @@ def run_sim_calibrate(
         raise ValueError(f"click_scale must be an integer in {lo}..{hi}, got {click_scale!r}")
     if not 0 < max_range_m <= 100:
         raise ValueError(f"max_range_m must be in (0, 100] m, got {max_range_m!r}")
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    xy, col = _grid_world(GRIPPER_CENTRE_XY_M[0])
-    pal = load_palette(builtin_palette_path("sim")).with_colours(2)
+
+
+def _render_grid(
+    xy: np.ndarray, col: np.ndarray, *, face_px: int, click_scale: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The grid laid out before a simulated robot, seen: ``(image, big, body, hole)``.
+
+    ``image`` is the camera's view, ``big`` the floor and pucks rendered
+    ``click_scale`` times larger (to find the pucks in), ``body`` and ``hole``
+    the gripper masks (bool, the camera's size).
+    """
+    from platforms.pybullet_sim.cameras import RenderedCamera
+    from platforms.pybullet_sim.physics import PhysicsWorld
+    from platforms.pybullet_sim.sim import IMAGE_SIZE, SIM_CAMERA
+
     with PhysicsWorld(n_robots=1, n_pucks=29, n_colours=2, seed=0) as world:
         world.set_robot_poses(np.array([[0.0, 0.0, 0.0]]))
-        colours = world.puck_colours
-        # Give every grid slot a puck of its colour; the spare puck goes far behind.
-        order = np.empty(28, int)
-        free = {k: list(np.flatnonzero(colours == k)) for k in (0, 1)}
-        for i in range(28):
-            order[i] = free[int(col[i])].pop(0)
-        spare = [k for v in free.values() for k in v]
-        world.set_puck_positions_m(xy, indices=order)
-        world.set_puck_positions_m(np.array([[-0.6, 0.6]] * len(spare)), indices=spare)
-        world.sync_visuals()
+        order = _lay_out_grid(world, xy, col)
         cam = RenderedCamera(world.client_id, SIM_CAMERA, face_px=face_px, floor_only=False)
         image = cam.render((0.0, 0.0, 0.0))
         seg = cam.segmentation((0.0, 0.0, 0.0))
@@ -103,29 +146,63 @@ def run_sim_calibrate(
             floor_only=True,
         )
         big = big_cam.render((0.0, 0.0, 0.0))
-        ids = world.body_ids()
-        body = np.isin(seg, [ids.robots[0], *ids.robot_parts[0]])
-        # Grown by a pixel: edge pixels mix the robot's colours with the floor's and
-        # would read as a wall, a robot or a puck sliver right beside the robot.
-        # (Perception also ignores robot pixels on the body's edge; see
-        # visionmap.perceive._own_edge.)
-        body = cv2.dilate(body.astype(np.uint8), np.ones((3, 3), np.uint8)) > 0
-        # Hole: pixels that see a puck in the pocket, at the centre and pushed back.
-        hole = np.zeros_like(body)
-        grip_puck = order[27 - 3]  # nearest row, middle column
-        for dx in (0.0, -0.004, 0.004):
-            for dy in (-0.004, 0.0, 0.004):
-                world.set_puck_positions_m(
-                    np.array([[GRIPPER_CENTRE_XY_M[0] + dx, dy]]), indices=[grip_puck]
-                )
-                world.sync_visuals([grip_puck])
-                seg_h = cam.segmentation((0.0, 0.0, 0.0))
-                ids = world.body_ids()
-                hole |= (seg_h == ids.pucks[grip_puck]) | (seg_h == ids.dots[grip_puck])
-        hole &= ~body
-        world.set_puck_positions_m(xy[24:25], indices=[grip_puck])
+        body, hole = _gripper_masks(world, cam, seg, order, xy)
+    return image, big, body, hole
 
-    # Find the pucks as a person would click them: blob centroids of the discs.
+
+def _lay_out_grid(world: Any, xy: np.ndarray, col: np.ndarray) -> np.ndarray:
+    """Give every grid slot a puck of its colour (the spare puck far behind); the pucks' order."""
+    colours = world.puck_colours
+    order = np.empty(28, int)
+    free = {k: list(np.flatnonzero(colours == k)) for k in (0, 1)}
+    for i in range(28):
+        order[i] = free[int(col[i])].pop(0)
+    spare = [k for v in free.values() for k in v]
+    world.set_puck_positions_m(xy, indices=order)
+    world.set_puck_positions_m(np.array([[-0.6, 0.6]] * len(spare)), indices=spare)
+    world.sync_visuals()
+    return order
+
+
+def _gripper_masks(
+    world: Any, cam: Any, seg: np.ndarray, order: np.ndarray, xy: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """``(body, hole)``: the pixels that see the robot itself, and a puck in its pocket."""
+    from platforms.pybullet_sim.physics import GRIPPER_CENTRE_XY_M
+
+    ids = world.body_ids()
+    body = np.isin(seg, [ids.robots[0], *ids.robot_parts[0]])
+    # Grown by a pixel: edge pixels mix the robot's colours with the floor's and
+    # would read as a wall, a robot or a puck sliver right beside the robot.
+    # (Perception also ignores robot pixels on the body's edge; see
+    # visionmap.perceive._own_edge.)
+    body = cv2.dilate(body.astype(np.uint8), np.ones((3, 3), np.uint8)) > 0
+    # Hole: pixels that see a puck in the pocket, at the centre and pushed back.
+    hole = np.zeros_like(body)
+    grip_puck = order[27 - 3]  # nearest row, middle column
+    for dx in (0.0, -0.004, 0.004):
+        for dy in (-0.004, 0.0, 0.004):
+            world.set_puck_positions_m(
+                np.array([[GRIPPER_CENTRE_XY_M[0] + dx, dy]]), indices=[grip_puck]
+            )
+            world.sync_visuals([grip_puck])
+            seg_h = cam.segmentation((0.0, 0.0, 0.0))
+            ids = world.body_ids()
+            hole |= (seg_h == ids.pucks[grip_puck]) | (seg_h == ids.dots[grip_puck])
+    hole &= ~body
+    world.set_puck_positions_m(xy[24:25], indices=[grip_puck])
+    return body, hole
+
+
+def _click_pucks(
+    big: np.ndarray, pal: Any, xy: np.ndarray, col: np.ndarray, *, click_scale: int
+) -> np.ndarray:
+    """The pucks as a person would click them: blob centroids of the discs in ``big``.
+
+    Returns ``(28, 2)`` pixels of the camera's own size, NaN for a puck not found.
+    """
+    from platforms.pybullet_sim.sim import SIM_CAMERA
+
     lab = segment(big, pal)
     expect = SIM_CAMERA.project(np.c_[xy, np.full(28, S.PUCK_HEIGHT_M)])
     uv = np.full((28, 2), np.nan)
@@ -145,15 +222,12 @@ def run_sim_calibrate(
             if d[i] < 6.0 and area > best_area[i]:
                 uv[i] = c
                 best_area[i] = area
-    found = np.isfinite(uv[:, 0])
-    if found.sum() < 20:
-        raise ValueError(
-            f"sim-calibrate found only {int(found.sum())} of 28 grid pucks in the rendered view "
-            f"(face_px {face_px}, click_scale {click_scale}); a larger --face-px shows more"
-        )
-    uv_f, xy_f = uv[found], xy[found]
-    tag = f"{IMAGE_SIZE[0]}x{IMAGE_SIZE[1]}"
-    paths = {
+    return uv
+
+
+def _output_paths(out: Path, image_size: tuple[int, int]) -> dict[str, Path]:
+    tag = f"{image_size[0]}x{image_size[1]}"
+    return {
         "image": out / f"grid_{tag}.png",
         "clicks": out / f"clicks_{tag}.csv",
         "gripper_body": out / f"gripper_body_{tag}.png",
@@ -161,29 +235,27 @@ def run_sim_calibrate(
         "calibration": out / f"calibration_{tag}.npz",
         "grid_layout": out / "grid_layout.yaml",
     }
+
+
+def _clicks_text(uv: np.ndarray, xy: np.ndarray) -> str:
+    """The clicked-point CSV in the original format (pixels; ground in cm)."""
     lines = ["xi,yi,Xr,Yr"] + [
         f"{u:.3f},{v:.3f},{x * 100:.4f},{y * 100:.4f}"
-        for (u, v), (x, y) in zip(uv_f, xy_f, strict=True)
+        for (u, v), (x, y) in zip(uv, xy, strict=True)
     ]
-    clicks_text = "\n".join(lines) + "\n"
-    # The fit reads the clicks as written (3 decimals), exactly as `cachecons calibrate`
-    # would read the file.
-    uv2, xy2 = C.load_clicks_text(clicks_text, source=str(paths["clicks"]), image_size=IMAGE_SIZE)
-    cal = C.fit(
-        uv2,
-        xy2,
-        IMAGE_SIZE,
-        "model",
-        gripper_body=body,
-        gripper_hole=hole,
-        max_range_m=max_range_m,
-        source=f"cachecons sim-calibrate ({paths['clicks'].name})",
-    )
-    quality = C.assess(cal)
-    if quality.problems:
-        raise ValueError(
-            "sim-calibrate: the fit cannot be a real camera: " + "; ".join(quality.problems)
-        )
+    return "\n".join(lines) + "\n"
+
+
+def _write_outputs(
+    paths: dict[str, Path],
+    *,
+    image: np.ndarray,
+    body: np.ndarray,
+    hole: np.ndarray,
+    clicks_text: str,
+    xy: np.ndarray,
+) -> None:
+    """Write the grid image, the gripper masks, the clicks and the grid's layout."""
     for key, arr in (
         ("image", image),
         ("gripper_body", body.astype(np.uint8) * 255),
@@ -199,9 +271,15 @@ def run_sim_calibrate(
             "on the simulated gripper's centre"
         ).encode(),
     )
-    cal.save(paths["calibration"])
-    loo = C.leave_one_out(uv2, xy2, IMAGE_SIZE, "model")
-    # Against the truth: the puck-top plane seen through the simulator's true camera.
+
+
+def _error_against_truth(cal: C.Calibration) -> np.ndarray:
+    """Ground error (m) of ``cal`` per valid pixel within 40 cm, against the true camera.
+
+    The truth is the puck-top plane seen through the simulator's own camera.
+    """
+    from platforms.pybullet_sim.sim import IMAGE_SIZE, SIM_CAMERA
+
     w, h = IMAGE_SIZE
     uu, vv = np.meshgrid(np.arange(w, dtype=float), np.arange(h, dtype=float))
     truth = SIM_CAMERA.floor_points(np.c_[uu.ravel(), vv.ravel()], plane_z_m=S.PUCK_HEIGHT_M)
@@ -209,8 +287,7 @@ def run_sim_calibrate(
     both = np.isfinite(truth[:, 0]) & np.isfinite(ours[:, 0])
     with np.errstate(invalid="ignore"):
         near = np.hypot(ours[:, 0], ours[:, 1]) < 0.4
-    err = np.linalg.norm(ours[both & near] - truth[both & near], axis=1)
-    return SimCalibrationReport(cal, paths, loo, err, int(found.sum()))
+    return np.linalg.norm(ours[both & near] - truth[both & near], axis=1)
 
 
 def _png(arr: np.ndarray, path: Path) -> bytes:
