@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -17,6 +18,16 @@ from tools.rundir import atomic_write
 from visionmap.geometry import PUCK_RADIUS_M
 
 ROBOT_OUTLINE_RGB = ((0.1, 0.1, 0.1), (0.35, 0.35, 0.9), (0.9, 0.5, 0.1), (0.2, 0.6, 0.6))
+DEFAULT_ROBOT_OUTLINE_M = (
+    (-0.126, 0.0),
+    (-0.116, 0.057),
+    (0.025, 0.057),
+    (0.076, 0.033),
+    (0.076, -0.033),
+    (0.025, -0.057),
+    (-0.116, -0.057),
+)
+"""The robot's outline in its own frame (m) where the caller gives none."""
 
 
 def draw_snapshot(
@@ -59,67 +70,19 @@ def draw_snapshot(
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from matplotlib.lines import Line2D
-    from matplotlib.patches import Circle, FancyBboxPatch, Polygon
 
     hw = half_width_m
     fig, ax = plt.subplots(figsize=(5, 5.9 if legend else 5), dpi=dpi)
-    ax.add_patch(
-        FancyBboxPatch(
-            (-hw + corner_radius_m, -hw + corner_radius_m),
-            2 * (hw - corner_radius_m),
-            2 * (hw - corner_radius_m),
-            boxstyle=f"round,pad={corner_radius_m}",
-            fill=False,
-            lw=2.0,
-            ec="black",
-        )
-    )
-    xy = np.asarray(puck_xy_m, float).reshape(-1, 2)
-    for (x, y), k in zip(xy.tolist(), np.asarray(puck_colour).tolist(), strict=True):
-        ax.add_patch(Circle((x, y), puck_radius_m, fc=colour_rgb[k], ec="0.3", lw=0.4))
+    _draw_arena(ax, hw, corner_radius_m)
+    _draw_pucks(ax, puck_xy_m, puck_colour, colour_rgb, puck_radius_m)
     poses = np.asarray(robot_poses, float).reshape(-1, 3)
     carry = list(carrying) if carrying is not None else [False] * len(poses)
-    outline = (
-        np.asarray(robot_outline_m, float)
-        if robot_outline_m is not None
-        else np.array(
-            [
-                [-0.126, 0.0],
-                [-0.116, 0.057],
-                [0.025, 0.057],
-                [0.076, 0.033],
-                [0.076, -0.033],
-                [0.025, -0.057],
-                [-0.116, -0.057],
-            ]
-        )
+    outline = np.asarray(
+        robot_outline_m if robot_outline_m is not None else DEFAULT_ROBOT_OUTLINE_M, float
     )
-    for r, (x, y, th) in enumerate(poses.tolist()):
-        c, s = np.cos(th), np.sin(th)
-        pts = np.c_[
-            x + c * outline[:, 0] - s * outline[:, 1], y + s * outline[:, 0] + c * outline[:, 1]
-        ]
-        col = ROBOT_OUTLINE_RGB[r % len(ROBOT_OUTLINE_RGB)]
-        ax.add_patch(Polygon(pts, closed=True, fc=(0.75, 0.8, 1.0), ec=col, lw=1.2, alpha=0.9))
-        ax.plot([x, x + 0.08 * c], [y, y + 0.08 * s], color=col, lw=1.0)
-        if carry[r]:
-            ax.add_patch(Circle((x + 0.061 * c, y + 0.061 * s), 0.02, fc="black", ec="none"))
+    _draw_robots(ax, poses, carry, outline)
     if cache_points_m is not None:
-        cp = np.asarray(cache_points_m, float)
-        for r in range(cp.shape[0]):
-            col = ROBOT_OUTLINE_RGB[r % len(ROBOT_OUTLINE_RGB)]
-            for k in range(cp.shape[1]):
-                if np.isfinite(cp[r, k]).all():
-                    ax.plot(
-                        cp[r, k, 0],
-                        cp[r, k, 1],
-                        marker="s",
-                        ms=7,
-                        mfc=colour_rgb[k],
-                        mec=col,
-                        mew=1.5,
-                    )
+        _draw_cache_points(ax, np.asarray(cache_points_m, float), colour_rgb)
     m = hw * 1.05
     ax.set_xlim(-m, m)
     ax.set_ylim(-m, m)
@@ -129,44 +92,7 @@ def draw_snapshot(
     if title:
         ax.set_title(title, fontsize=9)
     if legend:
-        names = list(colour_names) if colour_names is not None else []
-        handles = [
-            Line2D(
-                [],
-                [],
-                ls="",
-                marker="o",
-                ms=7,
-                mfc=colour_rgb[k],
-                mec="0.3",
-                label=f"puck: {names[k] if k < len(names) else f'colour {k}'}",
-            )
-            for k in range(len(colour_rgb))
-        ]
-        handles += [
-            Line2D(
-                [],
-                [],
-                ls="",
-                marker="p",
-                ms=9,
-                mfc=(0.75, 0.8, 1.0),
-                mec="0.1",
-                label="robot (edge colour: which)",
-            ),
-            Line2D([], [], ls="", marker="o", ms=5, mfc="black", mec="none", label="carried puck"),
-            Line2D(
-                [],
-                [],
-                ls="",
-                marker="s",
-                ms=7,
-                mfc="white",
-                mec="0.1",
-                mew=1.5,
-                label="cache point (fill: puck colour)",
-            ),
-        ]
+        handles = _legend_handles(colour_rgb, colour_names)
         fig.legend(handles=handles, loc="lower center", ncol=3, fontsize=7, frameon=False)
         fig.tight_layout(rect=(0, 0.02 + 0.03 * math.ceil(len(handles) / 3), 1, 1))
     else:
@@ -178,6 +104,122 @@ def draw_snapshot(
     finally:
         plt.close(fig)
     return p
+
+
+def _draw_arena(ax: Any, half_width_m: float, corner_radius_m: float) -> None:
+    """The arena's wall: a square of half width ``half_width_m`` with rounded corners."""
+    from matplotlib.patches import FancyBboxPatch
+
+    hw = half_width_m
+    ax.add_patch(
+        FancyBboxPatch(
+            (-hw + corner_radius_m, -hw + corner_radius_m),
+            2 * (hw - corner_radius_m),
+            2 * (hw - corner_radius_m),
+            boxstyle=f"round,pad={corner_radius_m}",
+            fill=False,
+            lw=2.0,
+            ec="black",
+        )
+    )
+
+
+def _draw_pucks(
+    ax: Any,
+    puck_xy_m: np.ndarray,
+    puck_colour: np.ndarray,
+    colour_rgb: Sequence[Sequence[float]],
+    puck_radius_m: float,
+) -> None:
+    """Each puck as a disc in its colour."""
+    from matplotlib.patches import Circle
+
+    xy = np.asarray(puck_xy_m, float).reshape(-1, 2)
+    for (x, y), k in zip(xy.tolist(), np.asarray(puck_colour).tolist(), strict=True):
+        ax.add_patch(Circle((x, y), puck_radius_m, fc=colour_rgb[k], ec="0.3", lw=0.4))
+
+
+def _draw_robots(ax: Any, poses: np.ndarray, carry: list[bool], outline: np.ndarray) -> None:
+    """Each robot as its outline edged in its own colour, a heading tick, a dot if it carries."""
+    from matplotlib.patches import Circle, Polygon
+
+    for r, (x, y, th) in enumerate(poses.tolist()):
+        c, s = np.cos(th), np.sin(th)
+        pts = np.c_[
+            x + c * outline[:, 0] - s * outline[:, 1], y + s * outline[:, 0] + c * outline[:, 1]
+        ]
+        col = ROBOT_OUTLINE_RGB[r % len(ROBOT_OUTLINE_RGB)]
+        ax.add_patch(Polygon(pts, closed=True, fc=(0.75, 0.8, 1.0), ec=col, lw=1.2, alpha=0.9))
+        ax.plot([x, x + 0.08 * c], [y, y + 0.08 * s], color=col, lw=1.0)
+        if carry[r]:
+            ax.add_patch(Circle((x + 0.061 * c, y + 0.061 * s), 0.02, fc="black", ec="none"))
+
+
+def _draw_cache_points(
+    ax: Any, cache_points_m: np.ndarray, colour_rgb: Sequence[Sequence[float]]
+) -> None:
+    """Each robot's cache points: squares in the puck colour, edged in the robot's colour."""
+    cp = cache_points_m
+    for r in range(cp.shape[0]):
+        col = ROBOT_OUTLINE_RGB[r % len(ROBOT_OUTLINE_RGB)]
+        for k in range(cp.shape[1]):
+            if np.isfinite(cp[r, k]).all():
+                ax.plot(
+                    cp[r, k, 0],
+                    cp[r, k, 1],
+                    marker="s",
+                    ms=7,
+                    mfc=colour_rgb[k],
+                    mec=col,
+                    mew=1.5,
+                )
+
+
+def _legend_handles(
+    colour_rgb: Sequence[Sequence[float]], colour_names: Sequence[str] | None
+) -> list[Any]:
+    """The legend's entries: one per puck colour, then the robot, a carried puck, a cache point."""
+    from matplotlib.lines import Line2D
+
+    names = list(colour_names) if colour_names is not None else []
+    handles = [
+        Line2D(
+            [],
+            [],
+            ls="",
+            marker="o",
+            ms=7,
+            mfc=colour_rgb[k],
+            mec="0.3",
+            label=f"puck: {names[k] if k < len(names) else f'colour {k}'}",
+        )
+        for k in range(len(colour_rgb))
+    ]
+    handles += [
+        Line2D(
+            [],
+            [],
+            ls="",
+            marker="p",
+            ms=9,
+            mfc=(0.75, 0.8, 1.0),
+            mec="0.1",
+            label="robot (edge colour: which)",
+        ),
+        Line2D([], [], ls="", marker="o", ms=5, mfc="black", mec="none", label="carried puck"),
+        Line2D(
+            [],
+            [],
+            ls="",
+            marker="s",
+            ms=7,
+            mfc="white",
+            mec="0.1",
+            mew=1.5,
+            label="cache point (fill: puck colour)",
+        ),
+    ]
+    return handles
 
 
 def draw_frame(
