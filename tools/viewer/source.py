@@ -193,36 +193,9 @@ def _csv_frames(
     lies in the gripper's pocket (else :data:`CARRIED_UNKNOWN`)."""
     colours = config["colours"]
     c = len(colours)
-    index = {name: k for k, name in enumerate(colours)}
-    ph, prows = _csv_rows(d / "pucks.csv")
-    rh, rrows = _csv_rows(d / "robots.csv")
-    stop = None
-    pucks: dict[int, list[list[float]]] = {}
-    puck_colour: list[int] = []
-    try:
-        ps, pj, px, py, pcol = (ph.index(k) for k in ("step", "puck", "x_m", "y_m", "colour"))
-        for row in prows:
-            s, j = int(row[ps]), int(row[pj])
-            pucks.setdefault(s, []).append([float(row[px]), float(row[py])])
-            if len(pucks) == 1 and j == len(puck_colour):
-                puck_colour.append(index.get(row[pcol], 0))
-    except (ValueError, IndexError):
-        stop = "pucks.csv has a damaged row"
-    robots: dict[int, list[list[Any]]] = {}
-    try:
-        cols = ["step", "x_m", "y_m", "theta_rad", "state", "carrying"]
-        rs, rx, ry, rt, rst, rc = (rh.index(k) for k in cols)
-        cache_cols = [
-            [rh.index(f"cache_x_{n}"), rh.index(f"cache_y_{n}"), rh.index(f"cache_size_{n}")]
-            for n in colours
-        ]
-        for row in rrows:
-            cache = [[float(row[a]), float(row[b]), float(row[s])] for a, b, s in cache_cols]
-            robots.setdefault(int(row[rs]), []).append(
-                [float(row[rx]), float(row[ry]), float(row[rt]), row[rst], int(row[rc]), cache]
-            )
-    except (ValueError, IndexError):
-        stop = "robots.csv has a damaged row"
+    pucks, puck_colour, puck_stop = _csv_pucks(d / "pucks.csv", colours)
+    robots, robot_stop = _csv_robots(d / "robots.csv", colours)
+    stop = robot_stop if robot_stop is not None else puck_stop
     n_p, n_r = config["pucks"], config["robots"]
     steps = [s for s in sorted(pucks) if len(pucks[s]) == n_p and len(robots.get(s, ())) == n_r]
     states: list[str] = []
@@ -263,6 +236,53 @@ def _csv_frames(
         stop=stop,
     )
     return frames, puck_colour
+
+
+def _csv_pucks(
+    path: Path, colours: list[str]
+) -> tuple[dict[int, list[list[float]]], list[int], str | None]:
+    """``pucks.csv``: positions by step, each puck's colour at the first step, and why it stops.
+
+    The reading stops at the first damaged row (the third value says so; None
+    when every row was read)."""
+    index = {name: k for k, name in enumerate(colours)}
+    ph, prows = _csv_rows(path)
+    pucks: dict[int, list[list[float]]] = {}
+    puck_colour: list[int] = []
+    try:
+        ps, pj, px, py, pcol = (ph.index(k) for k in ("step", "puck", "x_m", "y_m", "colour"))
+        for row in prows:
+            s, j = int(row[ps]), int(row[pj])
+            pucks.setdefault(s, []).append([float(row[px]), float(row[py])])
+            if len(pucks) == 1 and j == len(puck_colour):
+                puck_colour.append(index.get(row[pcol], 0))
+    except (ValueError, IndexError):
+        return pucks, puck_colour, "pucks.csv has a damaged row"
+    return pucks, puck_colour, None
+
+
+def _csv_robots(path: Path, colours: list[str]) -> tuple[dict[int, list[list[Any]]], str | None]:
+    """``robots.csv`` by step: each robot's ``[x, y, theta, state, carrying, caches]``.
+
+    ``caches`` holds ``[x, y, size]`` per colour.  The reading stops at the
+    first damaged row (the second value says so; None when every row was read)."""
+    rh, rrows = _csv_rows(path)
+    robots: dict[int, list[list[Any]]] = {}
+    try:
+        cols = ["step", "x_m", "y_m", "theta_rad", "state", "carrying"]
+        rs, rx, ry, rt, rst, rc = (rh.index(k) for k in cols)
+        cache_cols = [
+            [rh.index(f"cache_x_{n}"), rh.index(f"cache_y_{n}"), rh.index(f"cache_size_{n}")]
+            for n in colours
+        ]
+        for row in rrows:
+            cache = [[float(row[a]), float(row[b]), float(row[s])] for a, b, s in cache_cols]
+            robots.setdefault(int(row[rs]), []).append(
+                [float(row[rx]), float(row[ry]), float(row[rt]), row[rst], int(row[rc]), cache]
+            )
+    except (ValueError, IndexError):
+        return robots, "robots.csv has a damaged row"
+    return robots, None
 
 
 def _carried_colour(
