@@ -29,7 +29,7 @@ from pydantic import Field, field_validator, model_validator
 
 from platforms.base import WorldSpec
 from visionmap.errors import InputError
-from visionmap.geometry import ARENA_SCALE_MAX
+from visionmap.geometry import ARENA_SCALE_MAX, MAX_PUCKS
 from visionmap.labels import DEFAULT_PUCK_COLOURS, MAX_PUCK_COLOURS
 from visionmap.schema import Note, Schema, parse
 from visionmap.suggest import did_you_mean
@@ -48,7 +48,7 @@ class ArenaConfig(Schema):
 class PuckConfig(Schema):
     """``pucks``: how many, and how many colours (or their names, from the sim palette)."""
 
-    count: int = Field(40, ge=0, le=5000)
+    count: int = Field(40, ge=0, le=MAX_PUCKS)
     colours: int = Field(2, ge=1, le=MAX_PUCK_COLOURS)
     modified_placement: bool = False
 

@@ -23,3 +23,5 @@ ARENA_CORNER_RADIUS_M = 0.155
 ARENA_SCALE_MAX = 16.0
 """The largest arena scale (16 times 1.87 m across): a config's ``arena.scale`` is in
 ``(0, ARENA_SCALE_MAX]``, and placement looks for a fitting arena up to it."""
+MAX_PUCKS = 5000
+"""The most pucks a config may ask for (``pucks.count``)."""

@@ -81,7 +81,7 @@ from visionmap.camera import FisheyeCamera
 from visionmap.errors import InputError
 from visionmap.geometry import PUCK_DOT_RADIUS_M
 from visionmap.palette import Palette
-from visionmap.schema import Schema, parse
+from visionmap.schema import SayKind, Schema, parse
 from visionmap.synthetic import GRID_X_M, GRID_Y_M
 from visionmap.textfile import read_utf8
 
@@ -226,7 +226,7 @@ class GridLayoutFile(Schema):
     Lengths are in ``units``; rows and columns of ``absent`` count from 1.
     """
 
-    say_kind: ClassVar[bool] = True
+    say_kind: ClassVar[SayKind] = "always"
 
     format: Literal["cachecons-grid/1"] = LAYOUT_FORMAT
     description: str = ""

@@ -28,7 +28,7 @@ from pydantic import BeforeValidator, Field, field_validator
 
 from visionmap import labels as L
 from visionmap.errors import InputError
-from visionmap.schema import Schema, parse
+from visionmap.schema import SayKind, Schema, parse
 from visionmap.suggest import did_you_mean
 from visionmap.textfile import read_utf8
 
@@ -147,7 +147,7 @@ def _hsv_range(r: Any) -> HsvRange:
 class _ClassEntry(Schema):
     """A colour class in a palette file: ``obstacle``, ``robot`` or one of ``pucks``."""
 
-    say_kind: ClassVar[bool] = True
+    say_kind: ClassVar[SayKind] = "always"
 
     name: str = ""
     """The class's name (a puck colour's is required); empty when not given."""
@@ -191,7 +191,7 @@ class _ClassEntry(Schema):
 class PaletteFile(Schema):
     """The schema of a palette YAML file (the module docstring shows one)."""
 
-    say_kind: ClassVar[bool] = True
+    say_kind: ClassVar[SayKind] = "always"
 
     format: str | None = None
     name: str | None = None

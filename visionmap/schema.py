@@ -26,7 +26,7 @@ import types
 import typing
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any, ClassVar, TypeVar
+from typing import Any, ClassVar, Literal, TypeVar
 
 import annotated_types as at
 from pydantic import BaseModel, ConfigDict, ValidationError
@@ -35,17 +35,21 @@ from pydantic.fields import FieldInfo
 from visionmap.errors import InputError
 from visionmap.suggest import did_you_mean
 
+SayKind = Literal["never", "for a wrong type", "always"]
+
 
 class Schema(BaseModel):
     """Base of every file's schema: frozen, strict types, no unknown keys."""
 
     model_config = ConfigDict(extra="forbid", strict=True, frozen=True)
 
-    say_kind: ClassVar[bool] = False
-    """How a value of the wrong type is told about: by the kind of value wanted, with its
-    range (``must be an integer in 0..5, got True``), or by its Python type (``must be
-    int, got True``, as the trial config always has).  A value out of range is told its
-    range either way (``must be in 0..5, got 6``)."""
+    say_kind: ClassVar[SayKind] = "never"
+    """Whether a message names the kind of number wanted with its range: ``"always"``
+    (``must be an integer in 0..5, got 6``), ``"for a wrong type"`` (``must be a number
+    > 0, got 'wide'``, but ``must be > 0, got -3.0``), or ``"never"`` (``must be in
+    0..5, got 6``; ``must be int, got 'many'``, as the trial config always has)."""
+    key_called: ClassVar[str] = "key"
+    """What a message calls one of this model's keys (``unknown key``)."""
 
 
 @dataclass(frozen=True)
@@ -237,18 +241,24 @@ def format_error(
     field, tp = _walk(model, loc)
     path = yaml_path(loc, prefix)
     parent = _unwrap(_walk(model, loc[:-1])[1]) if loc else model
-    say_kind = getattr(parent, "say_kind", False) and field is not None
-    if say_kind and kind in _TYPE_NAMES and _unwrap(tp) in _KINDS:
+    style = getattr(parent, "say_kind", "never") if field is not None else "never"
+    if _unwrap(tp) in _KINDS and (
+        (style != "never" and kind in _TYPE_NAMES) or (style == "always" and kind in _RANGE_TYPES)
+    ):
         what = _KINDS[_unwrap(tp)]
         if _unwrap(tp) in (int, float) and describe_range(field, tp) != "in range":
             what += f" {describe_range(field, tp)}"
-        text = f"must be {what}, got {value!r}"
+        shown = _shown(value, tp) if kind in _RANGE_TYPES else repr(value)
+        text = f"must be {what}, got {shown}"
     elif kind == "extra_forbidden":
         allowed = _allowed_keys(model, loc[:-1])
         key = str(loc[-1])
-        text = f"unknown key{did_you_mean(key, allowed)} (allowed: {', '.join(sorted(allowed))})"
+        text = (
+            f"unknown {getattr(parent, 'key_called', 'key')}{did_you_mean(key, allowed)} "
+            f"(allowed: {', '.join(sorted(allowed))})"
+        )
     elif kind == "missing":
-        text = "missing"
+        text = f"required ({field.description})" if field and field.description else "missing"
     elif kind in _RANGE_TYPES:
         text = f"must be {describe_range(field, tp)}, got {_shown(value, tp)}"
     elif kind == "literal_error":
@@ -275,8 +285,12 @@ def parse(
     error: type[InputError] = InputError,
     source: str | None = None,
     prefix: str = "",
+    context: Mapping[str, Any] | None = None,
 ) -> M:
     """``data`` (from ``yaml.safe_load``) validated as ``model``; bad data raises ``error``.
+
+    ``context`` is given to the validators (``info.context``): the folder that the
+    file's relative paths are relative to, say.
 
     Examples
     --------
@@ -295,9 +309,9 @@ def parse(
     visionmap.errors.InputError: my.yaml: robots.cuont: unknown key; did you mean 'count'? ...
     """
     try:
-        return model.model_validate(data)
+        return model.model_validate(data, context=context)
     except ValidationError as e:
         raise error(format_error(e, model, source=source, prefix=prefix)) from None
 
 
-__all__ = ["Note", "Schema", "describe_range", "format_error", "parse", "yaml_path"]
+__all__ = ["Note", "SayKind", "Schema", "describe_range", "format_error", "parse", "yaml_path"]

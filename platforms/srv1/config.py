@@ -26,8 +26,9 @@ robot's ``tag_offset_m`` is where its tag's centre is in the robot frame
 (x forward, y left, from the point below the camera), and ``tag_yaw_rad``
 the angle of the tag's x axis from the robot's heading.
 
-Everything is checked here, once, into frozen dataclasses; messages name the
-setting as ``robots[1].calibration: ...``.
+The file's schema is :class:`SRV1File` (:mod:`visionmap.schema`); what it
+names is then loaded into frozen dataclasses.  Messages name the setting as
+``robots[1].calibration: ...``.
 """
 
 from __future__ import annotations
@@ -36,17 +37,25 @@ import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field, fields
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any, ClassVar, Literal
 
 import numpy as np
 import yaml
+from pydantic import (
+    BeforeValidator,
+    Field,
+    ValidationInfo,
+    create_model,
+    field_validator,
+    model_validator,
+)
 
 from platforms.srv1.client import DEFAULT_PORT, RESOLUTION_COMMANDS
 from platforms.srv1.drive import DriveMapping
 from platforms.srv1.tracker import as_homography
 from visionmap import calibration as C
 from visionmap.palette import Palette, builtin_palette_path, load_palette
-from visionmap.suggest import did_you_mean
+from visionmap.schema import SayKind, Schema, parse
 
 FORMAT = "cachecons-srv1/1"
 
@@ -147,189 +156,213 @@ class SRV1Config:
     source: str = "<inline>"
 
 
-# --------------------------------------------------------------------------- parsing
+# --------------------------------------------------------------------------- the schema
 
 
-class _Reader:
-    """Checks one mapping of the config, naming each setting by its path."""
+class _File(Schema):
+    """The srv1 config's messages: ``unknown setting``, and numbers told with their range."""
 
-    def __init__(self, data: Any, path: str, base: Path) -> None:
-        if not isinstance(data, Mapping):
-            raise ValueError(f"{path or 'the config'}: must be a mapping, got {data!r}")
-        self.data = data
-        self.path = path
-        self.base = base
-
-    def where(self, key: str) -> str:
-        return f"{self.path}.{key}" if self.path else key
-
-    def only(self, allowed: tuple[str, ...]) -> None:
-        for key in self.data:
-            if key not in allowed:
-                raise ValueError(
-                    f"{self.where(str(key))}: unknown setting{did_you_mean(str(key), allowed)} "
-                    f"(allowed: {', '.join(allowed)})"
-                )
-
-    def get(self, key: str, default: Any = None) -> Any:
-        return self.data.get(key, default)
-
-    def number(
-        self, key: str, default: float, *, lo: float = 0.0, hi: float = math.inf, zero: bool = False
-    ) -> float:
-        """A finite number in ``(lo, hi]`` (``[lo, hi]`` with ``zero``; any with ``lo=-inf``)."""
-        v = self.data.get(key, default)
-        ok = not isinstance(v, bool) and isinstance(v, int | float) and math.isfinite(v)
-        if ok and not (lo <= v <= hi if zero else lo < v <= hi):
-            ok = False
-        if not ok:
-            if not math.isfinite(lo):
-                limit = ""
-            else:
-                limit = (" in [" if zero else " in (") + f"{lo:g}, {hi:g}]"
-                if not math.isfinite(hi):
-                    limit = f" >= {lo:g}" if zero else f" > {lo:g}"
-            raise ValueError(f"{self.where(key)}: must be a number{limit}, got {v!r}")
-        return float(v)
-
-    def integer(self, key: str, default: int | None = None, *, lo: int = 0, hi: int = 2**31) -> int:
-        v = self.data.get(key, default)
-        if isinstance(v, bool) or not isinstance(v, int) or not lo <= v <= hi:
-            raise ValueError(f"{self.where(key)}: must be an integer in {lo}..{hi}, got {v!r}")
-        return v
-
-    def flag(self, key: str, default: bool) -> bool:
-        v = self.data.get(key, default)
-        if not isinstance(v, bool):
-            raise ValueError(f"{self.where(key)}: must be true or false, got {v!r}")
-        return v
-
-    def text(self, key: str) -> str:
-        v = self.data.get(key)
-        if not (isinstance(v, str) and v):
-            raise ValueError(f"{self.where(key)}: must be a non-empty string, got {v!r}")
-        return v
-
-    def file(self, key: str) -> Path:
-        p = Path(self.text(key))
-        return p if p.is_absolute() else self.base / p
-
-    def pair(self, key: str, default: tuple[float, float]) -> tuple[float, float]:
-        v = self.data.get(key, default)
-        if not (
-            isinstance(v, list | tuple)
-            and len(v) == 2
-            and all(
-                isinstance(x, int | float) and not isinstance(x, bool) and math.isfinite(x)
-                for x in v
-            )
-        ):
-            raise ValueError(f"{self.where(key)}: must be a pair of numbers, got {v!r}")
-        return float(v[0]), float(v[1])
-
-    def sub(self, key: str, default: Any = None) -> _Reader:
-        return _Reader(
-            self.data.get(key, default if default is not None else {}), self.where(key), self.base
-        )
+    say_kind: ClassVar[SayKind] = "always"
+    key_called: ClassVar[str] = "setting"
 
 
-def _palette(r: _Reader, key: str, default: str | None = None) -> Palette:
-    name = r.get(key, default)
-    if not (isinstance(name, str) and name):
-        raise ValueError(f"{r.where(key)}: must be a palette name or path, got {name!r}")
-    try:
-        if "/" in name or name.endswith((".yaml", ".yml")):
-            p = Path(name)
-            return load_palette(p if p.is_absolute() else r.base / p)
-        return load_palette(builtin_palette_path(name))
-    except ValueError as e:
-        raise ValueError(f"{r.where(key)}: {e}") from None
+def _path(base: Path, name: str) -> Path:
+    p = Path(name)
+    return p if p.is_absolute() else base / p
 
 
-def _homography(r: _Reader, key: str) -> np.ndarray:
-    v = r.get(key)
-    try:
-        if isinstance(v, str):
-            return as_homography(r.file(key))
-        return as_homography(v, r.where(key))
-    except ValueError as e:
-        raise ValueError(f"{r.where(key)}: {e}") from None
-
-
-def _resolution(r: _Reader, key: str, default: Any) -> tuple[int, int]:
-    v = r.get(key, default)
-    size = tuple(v) if isinstance(v, list | tuple) else None
+def _resolution(value: Any) -> tuple[int, int]:
+    size = tuple(value) if isinstance(value, list | tuple) else None
     if size not in RESOLUTION_COMMANDS:
         known = ", ".join(f"[{w}, {h}]" for w, h in RESOLUTION_COMMANDS)
-        raise ValueError(f"{r.where(key)}: must be one of {known}, got {v!r}")
+        raise ValueError(f"must be one of {known}, got {value!r}")
     return size  # type: ignore[return-value]
 
 
-_TOP = (
-    "format",
-    "robots",
-    "overhead",
-    "drive",
-    "resolution",
-    "timeout_s",
-    "connect_timeout_s",
-    "retry",
-    "log_every_s",
-    "lost_after_s",
-    "description",
+def _non_empty(what: str) -> Any:
+    def check(value: Any) -> str:
+        if not (isinstance(value, str) and value):
+            raise ValueError(f"must be {what}, got {value!r}")
+        return value
+
+    return Annotated[str, BeforeValidator(check)]
+
+
+def _pair(value: Any) -> tuple[float, float]:
+    if not (
+        isinstance(value, list | tuple)
+        and len(value) == 2
+        and all(
+            isinstance(x, int | float) and not isinstance(x, bool) and math.isfinite(x)
+            for x in value
+        )
+    ):
+        raise ValueError(f"must be a pair of numbers, got {value!r}")
+    return float(value[0]), float(value[1])
+
+
+def _source(value: Any, info: ValidationInfo) -> int | str:
+    """A capture device, a URL, or a folder (made absolute: the config's ``base``)."""
+    if isinstance(value, bool) or not (
+        (isinstance(value, int) and value >= 0) or (isinstance(value, str) and value)
+    ):
+        raise ValueError(f"must be a capture device number, a URL or a folder, got {value!r}")
+    if isinstance(value, str) and "://" not in value:
+        folder = _path(info.context["base"], value)
+        if not folder.is_dir():
+            raise ValueError(f"{folder} is not a folder (nor a URL)")
+        value = str(folder)
+    return value
+
+
+def _robot_id(value: Any) -> int | str:
+    if isinstance(value, bool) or not isinstance(value, int | str) or value == "":
+        raise ValueError(f"must be a number or a name, got {value!r}")
+    return value
+
+
+Resolution = Annotated[tuple[int, int], BeforeValidator(_resolution)]
+Seconds = Annotated[float, Field(gt=0, le=60, allow_inf_nan=False)]
+_Palette = _non_empty("a palette name or path")
+_Real = Annotated[float, Field(allow_inf_nan=False)]
+
+
+class _RobotFile(_File):
+    """``robots[i]``: one robot; ``resolution`` is the config's unless it says otherwise."""
+
+    id: Annotated[int | str, BeforeValidator(_robot_id)] | None = None
+    """Its name in logs; its index in ``robots`` by default."""
+    host: _non_empty("a non-empty string")  # type: ignore[valid-type]
+    port: int = Field(DEFAULT_PORT, ge=1, le=65535)
+    tag: int = Field(ge=0, le=586)
+    calibration: _non_empty("a non-empty string")  # type: ignore[valid-type]
+    palette: _Palette = "srv1"  # type: ignore[valid-type]
+    resolution: Resolution | None = None
+    tag_offset_m: Annotated[tuple[float, float], BeforeValidator(_pair)] = (0.0, 0.0)
+    tag_yaw_rad: _Real = 0.0
+
+
+class _TagsFile(_File):
+    homography: Any = Field(description="image to the plane of the tags")
+    hold_s: Annotated[float, Field(ge=0, allow_inf_nan=False)] = 1.0
+    size_m: Annotated[float, Field(gt=0, allow_inf_nan=False)] | None = None
+    quad_decimate: Annotated[float, Field(ge=1, allow_inf_nan=False)] = 2.0
+
+
+class _PucksFile(_File):
+    homography: Any
+    palette: _Palette  # type: ignore[valid-type]
+
+
+class _OverheadFile(_File):
+    source: Annotated[int | str, BeforeValidator(_source)]
+    """A capture device, a URL, or a folder of images (relative to the config's folder)."""
+    timeout_s: Seconds = 2.0
+    tags: _TagsFile
+    pucks: _PucksFile | None = None
+
+    @model_validator(mode="before")
+    @classmethod
+    def _tags(cls, data: Any) -> Any:
+        """``tags`` has a required setting: say that one, not ``tags``."""
+        return {"tags": {}, **data} if isinstance(data, dict) else data
+
+
+_DriveFile = create_model(  # type: ignore[call-overload]
+    "_DriveFile",
+    __base__=_File,
+    __doc__="``drive``: :class:`DriveMapping`'s settings (those given) and ``wait_for_run``.",
+    wait_for_run=(bool, True),
+    **{
+        f.name: (Annotated[float, Field(gt=0, allow_inf_nan=False)], None)
+        for f in fields(DriveMapping)
+    },
 )
-_ROBOT = (
-    "id",
-    "host",
-    "port",
-    "tag",
-    "calibration",
-    "palette",
-    "resolution",
-    "tag_offset_m",
-    "tag_yaw_rad",
-)
-_OVERHEAD = ("source", "timeout_s", "tags", "pucks")
-_TAGS = ("homography", "hold_s", "size_m", "quad_decimate")
-_PUCKS = ("homography", "palette")
-_DRIVE = tuple(f.name for f in fields(DriveMapping)) + ("wait_for_run",)
+
+
+class _RetryFile(_File):
+    first_s: Annotated[float, Field(ge=0, le=600, allow_inf_nan=False)] = 0.5
+    longest_s: Annotated[float, Field(gt=0, le=3600, allow_inf_nan=False)] = 10.0
+
+    @field_validator("longest_s")
+    @classmethod
+    def _no_shorter(cls, value: float, info: ValidationInfo) -> float:
+        first = info.data.get("first_s", value)
+        if value < first:
+            raise ValueError(f"must be >= first_s ({first:g}), got {value:g}")
+        return value
+
+
+class SRV1File(_File):
+    """The schema of the srv1 platform's YAML (the module docstring shows one)."""
+
+    format: Literal["cachecons-srv1/1"] = FORMAT
+    description: str = ""
+    resolution: Resolution = (320, 240)
+    robots: list[_RobotFile]
+    overhead: _OverheadFile
+    drive: _DriveFile = None  # type: ignore[valid-type]
+    timeout_s: Seconds = 1.0
+    connect_timeout_s: Seconds = None  # type: ignore[assignment]
+    """The connect's timeout; ``timeout_s`` by default (a default is not validated)."""
+    retry: _RetryFile = _RetryFile()
+    log_every_s: Annotated[float, Field(gt=0, le=1e6, allow_inf_nan=False)] = 10.0
+    lost_after_s: Annotated[float, Field(gt=0, le=3600, allow_inf_nan=False)] = 5.0
+
+    @field_validator("robots", mode="before")
+    @classmethod
+    def _some(cls, value: Any) -> Any:
+        if not (isinstance(value, list) and value):
+            raise ValueError(f"must be a non-empty list of robots, got {value!r}")
+        return value
+
+
+# --------------------------------------------------------------------------- loading
+
+
+def _palette(where: str, name: str, base: Path) -> Palette:
+    try:
+        if "/" in name or name.endswith((".yaml", ".yml")):
+            return load_palette(_path(base, name))
+        return load_palette(builtin_palette_path(name))
+    except ValueError as e:
+        raise ValueError(f"{where}: {e}") from None
+
+
+def _homography(where: str, value: Any, base: Path) -> np.ndarray:
+    try:
+        if isinstance(value, str) and value:
+            return as_homography(_path(base, value))
+        return as_homography(value, where)
+    except ValueError as e:
+        raise ValueError(f"{where}: {e}") from None
 
 
 def parse_config(data: Any, *, base: str | Path = ".", source: str = "<inline>") -> SRV1Config:
     """Check a config mapping and load what it names (calibrations, palettes, homographies).
 
     Nothing is connected to.  Raises ``ValueError`` naming the setting."""
-    top = _Reader(data, "", Path(base))
-    top.only(_TOP)
-    fmt = top.get("format", FORMAT)
-    if fmt != FORMAT:
-        raise ValueError(f"format: must be {FORMAT!r}, got {fmt!r}")
-    robots = _robots(top, _resolution(top, "resolution", [320, 240]))
-    overhead = _overhead(top)
-    drive = _drive(top)
-    retry = _retry(top)
-    timeout = top.number("timeout_s", 1.0, hi=60.0)
+    if not isinstance(data, Mapping):
+        raise ValueError(f"the config: must be a mapping, got {data!r}")
+    base = Path(base)
+    f = parse(SRV1File, dict(data), context={"base": base})
     return SRV1Config(
-        robots=robots,
-        overhead=overhead,
-        drive=drive,
-        timeout_s=timeout,
-        connect_timeout_s=top.number("connect_timeout_s", timeout, hi=60.0),
-        retry=retry,
-        log_every_s=top.number("log_every_s", 10.0, hi=1e6),
-        lost_after_s=top.number("lost_after_s", 5.0, hi=3600.0),
+        robots=_robots(f, base),
+        overhead=_overhead(f.overhead, base),
+        drive=_drive(f.drive),
+        timeout_s=f.timeout_s,
+        connect_timeout_s=f.timeout_s if f.connect_timeout_s is None else f.connect_timeout_s,
+        retry=RetrySpec(f.retry.first_s, f.retry.longest_s),
+        log_every_s=f.log_every_s,
+        lost_after_s=f.lost_after_s,
         source=source,
     )
 
 
-def _robots(top: _Reader, resolution: tuple[int, int]) -> tuple[RobotSpec, ...]:
-    """``robots``: each robot (at ``resolution`` unless it says otherwise), each one distinct."""
-    raw = top.get("robots")
-    if not (isinstance(raw, list) and raw):
-        raise ValueError(f"robots: must be a non-empty list of robots, got {raw!r}")
-    robots = tuple(
-        _robot(_Reader(r, f"robots[{i}]", top.base), i, resolution) for i, r in enumerate(raw)
-    )
+def _robots(f: SRV1File, base: Path) -> tuple[RobotSpec, ...]:
+    """``robots``: each robot (at the config's resolution unless it says otherwise), each one
+    distinct."""
+    robots = tuple(_robot(r, i, f.resolution, base) for i, r in enumerate(f.robots))
     for what, key in (
         ("id", lambda s: s.id),
         ("tag", lambda s: s.tag),
@@ -344,14 +377,10 @@ def _robots(top: _Reader, resolution: tuple[int, int]) -> tuple[RobotSpec, ...]:
     return robots
 
 
-def _robot(r: _Reader, i: int, resolution: tuple[int, int]) -> RobotSpec:
+def _robot(r: _RobotFile, i: int, resolution: tuple[int, int], base: Path) -> RobotSpec:
     """``robots[i]``, with its calibration loaded and checked against its resolution."""
-    r.only(_ROBOT)
-    rid = r.get("id", i)
-    if isinstance(rid, bool) or not isinstance(rid, int | str) or rid == "":
-        raise ValueError(f"robots[{i}].id: must be a number or a name, got {rid!r}")
-    size = _resolution(r, "resolution", list(resolution))
-    cal_path = r.file("calibration")
+    size = resolution if r.resolution is None else r.resolution
+    cal_path = _path(base, r.calibration)
     try:
         cal = C.load(cal_path)
     except ValueError as e:
@@ -363,87 +392,48 @@ def _robot(r: _Reader, i: int, resolution: tuple[int, int]) -> RobotSpec:
             f"{size[0]}x{size[1]}"
         )
     return RobotSpec(
-        id=str(rid),
-        host=r.text("host"),
-        port=r.integer("port", DEFAULT_PORT, lo=1, hi=65535),
-        tag=r.integer("tag", lo=0, hi=586),
+        id=str(i if r.id is None else r.id),
+        host=r.host,
+        port=r.port,
+        tag=r.tag,
         calibration=cal,
-        palette=_palette(r, "palette", "srv1"),
+        palette=_palette(f"robots[{i}].palette", r.palette, base),
         resolution=size,
-        tag_offset_m=r.pair("tag_offset_m", (0.0, 0.0)),
-        tag_yaw_rad=r.number("tag_yaw_rad", 0.0, lo=-math.inf),
+        tag_offset_m=r.tag_offset_m,
+        tag_yaw_rad=r.tag_yaw_rad,
     )
 
 
-def _overhead(top: _Reader) -> OverheadSpec:
+def _overhead(ov: _OverheadFile, base: Path) -> OverheadSpec:
     """``overhead``: its source, the tags' tracking and, if given, the pucks'."""
-    ov = top.sub("overhead")
-    ov.only(_OVERHEAD)
-    src = _overhead_source(ov)
-    tg = ov.sub("tags")
-    tg.only(_TAGS)
-    if "homography" not in tg.data:
-        raise ValueError("overhead.tags.homography: required (image to the plane of the tags)")
+    tg, pk = ov.tags, ov.pucks
     tags = TagsSpec(
-        homography=_homography(tg, "homography"),
-        hold_s=tg.number("hold_s", 1.0, zero=True),
-        size_m=tg.number("size_m", 0.0) if "size_m" in tg.data else None,
-        quad_decimate=tg.number("quad_decimate", 2.0, lo=1.0, zero=True),
+        homography=_homography("overhead.tags.homography", tg.homography, base),
+        hold_s=tg.hold_s,
+        size_m=tg.size_m,
+        quad_decimate=tg.quad_decimate,
     )
     pucks = None
-    if ov.get("pucks") is not None:
-        pk = ov.sub("pucks")
-        pk.only(_PUCKS)
-        pucks = PucksSpec(_homography(pk, "homography"), _palette(pk, "palette"))
-    return OverheadSpec(src, tags, pucks, ov.number("timeout_s", 2.0, hi=60.0))
-
-
-def _overhead_source(ov: _Reader) -> int | str:
-    """``overhead.source``: a capture device, a URL, or a folder (made absolute)."""
-    src = ov.get("source")
-    if isinstance(src, bool) or not (
-        (isinstance(src, int) and src >= 0) or (isinstance(src, str) and src)
-    ):
-        raise ValueError(
-            f"overhead.source: must be a capture device number, a URL or a folder, got {src!r}"
+    if pk is not None:
+        pucks = PucksSpec(
+            _homography("overhead.pucks.homography", pk.homography, base),
+            _palette("overhead.pucks.palette", pk.palette, base),
         )
-    if isinstance(src, str) and "://" not in src:
-        folder = Path(src) if Path(src).is_absolute() else ov.base / src
-        if not folder.is_dir():
-            raise ValueError(f"overhead.source: {folder} is not a folder (nor a URL)")
-        src = str(folder)
-    return src
+    return OverheadSpec(ov.source, tags, pucks, ov.timeout_s)
 
 
-def _drive(top: _Reader) -> DriveSpec:
-    """``drive``: the command mapping and ``wait_for_run``."""
-    dr = top.sub("drive")
-    dr.only(_DRIVE)
-    defaults = DriveMapping()
-    values = {
-        f.name: dr.number(f.name, getattr(defaults, f.name))
-        for f in fields(DriveMapping)
-        if f.name in dr.data
-    }
+def _drive(dr: Any) -> DriveSpec:
+    """``drive``: the command mapping (:class:`DriveMapping` checks its ranges) and
+    ``wait_for_run``."""
+    if dr is None:
+        return DriveSpec()
+    values = dr.model_dump(exclude_unset=True)
+    wait = values.pop("wait_for_run", True)
     try:
         mapping = DriveMapping(**values)
     except ValueError as e:  # DriveMapping's own ranges, said as "run_s must be ..."
         raise ValueError(f"drive.{e}") from None
-    return DriveSpec(mapping, dr.flag("wait_for_run", True))
-
-
-def _retry(top: _Reader) -> RetrySpec:
-    """``retry``: the reconnect back-off, its longest delay no shorter than its first."""
-    rt = top.sub("retry")
-    rt.only(("first_s", "longest_s"))
-    retry = RetrySpec(
-        rt.number("first_s", 0.5, hi=600, zero=True), rt.number("longest_s", 10.0, hi=3600)
-    )
-    if retry.longest_s < retry.first_s:
-        raise ValueError(
-            f"retry.longest_s: must be >= first_s ({retry.first_s:g}), got {retry.longest_s:g}"
-        )
-    return retry
+    return DriveSpec(mapping, wait)
 
 
 def load_config(path: str | Path) -> SRV1Config:

@@ -22,7 +22,7 @@ from visionmap.calibration.common import (
 from visionmap.calibration.griddata import _Triangulation
 from visionmap.calibration.table import Calibration
 from visionmap.camera import FisheyeCamera
-from visionmap.schema import Schema, parse
+from visionmap.schema import SayKind, Schema, parse
 from visionmap.suggest import did_you_mean
 
 _ARRAYS = {
@@ -61,7 +61,7 @@ _Finite = Annotated[float, Field(allow_inf_nan=False)]
 class CameraMetadata(Schema):
     """``metadata.camera``: the ``model`` calibration's camera (:meth:`FisheyeCamera.to_dict`)."""
 
-    say_kind: ClassVar[bool] = True
+    say_kind: ClassVar[SayKind] = "for a wrong type"
 
     # A key left out takes the camera's default; written, it must be a value (not null).
     image_size: _reals(2) = None  # type: ignore[valid-type]
@@ -92,7 +92,7 @@ class CalibrationMetadata(Schema):
     ``format`` and ``version`` say which file this is, and are checked first.
     """
 
-    say_kind: ClassVar[bool] = True
+    say_kind: ClassVar[SayKind] = "for a wrong type"
 
     format: str
     version: int

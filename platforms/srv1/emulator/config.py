@@ -1,20 +1,24 @@
 """The emulator's YAML (``format: cachecons-srv1-emulator/1``): :class:`EmulatorConfig`.
 
-The settings are described in the package docstring (:mod:`platforms.srv1.emulator`).
+The settings are described in the package docstring (:mod:`platforms.srv1.emulator`);
+their schema is :class:`EmulatorFile` (:mod:`visionmap.schema`).
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any, ClassVar, Literal
 
 import yaml
+from pydantic import BeforeValidator, Field, create_model, field_validator
 
 from platforms.srv1.drive import DriveMapping
-from visionmap.suggest import did_you_mean
+from visionmap.geometry import ARENA_SCALE_MAX, MAX_PUCKS
+from visionmap.labels import MAX_PUCK_COLOURS
+from visionmap.schema import SayKind, Schema, parse
 
 FORMAT = "cachecons-srv1-emulator/1"
 FAULT_KINDS = ("silent", "slow", "truncated", "wrong_header")
@@ -70,174 +74,156 @@ class EmulatorConfig:
     faults: tuple[FaultSpec, ...] = ()
 
 
-def _check_keys(where: str, d: Any, allowed: tuple[str, ...]) -> Mapping[str, Any]:
-    if not isinstance(d, Mapping):
-        raise ValueError(f"{where or 'the config'}: must be a mapping, got {d!r}")
-    for k in d:
-        if k not in allowed:
-            path = f"{where}.{k}" if where else str(k)
-            raise ValueError(
-                f"{path}: unknown setting{did_you_mean(str(k), allowed)} "
-                f"(allowed: {', '.join(allowed)})"
-            )
-    return d
+# --------------------------------------------------------------------------- the schema
 
 
-def _num(where: str, v: Any, lo: float = 0.0, hi: float = math.inf) -> float:
-    if (
-        isinstance(v, bool)
-        or not isinstance(v, int | float)
-        or not (math.isfinite(v) and lo <= v <= hi)
-    ):
-        if not math.isfinite(lo):
-            what = "a finite number"
-        elif not math.isfinite(hi):
-            what = f"a number >= {lo:g}"
-        else:
-            what = f"a number in [{lo:g}, {hi:g}]"
-        raise ValueError(f"{where}: must be {what}, got {v!r}")
-    return float(v)
+class _File(Schema):
+    """The emulator config's messages, as the srv1 config's: ``unknown setting``, and
+    numbers told with their range."""
+
+    say_kind: ClassVar[SayKind] = "always"
+    key_called: ClassVar[str] = "setting"
 
 
-def _int(where: str, v: Any, lo: int = 0, hi: int = 2**31) -> int:
-    if isinstance(v, bool) or not isinstance(v, int) or not lo <= v <= hi:
-        raise ValueError(f"{where}: must be an integer in {lo}..{hi}, got {v!r}")
-    return v
+def _finite_pair(value: Any) -> tuple[float, float]:
+    if not (isinstance(value, list | tuple) and len(value) == 2):
+        raise ValueError(f"must be a pair of numbers, got {value!r}")
+    for v in value:
+        if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+            raise ValueError(f"must be a finite number, got {v!r}")
+    return float(value[0]), float(value[1])
 
 
-def _pair(where: str, v: Any) -> tuple[float, float]:
-    if not (isinstance(v, list | tuple) and len(v) == 2):
-        raise ValueError(f"{where}: must be a pair of numbers, got {v!r}")
-    return _num(where, v[0], -math.inf), _num(where, v[1], -math.inf)
+def _image_size(value: Any) -> tuple[int, int]:
+    if not (isinstance(value, list | tuple) and len(value) == 2):
+        raise ValueError(f"must be [width, height], got {value!r}")
+    for v in value:
+        if isinstance(v, bool) or not isinstance(v, int) or not 64 <= v <= 8192:
+            raise ValueError(f"must be an integer in 64..8192, got {v!r}")
+    return value[0], value[1]
 
 
-_TOP = (
-    "format",
-    "description",
-    "seed",
-    "arena",
-    "pucks",
-    "robots",
-    "host",
-    "reply",
-    "drive",
-    "tag_offset_m",
-    "jpeg_quality",
-    "overhead",
-    "faults",
+Pair = Annotated[tuple[float, float], BeforeValidator(_finite_pair)]
+Port = Annotated[int, Field(ge=0, le=65535)]
+Quality = Annotated[int, Field(ge=10, le=100)]
+
+
+def _number(lo: float = 0.0, hi: float = math.inf) -> Any:
+    """A finite number in ``[lo, hi]``."""
+    bounds = {"ge": lo} | ({"le": hi} if math.isfinite(hi) else {})
+    return Annotated[float, Field(allow_inf_nan=False, **bounds)]
+
+
+class _RobotFile(_File):
+    port: Port = 0
+    tag: int = Field(None, ge=0, le=586)  # type: ignore[assignment]
+    """The robot's tag; its index in ``robots`` by default."""
+
+
+class _ArenaFile(_File):
+    scale: _number(0.1, ARENA_SCALE_MAX) = 1.0  # type: ignore[valid-type]
+
+
+class _PucksFile(_File):
+    count: int = Field(40, ge=0, le=MAX_PUCKS)
+    colours: int = Field(2, ge=1, le=MAX_PUCK_COLOURS)
+
+
+class _OverheadFile(_File):
+    port: Port = 0
+    image_size: Annotated[tuple[int, int], BeforeValidator(_image_size)] = (1024, 1024)
+    height_m: _number(0.5, 20.0) = 2.4  # type: ignore[valid-type]
+    position_xy_m: Pair = (0.0, 0.0)
+    tilt_deg: _number(-45.0, 45.0) = 4.0  # type: ignore[valid-type]
+    yaw_deg: _number(-360.0, 360.0) = 0.0  # type: ignore[valid-type]
+    margin_m: _number(0.0, 5.0) = 0.1  # type: ignore[valid-type]
+    tag_size_m: _number(0.01, 0.114) = 0.08  # type: ignore[valid-type]
+    tag_height_m: _number(0.0, 0.4) = 0.10  # type: ignore[valid-type]
+    jpeg_quality: Quality = 90
+
+
+class _FaultFile(_File):
+    robot: int = Field(ge=0)
+    """One of the robots, by index (checked against ``robots``)."""
+    kind: Literal[FAULT_KINDS]  # type: ignore[valid-type]
+    after: int = Field(0, ge=0, le=2**31)
+    count: int | None = Field(None, ge=1, le=2**31)
+    delay_s: _number(0.0, 60.0) = 0.5  # type: ignore[valid-type]
+
+
+_DriveFile = create_model(  # type: ignore[call-overload]
+    "_DriveFile",
+    __base__=_File,
+    __doc__="``drive``: the emulated robots' :class:`DriveMapping` (the settings given).",
+    **{f.name: (_number(), None) for f in fields(DriveMapping)},
 )
+
+
+class EmulatorFile(_File):
+    """The schema of the emulator's YAML (:mod:`platforms.srv1.emulator` describes it)."""
+
+    format: Literal[FORMAT] = FORMAT  # type: ignore[valid-type]
+    description: str = ""
+    seed: int = Field(0, ge=0, le=2**31)
+    arena: _ArenaFile = _ArenaFile()
+    pucks: _PucksFile = _PucksFile()
+    robots: list[_RobotFile]
+    host: str = "127.0.0.1"
+    reply: Literal[REPLIES] = "at_once"  # type: ignore[valid-type]
+    drive: _DriveFile = None  # type: ignore[valid-type]
+    tag_offset_m: Pair = (-0.05, 0.0)
+    jpeg_quality: Quality = 85
+    overhead: _OverheadFile = _OverheadFile()
+    faults: list[_FaultFile] = Field(default_factory=list)
+
+    @field_validator("robots", mode="before")
+    @classmethod
+    def _some(cls, value: Any) -> Any:
+        if not (isinstance(value, list) and value):
+            raise ValueError(f"must be a non-empty list, got {value!r}")
+        return value
+
+    @field_validator("faults", mode="before")
+    @classmethod
+    def _none(cls, value: Any) -> Any:
+        return [] if value is None else value
+
+
+# --------------------------------------------------------------------------- the config
 
 
 def emulator_config_from_dict(d: Any) -> EmulatorConfig:
     """Check plain data (the YAML) into an :class:`EmulatorConfig`; ``ValueError`` names the key."""
-    top = _check_keys("", d, _TOP)
-    if top.get("format", FORMAT) != FORMAT:
-        raise ValueError(f"format: must be {FORMAT!r}, got {top.get('format')!r}")
-    robots = _robots(top.get("robots"))
-    arena = _check_keys("arena", top.get("arena", {}), ("scale",))
-    pucks = _check_keys("pucks", top.get("pucks", {}), ("count", "colours"))
-    reply = _one_of("reply", top.get("reply", "at_once"), REPLIES)
-    drive = _drive(top.get("drive", {}))
-    overhead = _overhead(top.get("overhead", {}))
-    faults = _faults(top.get("faults") or [], len(robots))
-    return EmulatorConfig(
-        robots=robots,
-        seed=_int("seed", top.get("seed", 0)),
-        arena_scale=_num("arena.scale", arena.get("scale", 1.0), 0.1, 16.0),
-        n_pucks=_int("pucks.count", pucks.get("count", 40), 0, 5000),
-        n_colours=_int("pucks.colours", pucks.get("colours", 2), 1, 8),
-        host=str(top.get("host", "127.0.0.1")),
-        reply=reply,
-        drive=drive,
-        tag_offset_m=_pair("tag_offset_m", top.get("tag_offset_m", [-0.05, 0.0])),
-        jpeg_quality=_int("jpeg_quality", top.get("jpeg_quality", 85), 10, 100),
-        overhead=overhead,
-        faults=faults,
-    )
-
-
-def _one_of(where: str, v: Any, allowed: tuple[str, ...]) -> str:
-    if v not in allowed:
-        raise ValueError(
-            f"{where}: must be one of {', '.join(allowed)}, got {v!r}"
-            f"{did_you_mean(str(v), allowed)}"
-        )
-    return str(v)
-
-
-def _robots(raw: Any) -> tuple[tuple[int, int], ...]:
-    """``robots``: ``(port, tag)`` per robot, each with its own tag."""
-    if not (isinstance(raw, list) and raw):
-        raise ValueError(f"robots: must be a non-empty list, got {raw!r}")
-    robots = []
-    for i, r in enumerate(raw):
-        r = _check_keys(f"robots[{i}]", r, ("port", "tag"))
-        robots.append(
-            (
-                _int(f"robots[{i}].port", r.get("port", 0), 0, 65535),
-                _int(f"robots[{i}].tag", r.get("tag", i), 0, 586),
-            )
-        )
+    if not isinstance(d, Mapping):
+        raise ValueError(f"the config: must be a mapping, got {d!r}")
+    f = parse(EmulatorFile, dict(d))
+    robots = tuple((r.port, i if r.tag is None else r.tag) for i, r in enumerate(f.robots))
     tags = [t for _, t in robots]
     if len(set(tags)) != len(tags):
         raise ValueError(f"robots: every robot needs its own tag, got {tags}")
-    return tuple(robots)
-
-
-def _drive(raw: Any) -> DriveMapping:
-    """``drive``: the emulated robots' :class:`DriveMapping`."""
-    d = _check_keys("drive", raw, tuple(DriveMapping.__dataclass_fields__))
-    values = {k: _num(f"drive.{k}", v) for k, v in d.items()}
-    try:
-        return DriveMapping(**values)
-    except ValueError as e:  # DriveMapping's own ranges, said as "run_s must be ..."
-        raise ValueError(f"drive.{e}") from None
-
-
-def _overhead(raw: Any) -> OverheadSpec:
-    """``overhead``: the emulated overhead camera."""
-    ov = _check_keys("overhead", raw, tuple(OverheadSpec.__dataclass_fields__))
-    o = OverheadSpec()
-    size = ov.get("image_size", list(o.image_size))
-    if not (isinstance(size, list | tuple) and len(size) == 2):
-        raise ValueError(f"overhead.image_size: must be [width, height], got {size!r}")
-
-    def num(key: str, lo: float, hi: float) -> float:
-        return _num(f"overhead.{key}", ov.get(key, getattr(o, key)), lo, hi)
-
-    return OverheadSpec(
-        port=_int("overhead.port", ov.get("port", o.port), 0, 65535),
-        image_size=(
-            _int("overhead.image_size", size[0], 64, 8192),
-            _int("overhead.image_size", size[1], 64, 8192),
-        ),
-        height_m=num("height_m", 0.5, 20.0),
-        position_xy_m=_pair("overhead.position_xy_m", ov.get("position_xy_m", o.position_xy_m)),
-        tilt_deg=num("tilt_deg", -45.0, 45.0),
-        yaw_deg=num("yaw_deg", -360.0, 360.0),
-        margin_m=num("margin_m", 0.0, 5.0),
-        tag_size_m=num("tag_size_m", 0.01, 0.114),
-        tag_height_m=num("tag_height_m", 0.0, 0.4),
-        jpeg_quality=_int("overhead.jpeg_quality", ov.get("jpeg_quality", o.jpeg_quality), 10, 100),
-    )
-
-
-def _faults(raw: Any, n_robots: int) -> tuple[FaultSpec, ...]:
-    """``faults``: the injected faults, each naming one of the ``n_robots`` robots."""
-    faults = []
-    for i, f in enumerate(raw):
-        f = _check_keys(f"faults[{i}]", f, ("robot", "kind", "after", "count", "delay_s"))
-        count = f.get("count")
-        faults.append(
-            FaultSpec(
-                kind=_one_of(f"faults[{i}].kind", f.get("kind"), FAULT_KINDS),
-                robot=_int(f"faults[{i}].robot", f.get("robot"), 0, n_robots - 1),
-                after=_int(f"faults[{i}].after", f.get("after", 0)),
-                count=None if count is None else _int(f"faults[{i}].count", count, 1),
-                delay_s=_num(f"faults[{i}].delay_s", f.get("delay_s", 0.5), 0.0, 60.0),
+    for i, fault in enumerate(f.faults):
+        if fault.robot >= len(robots):
+            raise ValueError(
+                f"faults[{i}].robot: must be an integer in 0..{len(robots) - 1}, got {fault.robot}"
             )
-        )
-    return tuple(faults)
+    try:  # DriveMapping's own ranges, said as "run_s must be ..."
+        drive = DriveMapping(**({} if f.drive is None else f.drive.model_dump(exclude_unset=True)))
+    except ValueError as e:
+        raise ValueError(f"drive.{e}") from None
+    return EmulatorConfig(
+        robots=robots,
+        seed=f.seed,
+        arena_scale=f.arena.scale,
+        n_pucks=f.pucks.count,
+        n_colours=f.pucks.colours,
+        host=f.host,
+        reply=f.reply,
+        drive=drive,
+        tag_offset_m=f.tag_offset_m,
+        jpeg_quality=f.jpeg_quality,
+        overhead=OverheadSpec(**f.overhead.model_dump()),
+        faults=tuple(FaultSpec(**fault.model_dump()) for fault in f.faults),
+    )
 
 
 def load_emulator_config(path: str | Path) -> EmulatorConfig:
