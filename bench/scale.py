@@ -82,7 +82,7 @@ pin_numerical_threads()  # before numpy loads, as the cachecons command does
 import cv2  # noqa: E402
 
 from tools.config import ConfigError, TrialConfig, config_from_dict  # noqa: E402
-from tools.sweep_worker import THREAD_ENV  # noqa: E402
+from tools.experiments.worker import THREAD_ENV  # noqa: E402
 from tools.trial import (  # noqa: E402
     fault_counts,
     make_behaviours,

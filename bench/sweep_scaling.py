@@ -24,7 +24,7 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-from tools.sweep import run_sweep, sweep_from_dict  # noqa: E402
+from tools.experiments.sweep import run_sweep, sweep_from_dict  # noqa: E402
 
 TARGET = 1.8
 

@@ -185,7 +185,7 @@ def _plot(out: Path, curve, episodes) -> None:
 
 def _results_lines(args, argv, wall, episodes) -> list[str]:
     """The lines of results.md: the command, the task and the results table."""
-    from tools.report import describe
+    from tools.experiments.report import describe
 
     n_steps = args.eval_steps
     lines = [

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import pytest
 
-import tools.report
 from tools.cli import main, user_error_message
 from tools.config import ConfigError
+from tools.experiments import report
 from visionmap.calibration import CalibrationInputError
 from visionmap.errors import InputError
 
@@ -20,7 +20,7 @@ def _raising(error: BaseException):
 
 @pytest.mark.parametrize("verbose", [False, True])
 def test_a_plain_value_error_is_an_internal_error(monkeypatch, capsys, tmp_path, verbose):
-    monkeypatch.setattr(tools.report, "_main", _raising(ValueError("shapes (3,) and (4,) differ")))
+    monkeypatch.setattr(report, "_main", _raising(ValueError("shapes (3,) and (4,) differ")))
     code = main(["report", str(tmp_path), *(["-v"] if verbose else [])])
     err = capsys.readouterr().err
     assert code == 1
@@ -34,7 +34,7 @@ def test_a_plain_value_error_is_an_internal_error(monkeypatch, capsys, tmp_path,
 
 def test_the_projects_own_errors_are_one_line_and_status_2(monkeypatch, capsys, tmp_path):
     bad = ConfigError("my.yaml: robots.count: must be in 1..256, got 0")
-    monkeypatch.setattr(tools.report, "_main", _raising(bad))
+    monkeypatch.setattr(report, "_main", _raising(bad))
     assert main(["report", str(tmp_path)]) == 2
     assert capsys.readouterr().err == f"cachecons report: error: {bad}\n"
 

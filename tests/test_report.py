@@ -11,7 +11,7 @@ import yaml
 from scipy import stats
 
 from tools.cli import main
-from tools.report import (
+from tools.experiments.report import (
     STATS_COLUMNS,
     ConditionData,
     TrialData,
@@ -21,7 +21,7 @@ from tools.report import (
     make_report,
     trial_length_note,
 )
-from tools.sweep import load_sweep, run_sweep
+from tools.experiments.sweep import load_sweep, run_sweep
 
 logging.getLogger("platforms.pybullet_sim.physics").setLevel(logging.ERROR)
 
@@ -45,7 +45,7 @@ def cond(label, behaviour, stc, twc=None, colours=1, steps=1000, **params):
 
 
 def with_methods(conds):
-    from tools.report import method_name
+    from tools.experiments.report import method_name
 
     for c in conds:
         c.method = method_name(c.config["behaviour"])
@@ -375,7 +375,7 @@ def test_a_partial_sweep_reports_its_finished_trials_without_numpy_warnings(tiny
 
 
 def test_a_committed_report_names_no_local_path():
-    from tools.report import shown_path
+    from tools.experiments.report import shown_path
 
     assert shown_path("/home/someone/runs/pucks") == "pucks"
     assert shown_path("runs/pucks") == "runs/pucks"

@@ -5,8 +5,8 @@ from pathlib import Path
 
 import numpy as np
 
-from tools.report import ConditionData, TrialData
-from tools.report_clusters import clusters_table, end_clusters, fig_swarm_size
+from tools.experiments.report import ConditionData, TrialData
+from tools.experiments.report.clusters import clusters_table, end_clusters, fig_swarm_size
 
 
 def _write_pucks(d: Path, records: dict[int, list[tuple[float, float, str]]]) -> Path:

@@ -9,7 +9,7 @@ import pytest
 
 from tools.cli import main
 from tools.config import ConfigError, config_from_dict
-from tools.rescore import rescore
+from tools.experiments.rescore import rescore
 from tools.trial import run_trial
 from visionmap.clusters import LINK_DISTANCE_M
 

@@ -20,14 +20,14 @@ from conftest import REPO
 
 from tools.cli import main
 from tools.config import ConfigError, flatten
-from tools.sweep import (
+from tools.experiments.sweep import (
     FAULT_COLUMNS,
     load_sweep,
     run_sweep,
     sweep_from_dict,
     trial_state,
 )
-from tools.sweep_worker import THREAD_ENV, init_worker
+from tools.experiments.worker import THREAD_ENV, init_worker
 from tools.trial import run_trial
 
 logging.getLogger("platforms.pybullet_sim.physics").setLevel(logging.ERROR)

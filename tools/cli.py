@@ -20,15 +20,9 @@ from collections.abc import Sequence
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from tools import (
-        behaviours_cmd,
-        report,
-        rescore,
-        srv1_emulator,
-        sweep,
-        trial,
-    )
+    from tools import behaviours_cmd, srv1_emulator, trial
     from tools.calibration import calibrate, sim_calibrate, synth
+    from tools.experiments import report, rescore, sweep
     from tools.viewer import server
 
     p = argparse.ArgumentParser(
@@ -63,7 +57,7 @@ def pin_numerical_threads() -> None:
     product, and its waiting threads slow the rest of the step on a 2-core
     machine (``docs/design/speed.md``).  Sweep workers run pinned the same way.
     """
-    from tools.sweep_worker import THREAD_ENV
+    from tools.experiments.worker import THREAD_ENV
 
     for name in THREAD_ENV:
         os.environ.setdefault(name, "1")

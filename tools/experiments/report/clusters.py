@@ -24,6 +24,8 @@ from typing import Any
 
 import numpy as np
 
+from tools.experiments.report.figures import _plt
+from tools.experiments.report.statistics import describe
 from tools.metrics import global_clusters
 
 MAJOR_SHARE = 0.1
@@ -115,8 +117,6 @@ def fig_swarm_size(conds: Sequence[Any], path: Path) -> bool:
     (mean and 95 % CI); False (no figure) unless the conditions differ in robots."""
     if len({_robots(c) for c in conds if c.trials}) < 2:
         return False
-    from tools.report import _plt, describe
-
     plt = _plt()
     fig, axes = plt.subplots(1, 4, figsize=(16, 4))
     panels = [("stc", "STC (steps)"), ("twc", "TWC"), ("final_pc", "final PC (%)")]

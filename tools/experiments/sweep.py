@@ -76,6 +76,7 @@ from typing import Any
 import yaml
 
 from tools.config import ConfigError, TrialConfig, config_changes, config_from_dict, load_config
+from tools.experiments.worker import THREAD_ENV, init_worker, running_trial
 from tools.rundir import (
     SWEEP_LOCK,
     LockedError,
@@ -87,7 +88,6 @@ from tools.rundir import (
     trial_status,
     write_trials_csv,
 )
-from tools.sweep_worker import THREAD_ENV, init_worker, running_trial
 from visionmap.suggest import did_you_mean
 
 log = logging.getLogger(__name__)
@@ -703,6 +703,42 @@ def _run_sweep(
 ) -> SweepResult:
     _check_stored(out, sweep)
     header = trials_header(sweep)
+    rows, todo, counts = _plan(sweep, out, chosen)
+    csv_path = out / "trials.csv"
+
+    def ordered() -> list[dict[str, Any]]:
+        return [rows[k] for k in sorted(rows, key=lambda k: (k[0], k[1]))]
+
+    write_trials_csv(csv_path, header, ordered())
+    if todo:
+        log.info("%s: %d trials to run, %d already done", out, len(todo), counts["skipped"])
+    bar = _progress_bar(sweep, counts["skipped"], len(todo)) if progress else None
+
+    def finished(key: tuple[int, int], fut: Future) -> None:
+        rows[key], counted = _finished_row(sweep, out, key, fut, counts)
+        if not counted:
+            return
+        write_trials_csv(csv_path, header, ordered())
+        if bar is not None:
+            bar.update(1)
+
+    try:
+        if todo and dask_address:
+            _run_dask(sweep, out, todo, dask_address, finished)
+        elif todo:
+            _run_local(sweep, out, todo, jobs or default_jobs(), finished)
+    finally:
+        write_trials_csv(csv_path, header, ordered())
+        if bar is not None:
+            bar.close()
+    return SweepResult(out_dir=out, rows=ordered(), counts=counts)
+
+
+def _plan(
+    sweep: Sweep, out: Path, chosen: set[int]
+) -> tuple[dict[tuple[int, int], dict[str, Any]], list[tuple[int, int]], dict[str, int]]:
+    """Every trial's ``trials.csv`` row as its directory stands, keyed by (condition, seed);
+    the trials of the ``chosen`` conditions still to run; the counts, finished ones skipped."""
     rows: dict[tuple[int, int], dict[str, Any]] = {}
     todo: list[tuple[int, int]] = []
     counts = {"skipped": 0, "ran": 0, "resumed": 0, "restarted": 0, "failed": 0}
@@ -721,70 +757,56 @@ def _run_sweep(
                 rows[ci, seed] = _row(sweep, cond, seed, None, status)
                 if ci in chosen:
                     todo.append((ci, seed))
-    csv_path = out / "trials.csv"
+    return rows, todo, counts
 
-    def ordered() -> list[dict[str, Any]]:
-        return [rows[k] for k in sorted(rows, key=lambda k: (k[0], k[1]))]
 
-    write_trials_csv(csv_path, header, ordered())
-    if todo:
-        log.info("%s: %d trials to run, %d already done", out, len(todo), counts["skipped"])
-    bar = None
-    if progress:
-        from tqdm import tqdm
+def _progress_bar(sweep: Sweep, done: int, todo: int) -> Any:
+    """A progress bar over the sweep's trials (tqdm, on stderr), ``done`` of them already."""
+    from tqdm import tqdm
 
-        bar = tqdm(
-            total=counts["skipped"] + len(todo),
-            initial=counts["skipped"],
-            unit="trial",
-            dynamic_ncols=True,
-            desc=Path(sweep.source).stem,
-            file=sys.stderr,
-        )
+    return tqdm(
+        total=done + todo,
+        initial=done,
+        unit="trial",
+        dynamic_ncols=True,
+        desc=Path(sweep.source).stem,
+        file=sys.stderr,
+    )
 
-    def finished(key: tuple[int, int], fut: Future) -> None:
-        ci, seed = key
-        cond = sweep.conditions[ci]
-        try:
-            res = fut.result()
-        except KeyboardInterrupt:
-            rows[key] = _row(sweep, cond, seed, None, "interrupted")
-            return
-        except LockedError as e:
-            log.error("%s seed %d: not run here: %s", cond.label, seed, e)
-            rows[key] = _row(sweep, cond, seed, None, "pending")
-            counts["locked"] = counts.get("locked", 0) + 1
-        except CancelledError:  # dask's FutureCancelledError is one too
-            rows[key] = _row(sweep, cond, seed, None, "interrupted")
-            return
-        except BrokenProcessPool as e:
-            log.error("%s seed %d: its worker process died (%s)", cond.label, seed, e)
-            rows[key] = _row(sweep, cond, seed, None, "interrupted")
-            return
-        except Exception as e:
-            d = out / sweep.trial_dir(cond, seed)
-            log.error("%s seed %d failed (%s): %s: %s", cond.label, seed, d, type(e).__name__, e)
-            rows[key] = _row(sweep, cond, seed, None, "failed")
-            counts["failed"] += 1
-        else:
-            s = res["summary"]
-            status = "done" if s and s.get("status") == "complete" else str(s.get("status"))
-            rows[key] = _row(sweep, cond, seed, s, status)
-            counts[res["how"]] = counts.get(res["how"], 0) + 1
-        write_trials_csv(csv_path, header, ordered())
-        if bar is not None:
-            bar.update(1)
 
+def _finished_row(
+    sweep: Sweep, out: Path, key: tuple[int, int], fut: Future, counts: dict[str, int]
+) -> tuple[dict[str, Any], bool]:
+    """The ``trials.csv`` row of a trial whose future is done, counted in ``counts``; and
+    whether it counts as finished (not when it was interrupted or cancelled, or its worker
+    died: the sweep is stopping, and writes ``trials.csv`` once it has stopped)."""
+    ci, seed = key
+    cond = sweep.conditions[ci]
     try:
-        if todo and dask_address:
-            _run_dask(sweep, out, todo, dask_address, finished)
-        elif todo:
-            _run_local(sweep, out, todo, jobs or default_jobs(), finished)
-    finally:
-        write_trials_csv(csv_path, header, ordered())
-        if bar is not None:
-            bar.close()
-    return SweepResult(out_dir=out, rows=ordered(), counts=counts)
+        res = fut.result()
+    except KeyboardInterrupt:
+        return _row(sweep, cond, seed, None, "interrupted"), False
+    except LockedError as e:
+        log.error("%s seed %d: not run here: %s", cond.label, seed, e)
+        row = _row(sweep, cond, seed, None, "pending")
+        counts["locked"] = counts.get("locked", 0) + 1
+        return row, True
+    except CancelledError:  # dask's FutureCancelledError is one too
+        return _row(sweep, cond, seed, None, "interrupted"), False
+    except BrokenProcessPool as e:
+        log.error("%s seed %d: its worker process died (%s)", cond.label, seed, e)
+        return _row(sweep, cond, seed, None, "interrupted"), False
+    except Exception as e:
+        d = out / sweep.trial_dir(cond, seed)
+        log.error("%s seed %d failed (%s): %s: %s", cond.label, seed, d, type(e).__name__, e)
+        row = _row(sweep, cond, seed, None, "failed")
+        counts["failed"] += 1
+        return row, True
+    s = res["summary"]
+    status = "done" if s and s.get("status") == "complete" else str(s.get("status"))
+    row = _row(sweep, cond, seed, s, status)
+    counts[res["how"]] = counts.get(res["how"], 0) + 1
+    return row, True
 
 
 def _check_trial_config(d: Path, cfg: TrialConfig) -> None:
