@@ -461,7 +461,7 @@ def test_eight_robots_run_a_trial(tmp_path):
 
 def test_robots_that_do_not_fit_the_emulators_arena_are_refused_naming_the_setting():
     cfg = emulator_config_from_dict(SMALL | {"robots": [{"port": 0} for _ in range(200)]})
-    with pytest.raises(ValueError, match=r"^robots: n_robots=200 is too many"):
+    with pytest.raises(ValueError, match=r"^robots: 200 robots are too many"):
         Emulator(cfg)
 
 

@@ -31,7 +31,7 @@ def test_robots_that_do_not_fit_name_the_file_and_the_count(capsys, tmp_path):
     code, err = _trial(capsys, tmp_path, "robots: {count: 200}\n")
     assert code == 2
     assert err.startswith(f"cachecons trial: error: {tmp_path / 'my.yaml'}: robots.count: ")
-    assert "at most 75 robots fit; the smallest arena that fits is arena_scale=" in err
+    assert "at most 75 robots fit; the smallest arena that fits is arena.scale=" in err
 
 
 def test_a_missing_calibration_or_palette_file(capsys, tmp_path):
@@ -76,3 +76,17 @@ def test_the_simulators_own_calibrations_pass_the_gripper_check():
     from visionmap import calibration as C
 
     assert carried_dot_fraction(C.load(default_calibration_path())) > 0.5
+
+
+def test_more_colours_than_the_palette_has_are_refused_naming_pucks_colours(capsys, tmp_path):
+    import yaml
+
+    from visionmap.palette import builtin_palette_path
+
+    palette = yaml.safe_load(builtin_palette_path("sim").read_text())
+    palette["pucks"] = palette["pucks"][:1]
+    (tmp_path / "one.yaml").write_text(yaml.safe_dump(palette))
+    text = f"pucks: {{colours: 2}}\nplatform: {{params: {{palette: {tmp_path / 'one.yaml'}}}}}\n"
+    code, err = _trial(capsys, tmp_path, text)
+    assert code == 2
+    assert "my.yaml: pucks.colours: must be in 1..1 (the colours of platform.params.palette" in err

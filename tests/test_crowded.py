@@ -111,7 +111,7 @@ def test_64_robots_start_apart_in_the_standard_arena_and_the_same_every_time():
 
 
 def test_too_many_robots_name_the_smallest_arena_that_fits():
-    pattern = r"n_robots=256 .* at most 75 robots fit; the smallest arena that fits is "
+    pattern = r"n_robots: 256 robots .* at most 75 robots fit; the smallest arena that fits is "
     with pytest.raises(ValueError, match=pattern) as err:
         PhysicsWorld(n_robots=256, n_pucks=40, seed=0, visuals=False)
     scale = float(str(err.value).rsplit("arena_scale=", 1)[1])

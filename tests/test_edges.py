@@ -87,8 +87,8 @@ def test_a_config_that_is_a_directory_or_missing(tmp_path, capsys):
 @pytest.mark.parametrize(
     ("over", "pattern"),
     [
-        ({"pucks": {"count": 3000}}, r"pucks.count: n_pucks=3000 is too many to place"),
-        ({"robots": {"count": 200}}, r"robots.count: n_robots=200 is too many to place"),
+        ({"pucks": {"count": 3000}}, r"pucks.count: 3000 pucks are too many to place"),
+        ({"robots": {"count": 200}}, r"robots.count: 200 robots are too many to place"),
     ],
 )
 def test_world_building_errors_name_the_yaml_path_and_leave_nothing(

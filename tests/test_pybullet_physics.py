@@ -233,17 +233,17 @@ def test_a_world_without_visuals_has_only_its_physical_bodies():
 @pytest.mark.parametrize(
     ("kwargs", "message"),
     [
-        ({"arena_scale": -1.0}, r"arena_scale must be in \(0, 1000\], got -1.0"),
+        ({"arena_scale": -1.0}, r"arena_scale must be in \(0, 16\], got -1.0"),
         ({"arena_scale": 0.0}, "arena_scale must be in"),
         ({"n_colours": 0}, r"n_colours must be in 1\.\.8, got 0"),
         ({"n_colours": 9}, r"n_colours must be in 1\.\.8, got 9"),
         ({"n_pucks": -1}, "n_pucks must be >= 0"),
         ({"n_robots": 2.5}, "n_robots must be an integer"),
         ({"seed": -3}, "seed must be >= 0"),
-        ({"n_pucks": 1000}, r"n_pucks=1000 is too many to place: at most \d+ pucks fit"),
+        ({"n_pucks": 1000}, r"n_pucks: 1000 pucks are too many to place: at most \d+ pucks fit"),
         (
             {"n_robots": 96},
-            r"n_robots=96 is too many to place .* at most \d+ robots fit; "
+            r"n_robots: 96 robots are too many to place .* at most \d+ robots fit; "
             r"the smallest arena that fits is arena_scale=1.\d+",
         ),
         ({"physics_steps_per_control_step": 0}, "physics_steps_per_control_step must be in"),

@@ -199,7 +199,7 @@ def test_disturbances():
 @pytest.mark.parametrize(
     ("kwargs", "message"),
     [
-        ({"arena_scale": -1.0}, "arena_scale must be > 0"),
+        ({"arena_scale": -1.0}, r"arena_scale must be in \(0, 16\]"),
         ({"n_pucks": 5000}, "pucks"),
         ({"n_colours": 9}, "n_colours must be in 1..8"),
         ({"camera": "fisheye"}, "camera must be one of"),

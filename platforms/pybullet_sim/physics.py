@@ -121,6 +121,7 @@ from platforms.pybullet_sim.visuals import (
 )
 from visionmap.geometry import (
     ARENA_CORNER_RADIUS_M,
+    ARENA_SCALE_MAX,
     ARENA_WIDTH_M,
     PUCK_DOT_RADIUS_M,
     PUCK_HEIGHT_M,
@@ -261,7 +262,7 @@ class PhysicsWorld:
     n_colours : int
         Number of puck colours, 1..8.
     arena_scale : float
-        Factor on the arena's width and corner radius, > 0.
+        Factor on the arena's width and corner radius, in ``(0, ARENA_SCALE_MAX]`` (16).
     seed : int
         Seed of the initial placement, >= 0 (see :meth:`reset`).
     modified_puck_placement : bool
@@ -334,7 +335,7 @@ class PhysicsWorld:
         self._n_robots = _check_int("n_robots", n_robots, 0)
         self._n_pucks = _check_int("n_pucks", n_pucks, 0)
         self._n_colours = _check_int("n_colours", n_colours, 1, MAX_PUCK_COLOURS)
-        self._scale = _check_float("arena_scale", arena_scale, 0.0, 1000.0)
+        self._scale = _check_float("arena_scale", arena_scale, 0.0, ARENA_SCALE_MAX)
         if not isinstance(modified_puck_placement, bool):
             raise ValueError(
                 f"modified_puck_placement must be True or False, got {modified_puck_placement!r}"

@@ -32,7 +32,7 @@ from __future__ import annotations
 
 import logging
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 
 import numpy as np
 
@@ -52,7 +52,7 @@ from platforms.pybullet_sim.separation import (
     outline_penetrations,
     separate_robots,
 )
-from visionmap.geometry import PUCK_RADIUS_M
+from visionmap.geometry import ARENA_SCALE_MAX, PUCK_RADIUS_M
 
 __all__ = [
     "PLACEMENT_MARGIN_M",
@@ -91,8 +91,14 @@ PACKING_FRACTION = 0.35
 CROWDED_FRACTION = 0.5
 """Largest share of the arena's area that crowded robots' convex outlines may
 cover (64 robots in the standard arena cover 42 %)."""
-MAX_ARENA_SCALE = 16.0
-"""The largest arena scale that placement suggests (the config's limit)."""
+LIBRARY_NAMES = {
+    "n_robots": "n_robots",
+    "n_pucks": "n_pucks",
+    "arena_scale": "arena_scale",
+    "modified_puck_placement": "modified_puck_placement",
+}
+"""How :func:`check_capacity`'s messages name the counts, the scale and the placement by
+default: as the constructors' arguments.  A config passes its own paths (``robots.count``)."""
 
 
 def pucks_per_colour(n_pucks: int, n_colours: int) -> tuple[int, ...]:
@@ -167,20 +173,21 @@ def _crowded_robot_capacity(arena: Arena) -> int:
 
 def smallest_fitting_scale(fits, scale: float) -> float | None:
     """The smallest arena scale above ``scale``, in steps of 0.05, for which
-    ``fits(Arena.scaled(s))`` holds, up to :data:`MAX_ARENA_SCALE` (None beyond)."""
+    ``fits(Arena.scaled(s))`` holds, up to ``visionmap.geometry.ARENA_SCALE_MAX`` (None
+    beyond)."""
     s = math.floor(scale * 20.0) / 20.0
-    while s < MAX_ARENA_SCALE:
+    while s < ARENA_SCALE_MAX:
         s = round(s + 0.05, 2)
         if fits(Arena.scaled(s)):
             return s
     return None
 
 
-def _scale_hint(fits, scale: float) -> str:
+def _scale_hint(fits, scale: float, name: str) -> str:
     got = smallest_fitting_scale(fits, scale)
     if got is None:
-        return f"no arena up to arena_scale={MAX_ARENA_SCALE:g} fits them"
-    return f"the smallest arena that fits is arena_scale={got:g}"
+        return f"no arena up to {name}={ARENA_SCALE_MAX:g} fits them"
+    return f"the smallest arena that fits is {name}={got:g}"
 
 
 def check_capacity(
@@ -190,6 +197,7 @@ def check_capacity(
     colour_counts: Sequence[int],
     modified_puck_placement: bool,
     arena_scale: float,
+    names: Mapping[str, str] = LIBRARY_NAMES,
 ) -> None:
     """Raise ValueError if random placement cannot be relied on to fit these bodies.
 
@@ -205,14 +213,29 @@ def check_capacity(
         Whether colour 0 goes in ``x < 0`` and the other colours in ``x > 0``.
     arena_scale : float
         The arena's scale, for the messages.
+    names : mapping
+        What the messages call ``n_robots``, ``n_pucks``, ``arena_scale`` and
+        ``modified_puck_placement`` (:data:`LIBRARY_NAMES`, or a config's paths); a
+        message starts with the name of the count that does not fit.
+
+    Examples
+    --------
+    >>> check_capacity(Arena.scaled(0.5), n_robots=40, colour_counts=(0,),  # doctest: +ELLIPSIS
+    ...     modified_puck_placement=False, arena_scale=0.5,
+    ...     names={"n_robots": "robots.count", "n_pucks": "pucks.count",
+    ...            "arena_scale": "arena.scale", "modified_puck_placement": "pucks.modified"})
+    Traceback (most recent call last):
+    ...
+    ValueError: robots.count: 40 robots are too many ... is arena.scale=0.75
     """
+    robots, pucks, scale = names["n_robots"], names["n_pucks"], names["arena_scale"]
     if n_robots > 0:
         fit = _crowded_robot_capacity(arena)
         if n_robots > fit:
-            hint = _scale_hint(lambda a: _crowded_robot_capacity(a) >= n_robots, arena_scale)
+            hint = _scale_hint(lambda a: _crowded_robot_capacity(a) >= n_robots, arena_scale, scale)
             raise ValueError(
-                f"n_robots={n_robots} is too many to place in an arena of "
-                f"arena_scale={arena_scale:g}: at most {fit} robots fit; {hint}"
+                f"{robots}: {n_robots} robots are too many to place in an arena of "
+                f"{scale}={arena_scale:g}: at most {fit} robots fit; {hint}"
             )
     n_pucks = sum(colour_counts)
     if n_pucks == 0:
@@ -224,21 +247,23 @@ def check_capacity(
         if max(left, right) > fit:
             side = "x < 0 (colour 0)" if left >= right else "x > 0 (colours 1 and up)"
             hint = _scale_hint(
-                lambda a: _puck_capacity(a, n_robots, 0.5) >= max(left, right), arena_scale
+                lambda a: _puck_capacity(a, n_robots, 0.5) >= max(left, right), arena_scale, scale
             )
             raise ValueError(
-                f"n_pucks={n_pucks} is too many to place with "
-                f"modified_puck_placement: {max(left, right)} pucks go in {side}, where at "
-                f"most {fit} fit with arena_scale={arena_scale:g} and n_robots={n_robots}; "
+                f"{pucks}: {n_pucks} pucks are too many to place with "
+                f"{names['modified_puck_placement']}: {max(left, right)} pucks go in {side}, "
+                f"where at most {fit} fit with {scale}={arena_scale:g} and {n_robots} robots; "
                 f"{hint}"
             )
     else:
         fit = _puck_capacity(arena, n_robots, 1.0)
         if n_pucks > fit:
-            hint = _scale_hint(lambda a: _puck_capacity(a, n_robots, 1.0) >= n_pucks, arena_scale)
+            hint = _scale_hint(
+                lambda a: _puck_capacity(a, n_robots, 1.0) >= n_pucks, arena_scale, scale
+            )
             raise ValueError(
-                f"n_pucks={n_pucks} is too many to place: at most {fit} pucks fit "
-                f"in an arena of arena_scale={arena_scale:g} with n_robots={n_robots}; {hint}"
+                f"{pucks}: {n_pucks} pucks are too many to place: at most {fit} pucks fit "
+                f"in an arena of {scale}={arena_scale:g} with {n_robots} robots; {hint}"
             )
 
 

@@ -15,9 +15,10 @@ import time
 from collections.abc import Mapping
 from pathlib import Path
 from types import TracebackType
-from typing import Any
+from typing import Annotated, Any, ClassVar, Literal
 
 import numpy as np
+from pydantic import BeforeValidator, Field
 
 from behaviours.contract import Command, Observation
 from platforms.base import WorldSpec, WorldState
@@ -37,58 +38,56 @@ from visionmap import calibration as C
 from visionmap.geometry import PUCK_DIAMETER_M, PUCK_DOT_RADIUS_M, PUCK_RADIUS_M
 from visionmap.palette import Palette, builtin_palette_path, load_palette
 from visionmap.perceive import PerceptionParams, perceive_batch, perceive_samples_batch
-from visionmap.suggest import did_you_mean
+from visionmap.schema import Schema, parse
 from visionmap.synthetic import reference_camera
 from visionmap.types import LocalMap
 
 log = logging.getLogger(__name__)
 
-_CAMERA_KEYS = ("type", "view", "max_range_m", "face_px")
-
-
-_CONFIG_PATHS = {
-    "n_pucks": "pucks.count",
-    "n_robots": "robots.count",
-    "n_colours": "pucks.colours",
-    "arena_scale": "arena.scale",
-}
-"""The trial-config path of each constructor argument that building the world checks."""
-
-
-def with_config_path(message: str, **paths: str) -> str:
-    """``message`` prefixed with the config path of the first argument it names, if any.
-
-    The paths are a trial config's; ``paths`` name the arguments that another config
-    names otherwise (the SRV-1 emulator's lists its robots: ``n_robots="robots"``).
-
-    Examples
-    --------
-    >>> with_config_path("n_robots=8 is too many to place in an arena of arena_scale=0.5")
-    'robots.count: n_robots=8 is too many to place in an arena of arena_scale=0.5'
-    >>> with_config_path("n_robots=8 is too many", n_robots="robots")
-    'robots: n_robots=8 is too many'
-    """
-    where = _CONFIG_PATHS | paths
-    named = [(message.find(arg), path) for arg, path in where.items() if arg in message]
-    return f"{min(named)[1]}: {message}" if named else message
-
-
-def _one_of(path: str, value: object, allowed: tuple[str, ...]) -> None:
-    if value not in allowed:
-        raise ValueError(
-            f"{path}: must be one of {', '.join(allowed)}, got {value!r}"
-            f"{did_you_mean(value, allowed)}"
-        )
-
-
 CAMERAS = ("projected", "rendered")
 VIEWS = ("paper", "range")
 MAX_RANGE_LIMIT_M = 5.0
 """The farthest ``camera.max_range_m`` a trial may ask for."""
-PARAMS = ("calibration", "palette")
-"""The platform's own config parameters (``platform.params``): the paths of the
-camera calibration (``.npz``) and of the palette (``.yaml``) to use instead of
-the simulator's stored ones."""
+TRIAL_PATHS = {
+    "n_colours": "pucks.colours",
+    "n_robots": "robots.count",
+    "n_pucks": "pucks.count",
+    "arena_scale": "arena.scale",
+    "modified_puck_placement": "pucks.modified_placement",
+}
+"""The trial config's path of each world setting, for the messages of what does not fit."""
+
+
+def _file_path(value: Any) -> str:
+    if not (isinstance(value, str) and value):
+        raise ValueError(f"must be a file path, got {value!r}")
+    return value
+
+
+class SimCamera(Schema):
+    """The trial config's ``camera`` section, as the simulator takes it (unset: its defaults)."""
+
+    key_called: ClassVar[str] = "setting"
+
+    type: Literal[CAMERAS] = "projected"  # type: ignore[valid-type]
+    view: Literal[VIEWS] = "paper"  # type: ignore[valid-type]
+    max_range_m: Annotated[float, Field(gt=0, le=MAX_RANGE_LIMIT_M)] | None = None
+    face_px: Annotated[int, Field(ge=FACE_PX_RANGE[0], le=FACE_PX_RANGE[1])] | None = None
+
+
+class SimParams(Schema):
+    """The platform's own config parameters (``platform.params``): the paths of the camera
+    calibration (``.npz``) and of the palette (``.yaml``) to use instead of the simulator's
+    stored ones."""
+
+    key_called: ClassVar[str] = "parameter"
+
+    calibration: Annotated[str, BeforeValidator(_file_path)] | None = None
+    palette: Annotated[str, BeforeValidator(_file_path)] | None = None
+
+
+PARAMS = tuple(SimParams.model_fields)
+"""The names of :class:`SimParams`."""
 IMAGE_SIZE = (160, 120)
 SIM_CAMERA = reference_camera(IMAGE_SIZE, x_m=0.02, height_m=0.066, pitch_deg=4.0)
 """The simulated lens and mount: equidistant, 187 degrees across, 6.6 cm above the
@@ -260,10 +259,10 @@ class PyBulletSim:
         modified_puck_placement: bool = False,
         physics: dict | None = None,
     ) -> None:
+        # A library user reaches this without a config: the camera is checked here, the
+        # counts and the arena's scale by PhysicsWorld (their ranges stated once, there).
         if camera not in CAMERAS:
             raise ValueError(f"camera must be one of {CAMERAS}, got {camera!r}")
-        if not (isinstance(arena_scale, int | float) and arena_scale > 0):
-            raise ValueError(f"arena_scale must be > 0, got {arena_scale!r}")
         self.view = (
             view if isinstance(view, ViewRegion) else ViewRegion(mode=view, max_range_m=max_range_m)
         )
@@ -287,7 +286,7 @@ class PyBulletSim:
             n_robots=n_robots,
             n_pucks=n_pucks,
             n_colours=n_colours,
-            arena_scale=float(arena_scale),
+            arena_scale=arena_scale,
             seed=seed,
             modified_puck_placement=modified_puck_placement,
             # Only renders need the visual-only bodies (they cost physics time).
@@ -316,52 +315,23 @@ class PyBulletSim:
     # ------------------------------------------------------------------ contract
     @classmethod
     def check_spec(cls, spec: WorldSpec, params: Mapping[str, Any]) -> None:
-        """Refuse, with a ``ValueError`` naming the config path, what cannot be simulated."""
-        cam = dict(spec.camera)
-        for key in cam:
-            if key not in _CAMERA_KEYS:
-                raise ValueError(
-                    f"camera.{key}: unknown setting{did_you_mean(key, _CAMERA_KEYS)} "
-                    f"(allowed: {', '.join(_CAMERA_KEYS)})"
-                )
-        _one_of("camera.type", cam.get("type", "projected"), CAMERAS)
-        _one_of("camera.view", cam.get("view", "paper"), VIEWS)
-        max_range = cam.get("max_range_m")
-        if max_range is not None and not (
-            isinstance(max_range, int | float) and 0 < max_range <= MAX_RANGE_LIMIT_M
-        ):
-            raise ValueError(
-                f"camera.max_range_m: must be in (0, {MAX_RANGE_LIMIT_M:g}], got {max_range!r}"
-            )
-        face_px = cam.get("face_px")
-        lo, hi = FACE_PX_RANGE
-        if face_px is not None and not (
-            isinstance(face_px, int) and not isinstance(face_px, bool) and lo <= face_px <= hi
-        ):
-            raise ValueError(f"camera.face_px: must be in {lo}..{hi}, got {face_px!r}")
-        for key in params:
-            if key not in PARAMS:
-                raise ValueError(
-                    f"platform.params.{key}: unknown parameter{did_you_mean(key, PARAMS)} "
-                    f"(allowed: {', '.join(PARAMS)})"
-                )
-        for key in PARAMS:
-            if key in params and not (isinstance(params[key], str) and params[key]):
-                raise ValueError(f"platform.params.{key}: must be a file path, got {params[key]!r}")
-        try:
-            check_capacity(
-                Arena.scaled(spec.arena_scale),
-                n_robots=spec.n_robots,
-                colour_counts=pucks_per_colour(spec.n_pucks, spec.n_colours),
-                modified_puck_placement=spec.modified_puck_placement,
-                arena_scale=spec.arena_scale,
-            )
-        except ValueError as e:
-            raise ValueError(with_config_path(str(e))) from None
+        """Refuse, with a ``ValueError`` naming the trial config's path, what cannot be
+        simulated: the camera section and the params (:class:`SimCamera`, :class:`SimParams`),
+        what does not fit the arena, and files that cannot be used."""
+        parse(SimCamera, dict(spec.camera), prefix="camera")
+        files = parse(SimParams, dict(params), prefix="platform.params")
+        check_capacity(
+            Arena.scaled(spec.arena_scale),
+            n_robots=spec.n_robots,
+            colour_counts=pucks_per_colour(spec.n_pucks, spec.n_colours),
+            modified_puck_placement=spec.modified_puck_placement,
+            arena_scale=spec.arena_scale,
+            names=TRIAL_PATHS,
+        )
         for key, load in (("palette", load_palette), ("calibration", C.load)):
-            if key not in params:
+            path = getattr(files, key)
+            if path is None:
                 continue
-            path = params[key]
             try:
                 loaded = load(path)
                 if key == "calibration":
@@ -371,28 +341,30 @@ class PyBulletSim:
                 if path not in message:
                     message = f"{path}: {message}"
                 raise ValueError(f"platform.params.{key}: {message}") from None
+            if key == "palette" and spec.n_colours > len(loaded.pucks):
+                raise ValueError(
+                    f"{TRIAL_PATHS['n_colours']}: must be in 1..{len(loaded.pucks)} (the colours "
+                    f"of platform.params.palette, {path}), got {spec.n_colours}"
+                )
 
     @classmethod
     def from_spec(cls, spec: WorldSpec, **params: Any) -> PyBulletSim:
-        """The simulator for a trial: ``spec``, and ``params`` as :data:`PARAMS` lists."""
+        """The simulator for a trial: ``spec``, and ``params`` as :class:`SimParams` lists."""
         cls.check_spec(spec, params)
         cam = {k: v for k, v in spec.camera.items() if v is not None}
         palette = params.get("palette")
-        try:
-            return cls(
-                n_robots=spec.n_robots,
-                n_pucks=spec.n_pucks,
-                n_colours=spec.n_colours,
-                arena_scale=spec.arena_scale,
-                camera=cam.pop("type", "projected"),
-                seed=spec.seed,
-                calibration=params.get("calibration"),
-                palette=load_palette(palette) if palette else None,
-                modified_puck_placement=spec.modified_puck_placement,
-                **cam,  # view, max_range_m, face_px: the constructor's defaults where unset
-            )
-        except ValueError as e:
-            raise ValueError(with_config_path(str(e))) from None
+        return cls(
+            n_robots=spec.n_robots,
+            n_pucks=spec.n_pucks,
+            n_colours=spec.n_colours,
+            arena_scale=spec.arena_scale,
+            camera=cam.pop("type", "projected"),
+            seed=spec.seed,
+            calibration=params.get("calibration"),
+            palette=load_palette(palette) if palette else None,
+            modified_puck_placement=spec.modified_puck_placement,
+            **cam,  # view, max_range_m, face_px: the constructor's defaults where unset
+        )
 
     def reset(self, seed: int) -> None:
         """Place pucks and robots anew from ``seed``."""

@@ -268,6 +268,16 @@ class _Run:
     duration_s: float  # 0: until replaced
 
 
+EMULATOR_PATHS = {
+    "n_robots": "robots",
+    "n_pucks": "pucks.count",
+    "arena_scale": "arena.scale",
+    "modified_puck_placement": "modified_puck_placement",
+}
+"""The emulator config's name of each world setting, for the messages of what does not fit
+(its pucks are never placed the modified way)."""
+
+
 class EmulatedArena:
     """The pybullet world behind the emulated robots, advanced per command.
 
@@ -277,14 +287,24 @@ class EmulatedArena:
     def __init__(self, cfg: EmulatorConfig) -> None:
         import pybullet as p
 
+        from platforms.pybullet_sim.arena import Arena
         from platforms.pybullet_sim.motion import CONTROL_STEP_S
         from platforms.pybullet_sim.physics import PUCK_COLOURS_RGB, PhysicsWorld
-        from platforms.pybullet_sim.sim import with_config_path
+        from platforms.pybullet_sim.placement import check_capacity, pucks_per_colour
 
         self.cfg = cfg
         self.control_step_s = CONTROL_STEP_S
         # pybullet is not thread-safe: every call into it runs on this one thread
         # (the robots' connections are served on threads of their own).
+        # What does not fit, named by the emulator config's settings.
+        check_capacity(
+            Arena.scaled(cfg.arena_scale),
+            n_robots=len(cfg.robots),
+            colour_counts=pucks_per_colour(cfg.n_pucks, cfg.n_colours),
+            modified_puck_placement=False,
+            arena_scale=cfg.arena_scale,
+            names=EMULATOR_PATHS,
+        )
         self._pybullet = ThreadPoolExecutor(1, thread_name_prefix="srv1-emulator pybullet")
         try:
             self.world = self._pybullet.submit(
@@ -295,9 +315,6 @@ class EmulatedArena:
                 arena_scale=cfg.arena_scale,
                 seed=cfg.seed,
             ).result()
-        except ValueError as e:  # what does not fit: name the emulator config's settings
-            self._pybullet.shutdown()
-            raise ValueError(with_config_path(str(e), n_robots="robots")) from None
         except BaseException:
             self._pybullet.shutdown()
             raise
