@@ -50,6 +50,25 @@ class Schema(BaseModel):
     0..5, got 6``; ``must be int, got 'many'``, as the trial config always has)."""
     key_called: ClassVar[str] = "key"
     """What a message calls one of this model's keys (``unknown key``)."""
+    kind_names: ClassVar[Mapping[type, str]] = {
+        int: "an integer",
+        float: "a number",
+        str: "a string",
+        bool: "true or false",
+    }
+    """How a message names the kind of value wanted (with ``say_kind``)."""
+
+
+class PartError(ValueError):
+    """A validator's error about a part of its value, which the message names.
+
+    ``PartError(("seed",), "set by the sweep")`` raised while validating ``grid``
+    reads ``grid.seed: set by the sweep``.
+    """
+
+    def __init__(self, loc: Sequence[str | int], message: str) -> None:
+        super().__init__(message)
+        self.loc = tuple(loc)
 
 
 @dataclass(frozen=True)
@@ -79,7 +98,6 @@ _TYPE_NAMES = {
     "finite_number": "a finite number",
 }
 _RANGE_TYPES = {"greater_than", "greater_than_equal", "less_than", "less_than_equal"}
-_KINDS = {int: "an integer", float: "a number", str: "a string", bool: "true or false"}
 
 
 def yaml_path(loc: Sequence[str | int], prefix: str = "") -> str:
@@ -238,14 +256,18 @@ def format_error(
     errors = error.errors(include_url=False)
     e = next((e for e in errors if e["type"] == "extra_forbidden"), errors[0])
     loc, kind, value = tuple(e["loc"]), e["type"], e.get("input")
+    part = e.get("ctx", {}).get("error")
+    if isinstance(part, PartError):
+        loc += part.loc
     field, tp = _walk(model, loc)
     path = yaml_path(loc, prefix)
     parent = _unwrap(_walk(model, loc[:-1])[1]) if loc else model
     style = getattr(parent, "say_kind", "never") if field is not None else "never"
-    if _unwrap(tp) in _KINDS and (
+    kinds = getattr(parent, "kind_names", Schema.kind_names)
+    if _unwrap(tp) in kinds and (
         (style != "never" and kind in _TYPE_NAMES) or (style == "always" and kind in _RANGE_TYPES)
     ):
-        what = _KINDS[_unwrap(tp)]
+        what = kinds[_unwrap(tp)]
         if _unwrap(tp) in (int, float) and describe_range(field, tp) != "in range":
             what += f" {describe_range(field, tp)}"
         shown = _shown(value, tp) if kind in _RANGE_TYPES else repr(value)
@@ -314,4 +336,13 @@ def parse(
         raise error(format_error(e, model, source=source, prefix=prefix)) from None
 
 
-__all__ = ["Note", "SayKind", "Schema", "describe_range", "format_error", "parse", "yaml_path"]
+__all__ = [
+    "Note",
+    "PartError",
+    "SayKind",
+    "Schema",
+    "describe_range",
+    "format_error",
+    "parse",
+    "yaml_path",
+]

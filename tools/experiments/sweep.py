@@ -66,14 +66,15 @@ import signal
 import sys
 import time
 import uuid
-from collections.abc import Iterator
+from collections.abc import Iterator, Mapping
 from concurrent.futures import CancelledError, Future, ProcessPoolExecutor, as_completed
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any, ClassVar
 
 import yaml
+from pydantic import BeforeValidator, Field
 
 from tools.config import ConfigError, TrialConfig, config_changes, config_from_dict, load_config
 from tools.experiments.worker import THREAD_ENV, init_worker, running_trial
@@ -88,12 +89,11 @@ from tools.rundir import (
     trial_status,
     write_trials_csv,
 )
-from visionmap.suggest import did_you_mean
+from visionmap.schema import PartError, SayKind, Schema, parse
 
 log = logging.getLogger(__name__)
 
 SWEEP_FORMAT = "cachecons-sweep/1"
-SWEEP_KEYS = ("base", "grid", "conditions", "trials", "steps", "description")
 DEFAULT_TRIALS = 20
 FAULT_COLUMNS = ("escapes", "flips", "overlaps")
 """The platform's fault counts, in ``summary.json["faults"]`` (pybullet_sim's names)."""
@@ -243,13 +243,75 @@ def _slug(label: str) -> str:
 _PATH_RE = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z_][A-Za-z0-9_]*)*$")
 
 
-def _check_path(where: str, key: Any) -> str:
+def _check_path(key: Any, at: tuple[str | int, ...] = ()) -> str:
+    """``key``, a trial config's YAML path that the sweep may set (``at``: where it is)."""
     if not isinstance(key, str) or not _PATH_RE.match(key):
-        raise ConfigError(f"{where}: {key!r} is not a YAML path like pucks.colours")
+        raise PartError(at, f"{key!r} is not a YAML path like pucks.colours")
     if key in RESERVED_PATHS:
         what = "trial k uses seed k" if key == "seed" else "use the sweep's steps: key"
-        raise ConfigError(f"{where}.{key}: set by the sweep ({what})")
+        raise PartError((*at, key), f"set by the sweep ({what})")
     return key
+
+
+def _base(value: Any) -> str | dict[str, Any]:
+    if value is None:
+        return {}
+    if not isinstance(value, str | dict):
+        raise ValueError(f"must be a config file's path or a mapping, got {value!r}")
+    return value
+
+
+def _grid(value: Any) -> dict[str, list[Any]]:
+    """``grid``: YAML path -> a non-empty list of values (empty or null: no grid)."""
+    if not value:
+        return {}
+    if not isinstance(value, dict):
+        raise ValueError(f"must be a mapping of YAML paths to lists, got {value!r}")
+    for k, vals in value.items():
+        _check_path(k)
+        if not isinstance(vals, list) or not vals:
+            raise PartError((k,), f"must be a non-empty list of values, got {vals!r}")
+    return value
+
+
+def _conditions(value: Any) -> list[dict[str, Any]]:
+    """``conditions``: override mappings, each with an optional ``label`` (null: none)."""
+    if not value:
+        return []
+    if not isinstance(value, list):
+        raise ValueError(f"must be a list of override mappings, got {value!r}")
+    for i, c in enumerate(value):
+        if not isinstance(c, dict):
+            raise PartError((i,), f"must be a mapping of YAML paths to values, got {c!r}")
+        label = c.get("label")
+        if label is not None and (not isinstance(label, str) or not label.strip()):
+            raise PartError((i, "label"), f"must be a non-empty string, got {label!r}")
+        for k in c:
+            if k != "label":
+                _check_path(k, (i,))
+    return value
+
+
+class SweepFile(Schema):
+    """The schema of a sweep file (the module docstring shows one).
+
+    The conditions' trial configs are each checked by the trial's own schema, once
+    built from ``base`` and their overrides.
+    """
+
+    say_kind: ClassVar[SayKind] = "always"
+    kind_names: ClassVar[Mapping[type, str]] = {**Schema.kind_names, int: "an int"}
+
+    base: Annotated[str | dict[str, Any], BeforeValidator(_base)] = Field(default_factory=dict)
+    """A trial config: a path relative to the sweep file, or a mapping."""
+    grid: Annotated[dict[str, list[Any]], BeforeValidator(_grid)] = Field(default_factory=dict)
+    conditions: Annotated[list[dict[str, Any]], BeforeValidator(_conditions)] = Field(
+        default_factory=list
+    )
+    trials: int = Field(DEFAULT_TRIALS, ge=1)
+    steps: int = Field(None, ge=0)  # type: ignore[assignment]
+    """Every trial's steps; the base config's by default (a default is not validated)."""
+    description: str = ""
 
 
 def sweep_from_dict(
@@ -280,82 +342,53 @@ def sweep_from_dict(
     """
     if not isinstance(data, dict):
         raise ConfigError(f"{source}: the top level must be a mapping")
-    for k in data:
-        if k not in SWEEP_KEYS:
-            raise ConfigError(
-                f"{source}: {k}: unknown key{did_you_mean(k, SWEEP_KEYS)} "
-                f"(allowed: {', '.join(SWEEP_KEYS)})"
-            )
+    f = parse(SweepFile, data, error=ConfigError, source=source)
     try:
-        return _parse(data, source, Path(base_dir), trials, steps)
+        return _parse(f, source, Path(base_dir), trials, steps)
     except ConfigError as e:
         raise ConfigError(f"{source}: {e}") from None
 
 
-def _int(where: str, v: Any, lo: int) -> int:
+def _option(name: str, v: Any, lo: int) -> int:
+    """A command-line option's count (``--trials``, ``--steps``), as the file's would be."""
     if not isinstance(v, int) or isinstance(v, bool) or v < lo:
-        raise ConfigError(f"{where}: must be an int >= {lo}, got {v!r}")
+        raise ConfigError(f"{name}: must be an int >= {lo}, got {v!r}")
     return v
 
 
+def _resolve_base(base: str | dict[str, Any], base_dir: Path) -> str | dict[str, Any]:
+    """A base file's absolute path (it must exist), or the base mapping."""
+    if not isinstance(base, str):
+        return dict(base)
+    p = Path(base)
+    p = p if p.is_absolute() else base_dir / p
+    if not p.is_file():
+        raise ConfigError(f"base: {base!r}: no such file (relative to {base_dir})")
+    return str(p.resolve())
+
+
 def _parse(
-    data: dict[str, Any], source: str, base_dir: Path, trials: int | None, steps: int | None
+    f: SweepFile, source: str, base_dir: Path, trials: int | None, steps: int | None
 ) -> Sweep:
-    base_v = data.get("base", {})
-    base: str | dict[str, Any]
-    if isinstance(base_v, str):
-        p = Path(base_v)
-        p = p if p.is_absolute() else base_dir / p
-        if not p.is_file():
-            raise ConfigError(f"base: {base_v!r}: no such file (relative to {base_dir})")
-        base = str(p.resolve())
-    elif isinstance(base_v, dict) or base_v is None:
-        base = dict(base_v or {})
-    else:
-        raise ConfigError(f"base: must be a config file's path or a mapping, got {base_v!r}")
-
-    n_trials = _int("trials", data.get("trials", DEFAULT_TRIALS), 1)
-    n_trials = _int("--trials", trials, 1) if trials is not None else n_trials
-    description = data.get("description", "")
-    if not isinstance(description, str):
-        raise ConfigError(f"description: must be a string, got {description!r}")
-
-    grid = data.get("grid") or {}
-    if not isinstance(grid, dict):
-        raise ConfigError(f"grid: must be a mapping of YAML paths to lists, got {grid!r}")
-    for k, vals in grid.items():
-        _check_path("grid", k)
-        if not isinstance(vals, list) or not vals:
-            raise ConfigError(f"grid.{k}: must be a non-empty list of values, got {vals!r}")
+    base = _resolve_base(f.base, base_dir)
+    n_trials = _option("--trials", trials, 1) if trials is not None else f.trials
     raw: list[tuple[str | None, dict[str, Any], str]] = []
-    if grid:
-        keys = list(grid)
-        for combo in itertools.product(*(grid[k] for k in keys)):
+    if f.grid:
+        keys = list(f.grid)
+        for combo in itertools.product(*(f.grid[k] for k in keys)):
             ov = dict(zip(keys, combo, strict=True))
             raw.append(
                 (None, ov, "grid " + ", ".join(f"{k}={_fmt_value(v)}" for k, v in ov.items()))
             )
-    conds = data.get("conditions") or []
-    if not isinstance(conds, list):
-        raise ConfigError(f"conditions: must be a list of override mappings, got {conds!r}")
-    for i, c in enumerate(conds):
-        where = f"conditions[{i}]"
-        if not isinstance(c, dict):
-            raise ConfigError(f"{where}: must be a mapping of YAML paths to values, got {c!r}")
-        label = c.get("label")
-        if label is not None and (not isinstance(label, str) or not label.strip()):
-            raise ConfigError(f"{where}.label: must be a non-empty string, got {label!r}")
-        ov = {_check_path(where, k): v for k, v in c.items() if k != "label"}
-        raw.append((label, ov, where))
+    for i, c in enumerate(f.conditions):
+        raw.append(
+            (c.get("label"), {k: v for k, v in c.items() if k != "label"}, f"conditions[{i}]")
+        )
     if not raw:
         raw.append((None, {}, "base"))
 
     # the steps: the sweep's, else the base config's (which no condition may change)
-    n_steps: int | None = None
-    if steps is not None:
-        n_steps = _int("--steps", steps, 0)
-    elif "steps" in data:
-        n_steps = _int("steps", data["steps"], 0)
+    n_steps: int | None = _option("--steps", steps, 0) if steps is not None else f.steps
 
     columns: list[str] = []
     conditions: list[Condition] = []
@@ -397,7 +430,7 @@ def _parse(
         columns=tuple(columns),
         trials=n_trials,
         steps=cfg.steps,
-        description=description,
+        description=f.description,
     )
 
 
