@@ -18,18 +18,20 @@ from __future__ import annotations
 
 import dataclasses
 import enum
+import functools
 import math
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
-from typing import Any, ClassVar, Generic, TypeVar
+from typing import Annotated, Any, ClassVar, Generic, TypeVar
 
 import numpy as np
+from pydantic import Field, create_model
 
 from behaviours.contract import STOP, Command, Observation
 from behaviours.registry import Registry
 from visionmap.geometry import ARENA_WIDTH_M
-from visionmap.suggest import did_you_mean
+from visionmap.schema import Schema, parse
 
 BEHAVIOURS: Registry[type[Behaviour]] = Registry("behaviour", "cachecons.behaviours")
 
@@ -109,41 +111,47 @@ class BehaviourReport:
         )
 
 
+class _ParamsSchema(Schema):
+    """The base of a params dataclass's schema: its keys are ``parameters`` in messages."""
+
+    key_called: ClassVar[str] = "parameter"
+
+
+_PLAIN_TYPES: dict[str, Any] = {
+    "bool": bool,
+    "int": int,
+    "float": Annotated[float, Field(allow_inf_nan=False)],
+    "str": str,
+}
+
+
+@functools.cache
+def params_schema(cls: type) -> type[Schema]:
+    """The schema of a params dataclass as YAML gives it (:mod:`visionmap.schema`).
+
+    Its ``bool``, ``int``, ``float`` (finite) and ``str`` fields are typed strictly,
+    any other field is passed on as YAML gives it; the dataclass's own
+    ``__post_init__`` checks the ranges.
+    """
+    fields: dict[str, Any] = {}
+    for f in dataclasses.fields(cls):
+        name = f.type if isinstance(f.type, str) else getattr(f.type, "__name__", str(f.type))
+        fields[f.name] = (_PLAIN_TYPES.get(name, Any), None)  # the dataclass has the defaults
+    return create_model(  # type: ignore[call-overload, no-any-return]
+        f"{cls.__name__}Schema", __base__=_ParamsSchema, **fields
+    )
+
+
 def params_from_dict(cls: type, values: dict[str, Any], *, where: str = "params") -> Any:
     """Build a frozen params dataclass from plain data, with errors naming the field.
 
-    Unknown keys get a "did you mean".  Values are converted to the field's
-    type (int, float, bool, str); the dataclass's own ``__post_init__`` checks ranges.
+    The values go through :func:`params_schema` (an unknown key gets a "did you
+    mean", a wrong type names the field and the type), then the dataclass's own
+    ``__post_init__`` checks ranges; its ``ValueError`` gets ``where`` in front.
     """
-    names = {f.name: f for f in dataclasses.fields(cls)}
-    kw: dict[str, Any] = {}
-    for k, v in values.items():
-        if k not in names:
-            raise ValueError(
-                f"{where}.{k}: unknown parameter{did_you_mean(k, names)} (known: {sorted(names)})"
-            )
-        ftype = names[k].type
-        ftype = ftype if isinstance(ftype, str) else getattr(ftype, "__name__", str(ftype))
-        try:
-            if ftype == "bool":
-                if not isinstance(v, bool):
-                    raise TypeError
-            elif ftype == "int":
-                if isinstance(v, bool) or not isinstance(v, int):
-                    raise TypeError
-            elif ftype == "float":
-                if isinstance(v, bool) or not isinstance(v, int | float):
-                    raise TypeError
-                v = float(v)
-                if not math.isfinite(v):
-                    raise ValueError(f"{where}.{k}: must be a finite number, got {v!r}")
-            elif ftype == "str" and not isinstance(v, str):
-                raise TypeError
-        except TypeError:
-            raise ValueError(f"{where}.{k}: must be {ftype}, got {v!r}") from None
-        kw[k] = v
+    given = parse(params_schema(cls), dict(values), prefix=where).model_dump(exclude_unset=True)
     try:
-        return cls(**kw)
+        return cls(**given)
     except ValueError as e:
         raise ValueError(f"{where}.{e}") from None
 
