@@ -3,7 +3,7 @@
  * Served by `cachecons view RUN_DIR` it fetches api/trial and api/frames and polls them while
  * the trial runs; exported by `cachecons view RUN_DIR --export OUT.html` it reads the data
  * embedded in the page (#trial-data) and fetches nothing.  Frames arrive as gzip'd
- * little-endian arrays (see tools/view.py, frames_payload), unpacked with the browser's own
+ * little-endian arrays (see tools/viewer/export.py, frames_payload), unpacked with the browser's own
  * DecompressionStream.  window.cachecons exposes the shown state (for tests and the console).
  */
 (function () {
