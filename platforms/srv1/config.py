@@ -52,7 +52,7 @@ from pydantic import (
 
 from platforms.srv1.client import DEFAULT_PORT, RESOLUTION_COMMANDS
 from platforms.srv1.drive import DriveMapping
-from platforms.srv1.tracker import as_homography
+from platforms.srv1.tracker import MAX_TAG_ID, as_homography
 from visionmap import calibration as C
 from visionmap.palette import Palette, builtin_palette_path, load_palette
 from visionmap.schema import SayKind, Schema, parse
@@ -234,7 +234,7 @@ class _RobotFile(_File):
     """Its name in logs; its index in ``robots`` by default."""
     host: _non_empty("a non-empty string")  # type: ignore[valid-type]
     port: int = Field(DEFAULT_PORT, ge=1, le=65535)
-    tag: int = Field(ge=0, le=586)
+    tag: int = Field(ge=0, le=MAX_TAG_ID)
     calibration: _non_empty("a non-empty string")  # type: ignore[valid-type]
     palette: _Palette = "srv1"  # type: ignore[valid-type]
     resolution: Resolution | None = None

@@ -39,6 +39,9 @@ log = logging.getLogger(__name__)
 
 HOMOGRAPHY_FORMAT = "cachecons-homography/1"
 TAG_FAMILY = "tag36h11"
+MAX_TAG_ID = 586
+"""The largest tag id of the family (tag36h11 has 587 tags): a config's ``tag`` is in
+``0..MAX_TAG_ID``."""
 MIN_DECIMATED_TAG_PX = 15.0
 """The smallest tag side, in pixels of the image that pupil-apriltags decimates by
 ``quad_decimate`` to find quads, at which it finds every tag: 30 px at the

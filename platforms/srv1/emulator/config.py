@@ -16,6 +16,7 @@ import yaml
 from pydantic import BeforeValidator, Field, create_model, field_validator
 
 from platforms.srv1.drive import DriveMapping
+from platforms.srv1.tracker import MAX_TAG_ID
 from visionmap.geometry import ARENA_SCALE_MAX, MAX_PUCKS
 from visionmap.labels import MAX_PUCK_COLOURS
 from visionmap.schema import SayKind, Schema, parse
@@ -116,7 +117,7 @@ def _number(lo: float = 0.0, hi: float = math.inf) -> Any:
 
 class _RobotFile(_File):
     port: Port = 0
-    tag: int = Field(None, ge=0, le=586)  # type: ignore[assignment]
+    tag: int = Field(None, ge=0, le=MAX_TAG_ID)  # type: ignore[assignment]
     """The robot's tag; its index in ``robots`` by default."""
 
 
