@@ -429,7 +429,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
     logging.basicConfig(level=logging.WARNING)
     # Fault warnings would flood the output; they are counted in the table instead.
-    logging.getLogger("platforms.pybullet_sim.physics").setLevel(logging.ERROR)
+    logging.getLogger("platforms.pybullet_sim").setLevel(logging.ERROR)
     cv2.setNumThreads(1)  # as run_trial does
     if args.memory_child is not None:
         (size,) = parse_sizes(args.memory_child)

@@ -142,7 +142,7 @@ def main() -> None:
     ap.add_argument("--rendered-steps", type=int, default=300)
     ap.add_argument("--repeats", type=int, default=3, help="runs per row; the fastest is shown")
     args = ap.parse_args()
-    logging.getLogger("platforms.pybullet_sim.physics").setLevel(logging.ERROR)
+    logging.getLogger("platforms.pybullet_sim").setLevel(logging.ERROR)
     # As run_trial does: OpenCV's thread pool costs more than it saves on 160x120
     # images (connectedComponents about 95 us per step with 2 threads, 35 us with 1).
     cv2.setNumThreads(1)

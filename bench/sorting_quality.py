@@ -42,7 +42,7 @@ CONDITIONS = {
 
 def one(args: tuple[str, int, int, str]) -> dict:
     cond, seed, steps, camera = args
-    logging.getLogger("platforms.pybullet_sim.physics").setLevel(logging.ERROR)
+    logging.getLogger("platforms.pybullet_sim").setLevel(logging.ERROR)
     from tools.config import load_config
     from tools.trial import run_trial
 

@@ -41,7 +41,7 @@ from tools.trial import run_trial
 from tools.viewer.trace import read_trace
 from visionmap import calibration as C
 
-logging.getLogger("platforms.pybullet_sim.physics").setLevel(logging.ERROR)
+logging.getLogger("platforms.pybullet_sim").setLevel(logging.ERROR)
 
 SMALL = {
     "seed": 0,

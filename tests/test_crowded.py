@@ -21,7 +21,7 @@ from platforms.pybullet_sim.separation import (
 from tools.config import config_from_dict
 from tools.trial import run_trial
 
-logging.getLogger("platforms.pybullet_sim.physics").setLevel(logging.ERROR)
+logging.getLogger("platforms.pybullet_sim").setLevel(logging.ERROR)
 
 
 # ------------------------------------------------------------------ the pair test

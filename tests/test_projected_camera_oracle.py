@@ -19,7 +19,7 @@ from hypothesis import strategies as st
 
 from platforms.pybullet_sim.arena import rounded_square_sdf
 from platforms.pybullet_sim.cameras import ProjectedCamera, ViewRegion, floor_raster, restrict
-from platforms.pybullet_sim.physics import ROBOT_HULL_XY_M
+from platforms.pybullet_sim.robot import ROBOT_HULL_XY_M
 from platforms.pybullet_sim.sim import default_calibration_path
 from visionmap import calibration as C
 from visionmap import labels as L

@@ -16,10 +16,10 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from platforms.pybullet_sim import bodies, placement, robot
-from platforms.pybullet_sim import physics as ph
+from platforms.pybullet_sim import arena, bodies, invariants, motion, placement, robot, visuals
 from platforms.pybullet_sim.arena import Arena
 from platforms.pybullet_sim.physics import PhysicsWorld
+from visionmap import geometry, labels
 
 
 # --------------------------------------------------------------------------- #
@@ -64,7 +64,7 @@ def _min_puck_distance(xy: np.ndarray) -> float:
 
 
 def _gripper_centres(poses: np.ndarray) -> np.ndarray:
-    gx = ph.GRIPPER_CENTRE_XY_M[0]
+    gx = robot.GRIPPER_CENTRE_XY_M[0]
     return poses[:, :2] + gx * np.column_stack([np.cos(poses[:, 2]), np.sin(poses[:, 2])])
 
 
@@ -78,17 +78,17 @@ def world():
 # Pure helpers
 # --------------------------------------------------------------------------- #
 def test_command_velocities_match_the_original_law():
-    assert ph.command_velocities(1.0, 0.0) == (0.201, 0.0)
-    assert ph.command_velocities(-1.0, 0.0) == (-0.201, 0.0)
-    speed, rate = ph.command_velocities(1.0, math.pi / 2)
+    assert motion.command_velocities(1.0, 0.0) == (0.201, 0.0)
+    assert motion.command_velocities(-1.0, 0.0) == (-0.201, 0.0)
+    speed, rate = motion.command_velocities(1.0, math.pi / 2)
     assert speed == pytest.approx(0.201 * 0.25)  # slowed to the 0.25 floor
     assert rate == pytest.approx(1.46)
-    speed, rate = ph.command_velocities(1.0, math.pi / 8)
+    speed, rate = motion.command_velocities(1.0, math.pi / 8)
     assert speed == pytest.approx(0.201 * 0.5)
     assert rate == pytest.approx(1.46 * 0.5)
-    assert ph.command_velocities(0.0, -3.0)[1] == pytest.approx(-1.46)
-    per_step_m = ph.MAX_FORWARD_SPEED_M_S * ph.CONTROL_STEP_S
-    per_step_deg = math.degrees(ph.MAX_TURN_RATE_RAD_S * ph.CONTROL_STEP_S)
+    assert motion.command_velocities(0.0, -3.0)[1] == pytest.approx(-1.46)
+    per_step_m = motion.MAX_FORWARD_SPEED_M_S * motion.CONTROL_STEP_S
+    per_step_deg = math.degrees(motion.MAX_TURN_RATE_RAD_S * motion.CONTROL_STEP_S)
     assert abs(per_step_m - 0.043) < 5e-4
     assert abs(per_step_deg - 17.9) < 0.1
 
@@ -96,26 +96,26 @@ def test_command_velocities_match_the_original_law():
 @pytest.mark.parametrize(("forward", "turn"), [(1.5, 0.0), (-1.01, 0.0), (math.nan, 0.0)])
 def test_command_velocities_rejects_bad_forward(forward, turn):
     with pytest.raises(ValueError, match="forward must be in"):
-        ph.command_velocities(forward, turn)
+        motion.command_velocities(forward, turn)
 
 
 def test_command_velocities_rejects_non_finite_turn():
     with pytest.raises(ValueError, match="turn_rad must be finite"):
-        ph.command_velocities(1.0, math.inf)
+        motion.command_velocities(1.0, math.inf)
 
 
 def test_pucks_per_colour_gives_the_remainder_to_the_first_colours():
-    assert ph.pucks_per_colour(40, 2) == (20, 20)
-    assert ph.pucks_per_colour(10, 3) == (4, 3, 3)
-    assert ph.pucks_per_colour(3, 8) == (1, 1, 1, 0, 0, 0, 0, 0)
-    assert sum(ph.pucks_per_colour(97, 7)) == 97
+    assert placement.pucks_per_colour(40, 2) == (20, 20)
+    assert placement.pucks_per_colour(10, 3) == (4, 3, 3)
+    assert placement.pucks_per_colour(3, 8) == (1, 1, 1, 0, 0, 0, 0, 0)
+    assert sum(placement.pucks_per_colour(97, 7)) == 97
 
 
 def test_colour_constants_are_immutable_and_complete():
-    assert isinstance(ph.PUCK_COLOURS_RGB, tuple)
-    assert len(ph.PUCK_COLOURS_RGB) == ph.MAX_PUCK_COLOURS == 8
-    assert len(ph.PUCK_COLOUR_NAMES) == 8
-    for rgb in ph.PUCK_COLOURS_RGB:
+    assert isinstance(visuals.PUCK_COLOURS_RGB, tuple)
+    assert len(visuals.PUCK_COLOURS_RGB) == labels.MAX_PUCK_COLOURS == 8
+    assert len(visuals.PUCK_COLOUR_NAMES) == 8
+    for rgb in visuals.PUCK_COLOURS_RGB:
         assert isinstance(rgb, tuple)
         assert len(rgb) == 3
         assert all(0.0 <= c <= 1.0 for c in rgb)
@@ -131,7 +131,7 @@ def test_colour_constants_are_immutable_and_complete():
 def test_cheap_outside_test_agrees_with_the_signed_distance(x, y, half, share):
     radius = share * half
     point = np.array([[x, y]])
-    sdf = ph.rounded_square_sdf(point, half_width_m=half, corner_radius_m=radius)[0]
+    sdf = arena.rounded_square_sdf(point, half_width_m=half, corner_radius_m=radius)[0]
     outside = Arena(half, radius).outside(point)[0]
     if abs(sdf) > 1e-9:
         assert outside == (sdf > 0.0)
@@ -143,9 +143,9 @@ def test_push_inside_lands_inside_and_keeps_inner_points(x, y, clearance):
     half, radius = 0.935, 0.155
     point = np.array([[x, y]])
     pushed = Arena(half, radius).push_inside(point, clearance)
-    sdf = ph.rounded_square_sdf(pushed, half_width_m=half, corner_radius_m=radius)[0]
+    sdf = arena.rounded_square_sdf(pushed, half_width_m=half, corner_radius_m=radius)[0]
     assert sdf <= -clearance + 1e-9
-    if ph.rounded_square_sdf(point, half_width_m=half, corner_radius_m=radius)[0] <= -clearance:
+    if arena.rounded_square_sdf(point, half_width_m=half, corner_radius_m=radius)[0] <= -clearance:
         np.testing.assert_allclose(pushed, point)
 
 
@@ -156,16 +156,16 @@ def test_standard_world_has_the_requested_bodies(world):
     ids = world.body_ids()
     assert len(ids.robots) == 4
     assert len(ids.pucks) == 40
-    assert len(ids.wall_boxes) == 4 + 4 * ph.CORNER_BOXES
+    assert len(ids.wall_boxes) == 4 + 4 * arena.CORNER_BOXES
     assert world.puck_positions_m().shape == (40, 2)
     assert world.puck_positions_m().dtype == np.float64
     assert world.robot_poses().shape == (4, 3)
     assert world.puck_tilts_rad().shape == (40,)
     assert np.bincount(world.puck_colours).tolist() == [20, 20]
     assert not world.puck_colours.flags.writeable
-    assert world.faults == ph.FaultCounts(0, 0, 0)
+    assert world.faults == invariants.FaultCounts(0, 0, 0)
     assert world.physics_dt_s * world.physics_steps_per_control_step == pytest.approx(
-        ph.CONTROL_STEP_S
+        motion.CONTROL_STEP_S
     )
 
 
@@ -175,18 +175,19 @@ def test_visual_shapes_are_few_and_coloured(world):
     # Every visual body has one colour, so renderers can hide it with one call.
     robot_visuals = p.getVisualShapeData(ids.robots[0], physicsClientId=cid)
     assert len(robot_visuals) == 1
-    assert robot_visuals[0][7][:3] == pytest.approx(ph.ROBOT_TOP_RGB)
+    assert robot_visuals[0][7][:3] == pytest.approx(visuals.ROBOT_TOP_RGB)
     treads, gripper = ids.robot_parts[0]
-    assert {v[7][:3] for v in p.getVisualShapeData(treads, physicsClientId=cid)} == {ph.TREAD_RGB}
+    tread_rgb = {v[7][:3] for v in p.getVisualShapeData(treads, physicsClientId=cid)}
+    assert tread_rgb == {visuals.TREAD_RGB}
     assert p.getVisualShapeData(gripper, physicsClientId=cid)[0][7][:3] == pytest.approx(
-        ph.GRIPPER_RGB
+        visuals.GRIPPER_RGB
     )
     puck_visuals = p.getVisualShapeData(ids.pucks[0], physicsClientId=cid)
     assert len(puck_visuals) == 1
-    assert puck_visuals[0][7][:3] == pytest.approx(ph.PUCK_BODY_RGB)
+    assert puck_visuals[0][7][:3] == pytest.approx(visuals.PUCK_BODY_RGB)
     k = int(world.puck_colours[0])
     dot = p.getVisualShapeData(ids.dots[0], physicsClientId=cid)[0]
-    assert dot[7][:3] == pytest.approx(ph.PUCK_COLOURS_RGB[k], abs=1e-6)
+    assert dot[7][:3] == pytest.approx(visuals.PUCK_COLOURS_RGB[k], abs=1e-6)
     # The parts follow their bodies when synced for rendering.
     world.sync_visuals()
     rpos = p.getBasePositionAndOrientation(ids.robots[0], physicsClientId=cid)
@@ -203,8 +204,8 @@ def test_visual_shapes_are_few_and_coloured(world):
     for box in ids.wall_boxes:
         assert all(v[7][3] == 0.0 for v in p.getVisualShapeData(box, physicsClientId=cid))
     # The robot's body stays below a camera 6.6 cm above the robot-frame origin.
-    assert ph.ROBOT_BODY_HEIGHT_M < 0.06
-    assert ph.GRIPPER_HEIGHT_M < ph.ROBOT_BODY_HEIGHT_M
+    assert visuals.ROBOT_BODY_HEIGHT_M < 0.06
+    assert visuals.GRIPPER_HEIGHT_M < visuals.ROBOT_BODY_HEIGHT_M
 
 
 def test_a_world_without_visuals_has_only_its_physical_bodies():
@@ -267,7 +268,7 @@ def test_bad_arguments_raise_clear_errors(kwargs, message):
 
 def test_many_pucks_fit_when_the_estimate_allows():
     with PhysicsWorld(n_robots=4, n_pucks=160, n_colours=4, seed=1) as w:
-        assert _min_puck_distance(w.puck_positions_m()) >= ph.PUCK_SPACING_M
+        assert _min_puck_distance(w.puck_positions_m()) >= placement.PUCK_SPACING_M
 
 
 # --------------------------------------------------------------------------- #
@@ -279,16 +280,18 @@ def test_placement_follows_the_reference_rules(seed):
         xy = w.puck_positions_m()
         poses = w.robot_poses()
         half, radius = w.arena_half_width_m, w.arena_corner_radius_m
-        puck_sdf = ph.rounded_square_sdf(xy, half_width_m=half, corner_radius_m=radius)
-        assert puck_sdf.max() <= -ph.PUCK_RADIUS_M
-        assert _min_puck_distance(xy) >= ph.PUCK_SPACING_M
+        puck_sdf = arena.rounded_square_sdf(xy, half_width_m=half, corner_radius_m=radius)
+        assert puck_sdf.max() <= -geometry.PUCK_RADIUS_M
+        assert _min_puck_distance(xy) >= placement.PUCK_SPACING_M
         # Unlike the original (bug 7), pucks start clear of robots and their pockets.
-        assert robot.robot_clearance(xy, poses).min() >= ph.PUCK_RADIUS_M
-        robot_sdf = ph.rounded_square_sdf(poses[:, :2], half_width_m=half, corner_radius_m=radius)
-        assert robot_sdf.max() <= -ph.ROBOT_WALL_CLEARANCE_M
+        assert robot.robot_clearance(xy, poses).min() >= geometry.PUCK_RADIUS_M
+        robot_sdf = arena.rounded_square_sdf(
+            poses[:, :2], half_width_m=half, corner_radius_m=radius
+        )
+        assert robot_sdf.max() <= -placement.ROBOT_WALL_CLEARANCE_M
         assert placement.robot_outline_inside(w.arena, poses).all()
         gaps = np.hypot(*(poses[:, None, :2] - poses[None, :, :2]).transpose(2, 0, 1))
-        assert (gaps + np.diag(np.full(4, np.inf))).min() >= ph.ROBOT_SPACING_M
+        assert (gaps + np.diag(np.full(4, np.inf))).min() >= placement.ROBOT_SPACING_M
         assert np.all(np.abs(poses[:, 2]) <= math.pi)
 
 
@@ -342,7 +345,7 @@ def test_full_turn_is_1_46_rad_per_second():
         for _ in range(10):
             w.step_control()
             headings.append(float(w.robot_poses()[0, 2]))
-        rates = np.diff(np.unwrap(headings))[3:] / ph.CONTROL_STEP_S
+        rates = np.diff(np.unwrap(headings))[3:] / motion.CONTROL_STEP_S
         np.testing.assert_allclose(rates, 1.46, rtol=0.10)
         # It turns about its centre of mass, 2.44 cm behind the camera.
         com = w.robot_poses()[0, :2] + robot.rotate(robot.COM, w.robot_poses()[0, 2])
@@ -396,7 +399,7 @@ def test_set_command_checks_its_arguments(world):
 def test_gripper_carries_a_puck_forward_and_through_gentle_turns_and_leaves_it_backing_up():
     with PhysicsWorld(n_robots=1, n_pucks=1, seed=0) as w:
         w.set_robot_poses(np.array([[-0.5, -0.5, 0.0]]))
-        start = np.array([[-0.5 + ph.GRIPPER_CENTRE_XY_M[0] + 0.02, -0.5]])
+        start = np.array([[-0.5 + robot.GRIPPER_CENTRE_XY_M[0] + 0.02, -0.5]])
         w.set_puck_positions_m(start)
 
         def offset() -> float:
@@ -406,7 +409,7 @@ def test_gripper_carries_a_puck_forward_and_through_gentle_turns_and_leaves_it_b
         w.set_command(0, 1.0, 0.0)
         for _ in range(10):
             w.step_control()
-        pocket_play = ph.GRIPPER_INNER_RADIUS_M - ph.PUCK_RADIUS_M
+        pocket_play = robot.GRIPPER_INNER_RADIUS_M - geometry.PUCK_RADIUS_M
         assert offset() < pocket_play + 0.003
         assert w.puck_positions_m()[0, 0] - start[0, 0] > 0.3
         w.set_command(0, 1.0, 0.2)  # a gentle left turn
@@ -435,10 +438,10 @@ def test_robots_carrying_pucks_head_on_meet_bow_to_bow():
             xy = w.puck_positions_m()
             # The bows keep the pucks from being pressed together: they may
             # touch, but not squeeze by 1 mm.
-            assert np.hypot(*(xy[0] - xy[1])) > ph.PUCK_SPACING_M - 0.001
+            assert np.hypot(*(xy[0] - xy[1])) > placement.PUCK_SPACING_M - 0.001
         poses = w.robot_poses()
         bow_gap = np.hypot(*(poses[0, :2] - poses[1, :2])) - 2 * (
-            ph.GRIPPER_CENTRE_XY_M[0] + ph.GRIPPER_OUTER_RADIUS_M
+            robot.GRIPPER_CENTRE_XY_M[0] + robot.GRIPPER_OUTER_RADIUS_M
         )
         assert bow_gap < 0.01  # they did drive into each other
         assert w.faults.total == 0
@@ -461,11 +464,11 @@ def test_no_faults_while_pushing_pucks_into_walls_and_corners():
         _push_to_walls(w, np.random.default_rng(12), 2500)
         assert w.faults.as_dict() == {"escapes": 0, "flips": 0, "overlaps": 0}
         xy = w.puck_positions_m()
-        sdf = ph.rounded_square_sdf(
+        sdf = arena.rounded_square_sdf(
             xy, half_width_m=w.arena_half_width_m, corner_radius_m=w.arena_corner_radius_m
         )
-        assert sdf.max() < -ph.PUCK_RADIUS_M + 0.003  # at most 3 mm into a wall
-        assert _min_puck_distance(xy) > ph.PUCK_SPACING_M - ph.MAX_PUCK_OVERLAP_M
+        assert sdf.max() < -geometry.PUCK_RADIUS_M + 0.003  # at most 3 mm into a wall
+        assert _min_puck_distance(xy) > placement.PUCK_SPACING_M - invariants.MAX_PUCK_OVERLAP_M
 
 
 def test_no_faults_in_a_crowded_small_arena():
@@ -478,12 +481,12 @@ def test_an_escaped_puck_is_counted_logged_and_put_back(world, caplog):
     bodies.teleport_puck(
         world.client_id, world.body_ids().pucks[3], (world.arena_half_width_m + 0.05, 0.0)
     )
-    with caplog.at_level(logging.WARNING, logger=ph.__name__):
+    with caplog.at_level(logging.WARNING, logger=invariants.__name__):
         found = world.enforce_invariants()
-    assert found == ph.FaultCounts(escapes=1)
+    assert found == invariants.FaultCounts(escapes=1)
     assert world.faults.escapes == 1
     assert "puck 3 escaped the arena" in caplog.text
-    assert world.inside_arena(world.puck_positions_m(), clearance_m=ph.PUCK_RADIUS_M).all()
+    assert world.inside_arena(world.puck_positions_m(), clearance_m=geometry.PUCK_RADIUS_M).all()
     assert robot.robot_clearance(world.puck_positions_m()[[3]], world.robot_poses())[0] > 0.03
     world.step_control()
     assert world.faults.total == 1
@@ -492,12 +495,12 @@ def test_an_escaped_puck_is_counted_logged_and_put_back(world, caplog):
 def test_overlapping_pucks_are_counted_and_separated(world, caplog):
     xy = world.puck_positions_m()
     world.set_puck_positions_m(xy[[5]] + [0.03, 0.0], indices=[6])
-    with caplog.at_level(logging.WARNING, logger=ph.__name__):
+    with caplog.at_level(logging.WARNING, logger=invariants.__name__):
         found = world.enforce_invariants()
-    assert found == ph.FaultCounts(overlaps=1)
+    assert found == invariants.FaultCounts(overlaps=1)
     assert "pucks 5 and 6 overlap" in caplog.text
     xy = world.puck_positions_m()
-    assert np.hypot(*(xy[5] - xy[6])) > ph.PUCK_SPACING_M
+    assert np.hypot(*(xy[5] - xy[6])) > placement.PUCK_SPACING_M
     assert world.enforce_invariants().total == 0
     assert world.faults.overlaps == 1
 
@@ -507,7 +510,7 @@ def test_a_tilted_puck_is_counted_and_set_upright(world, caplog):
     pos, _ = p.getBasePositionAndOrientation(body, physicsClientId=world.client_id)
     tilted = p.getQuaternionFromEuler([0.3, 0.0, 0.5])
     p.resetBasePositionAndOrientation(body, pos, tilted, physicsClientId=world.client_id)
-    with caplog.at_level(logging.WARNING, logger=ph.__name__):
+    with caplog.at_level(logging.WARNING, logger=invariants.__name__):
         world.step_control()
     assert world.faults.as_dict() == {"escapes": 0, "flips": 1, "overlaps": 0}
     assert "puck 2 flipped" in caplog.text
@@ -542,7 +545,7 @@ def test_a_lifted_robot_is_counted_as_flipped(world):
     p.resetBasePositionAndOrientation(
         body, [pos[0], pos[1], pos[2] + 0.05], orn, physicsClientId=world.client_id
     )
-    assert world.enforce_invariants() == ph.FaultCounts(flips=1)
+    assert world.enforce_invariants() == invariants.FaultCounts(flips=1)
     assert world.enforce_invariants().total == 0
 
 
@@ -562,7 +565,7 @@ def test_a_robot_beyond_the_wall_or_tilted_is_a_fault(world, what):
     else:
         new, orn = list(pos), p.getQuaternionFromEuler([0.2, 0.0, 0.0])
     p.resetBasePositionAndOrientation(body, new, orn, physicsClientId=cid)
-    want = ph.FaultCounts(flips=1) if what == "tilt" else ph.FaultCounts(escapes=1)
+    want = invariants.FaultCounts(flips=1) if what == "tilt" else invariants.FaultCounts(escapes=1)
     assert world.enforce_invariants() == want
     assert world.enforce_invariants().total == 0
 
@@ -591,7 +594,7 @@ def test_set_commands_is_set_command_per_robot():
         [(float(rng.uniform(-1, 1)), float(rng.normal(0.0, 1.0))) for _ in range(4)]
         for _ in range(40)
     ]
-    with ph.PhysicsWorld(seed=4, visuals=False) as a, ph.PhysicsWorld(seed=4, visuals=False) as b:
+    with PhysicsWorld(seed=4, visuals=False) as a, PhysicsWorld(seed=4, visuals=False) as b:
         for step in cmds:
             a.set_commands(step)
             for k, (f, t) in enumerate(step):
@@ -644,8 +647,8 @@ def test_an_escaped_robot_is_put_back(world, caplog):
     bodies.teleport_robot(
         world.client_id, world.body_ids().robots[1], (world.arena_half_width_m + 0.3, 0.0, 0.0)
     )
-    with caplog.at_level(logging.WARNING, logger=ph.__name__):
-        assert world.enforce_invariants() == ph.FaultCounts(escapes=1)
+    with caplog.at_level(logging.WARNING, logger=invariants.__name__):
+        assert world.enforce_invariants() == invariants.FaultCounts(escapes=1)
     assert "robot 1 escaped" in caplog.text
     assert placement.robot_outline_inside(world.arena, world.robot_poses()).all()
 
@@ -738,8 +741,8 @@ def test_set_robot_poses_moves_the_camera_origin(world):
 def test_relocate_pucks_randomly_finds_free_spots(world):
     world.relocate_pucks_randomly(range(40), np.random.default_rng(3))
     xy = world.puck_positions_m()
-    assert _min_puck_distance(xy) >= ph.PUCK_SPACING_M
-    assert robot.robot_clearance(xy, world.robot_poses()).min() >= ph.PUCK_RADIUS_M
+    assert _min_puck_distance(xy) >= placement.PUCK_SPACING_M
+    assert robot.robot_clearance(xy, world.robot_poses()).min() >= geometry.PUCK_RADIUS_M
     with pytest.raises(ValueError, match=r"numpy\.random\.Generator"):
         world.relocate_pucks_randomly([0], rng=0)
 
@@ -756,7 +759,7 @@ def test_a_scaled_arena_has_its_walls_where_the_geometry_says():
         boxes = set(w.body_ids().wall_boxes) | set(w.body_ids().robots) | set(w.body_ids().pucks)
         wall_hits = np.array([h[3][:2] for h in hits if h[0] in set(w.body_ids().wall_boxes)])
         assert all(h[0] in boxes for h in hits)
-        sdf = ph.rounded_square_sdf(
+        sdf = arena.rounded_square_sdf(
             wall_hits, half_width_m=half, corner_radius_m=w.arena_corner_radius_m
         )
         assert np.abs(sdf).max() < 0.002

@@ -23,7 +23,7 @@ from tools.experiments.report import (
 )
 from tools.experiments.sweep import load_sweep, run_sweep
 
-logging.getLogger("platforms.pybullet_sim.physics").setLevel(logging.ERROR)
+logging.getLogger("platforms.pybullet_sim").setLevel(logging.ERROR)
 
 
 def cond(label, behaviour, stc, twc=None, colours=1, steps=1000, **params):

@@ -13,7 +13,7 @@ from tools.experiments.rescore import rescore
 from tools.trial import run_trial
 from visionmap.clusters import LINK_DISTANCE_M
 
-logging.getLogger("platforms.pybullet_sim.physics").setLevel(logging.ERROR)
+logging.getLogger("platforms.pybullet_sim").setLevel(logging.ERROR)
 
 
 def _trial(path, colours, behaviour="cachecons", seed=0):

@@ -11,7 +11,7 @@ from platforms.conformance import check_platform
 from platforms.pybullet_sim import PyBulletSim
 from visionmap import labels as L
 
-logging.getLogger("platforms.pybullet_sim.physics").setLevel(logging.ERROR)
+logging.getLogger("platforms.pybullet_sim").setLevel(logging.ERROR)
 
 
 # srv1 needs robots, or its emulator: tests/test_srv1_emulator.py checks it there.

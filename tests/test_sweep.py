@@ -30,7 +30,7 @@ from tools.experiments.sweep import (
 from tools.experiments.worker import THREAD_ENV, init_worker
 from tools.trial import run_trial
 
-logging.getLogger("platforms.pybullet_sim.physics").setLevel(logging.ERROR)
+logging.getLogger("platforms.pybullet_sim").setLevel(logging.ERROR)
 
 STEPS = 300
 BASE = {

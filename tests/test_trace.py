@@ -25,7 +25,7 @@ from tools.viewer.trace import (
 from visionmap.geometry import ARENA_CORNER_RADIUS_M, ARENA_WIDTH_M
 from visionmap.types import LocalMap, OccupancyGrid
 
-logging.getLogger("platforms.pybullet_sim.physics").setLevel(logging.ERROR)
+logging.getLogger("platforms.pybullet_sim").setLevel(logging.ERROR)
 
 
 def small(**outputs):

@@ -13,7 +13,7 @@ from tools.cli import main
 from tools.config import ConfigError, TrialConfig, config_from_dict, load_config
 from tools.trial import run_trial
 
-logging.getLogger("platforms.pybullet_sim.physics").setLevel(logging.ERROR)
+logging.getLogger("platforms.pybullet_sim").setLevel(logging.ERROR)
 CONFIGS = sorted((REPO / "configs").glob("*.yaml"))
 
 

@@ -23,7 +23,7 @@ from tools.viewer.server import make_server, serving
 from tools.viewer.source import ViewError, trial_info
 from tools.viewer.trace import TRACE_DIR, chunk_name, read_trace
 
-logging.getLogger("platforms.pybullet_sim.physics").setLevel(logging.ERROR)
+logging.getLogger("platforms.pybullet_sim").setLevel(logging.ERROR)
 SECRET = "top-secret-beside-the-trial"
 
 

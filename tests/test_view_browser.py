@@ -22,7 +22,7 @@ from tools.viewer.export import export_html
 from tools.viewer.server import serving
 from tools.viewer.trace import TRACE_DIR, chunk_name, read_trace
 
-logging.getLogger("platforms.pybullet_sim.physics").setLevel(logging.ERROR)
+logging.getLogger("platforms.pybullet_sim").setLevel(logging.ERROR)
 
 CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
 CHROMEDRIVER = shutil.which("chromedriver") or "/usr/bin/chromedriver"

@@ -120,7 +120,7 @@ def restrict(cal: Calibration, view: ViewRegion) -> Calibration:
 
 
 def _hull_polygon_m() -> np.ndarray:
-    from platforms.pybullet_sim.physics import ROBOT_HULL_XY_M
+    from platforms.pybullet_sim.robot import ROBOT_HULL_XY_M
 
     return np.asarray(ROBOT_HULL_XY_M, dtype=float)
 
@@ -170,7 +170,7 @@ def floor_raster(
     -------
     (n, n) uint8
     """
-    from platforms.pybullet_sim.physics import rounded_square_sdf
+    from platforms.pybullet_sim.arena import rounded_square_sdf
 
     def outside(x: np.ndarray, y: np.ndarray) -> np.ndarray:
         points = np.column_stack([x, y])

@@ -60,7 +60,7 @@ __all__ = [
 
 # Reports go out under the physics world's logger name, which users see in log
 # lines and by which tools and benches filter them.
-logger = logging.getLogger("platforms.pybullet_sim.physics")
+logger = logging.getLogger(__name__)
 
 MAX_TILT_RAD = math.radians(5.0)
 """A puck or robot tilted further than this has flipped."""

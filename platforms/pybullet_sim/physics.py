@@ -45,15 +45,9 @@ from types import TracebackType
 import numpy as np
 import pybullet as p
 
-# The world's parts; every name in __all__ (what physics.py defined before the split)
-# stays importable from here.
 from platforms.pybullet_sim.arena import (
-    CORNER_BOXES,
-    CORNER_SEGMENTS,
     WALL_HEIGHT_M,
-    WALL_THICKNESS_M,
     Arena,
-    rounded_square_sdf,
 )
 from platforms.pybullet_sim.bodies import (
     CONTACT_BREAKING_THRESHOLD,
@@ -65,28 +59,16 @@ from platforms.pybullet_sim.bodies import (
     teleport_robot,
 )
 from platforms.pybullet_sim.invariants import (
-    MAX_LIFT_M,
-    MAX_PUCK_OVERLAP_M,
-    MAX_TILT_RAD,
     FaultCounts,
     any_fault,
     correct_faults,
 )
 from platforms.pybullet_sim.motion import (
     CONTROL_STEP_S,
-    DAMPING_RATE_PER_S,
-    MAX_FORWARD_SPEED_M_S,
-    MAX_TURN_RATE_RAD_S,
-    PUCK_MASS_KG,
-    ROBOT_INERTIA_KG_M2,
-    ROBOT_MASS_KG,
     command_velocities,
     drive_gains,
 )
 from platforms.pybullet_sim.placement import (
-    PUCK_SPACING_M,
-    ROBOT_SPACING_M,
-    ROBOT_WALL_CLEARANCE_M,
     PuckSpotFinder,
     check_capacity,
     place_pucks,
@@ -96,90 +78,14 @@ from platforms.pybullet_sim.placement import (
     robot_outline_inside,
 )
 from platforms.pybullet_sim.robot import (
-    GRIPPER_CENTRE_XY_M,
-    GRIPPER_INNER_RADIUS_M,
-    GRIPPER_OPENING_HALF_ANGLE_RAD,
-    GRIPPER_OUTER_RADIUS_M,
-    GRIPPER_SEGMENTS,
-    GRIPPER_THICKNESS_M,
-    ROBOT_COM_XY_M,
-    ROBOT_HULL_XY_M,
-    ROBOT_SHOULDERS_XY_M,
     camera_pose_rows,
 )
-from platforms.pybullet_sim.visuals import (
-    FLOOR_RGB,
-    GRIPPER_HEIGHT_M,
-    GRIPPER_RGB,
-    PUCK_BODY_RGB,
-    PUCK_COLOUR_NAMES,
-    PUCK_COLOURS_RGB,
-    ROBOT_BODY_HEIGHT_M,
-    ROBOT_TOP_RGB,
-    TREAD_RGB,
-    WALL_RGB,
-)
 from visionmap.geometry import (
-    ARENA_CORNER_RADIUS_M,
     ARENA_SCALE_MAX,
-    ARENA_WIDTH_M,
-    PUCK_DOT_RADIUS_M,
     PUCK_HEIGHT_M,
     PUCK_RADIUS_M,
 )
 from visionmap.labels import MAX_PUCK_COLOURS
-
-__all__ = [
-    "ARENA_CORNER_RADIUS_M",
-    "ARENA_WIDTH_M",
-    "CONTROL_STEP_S",
-    "CORNER_BOXES",
-    "CORNER_SEGMENTS",
-    "DAMPING_RATE_PER_S",
-    "FLOOR_RGB",
-    "GRIPPER_CENTRE_XY_M",
-    "GRIPPER_HEIGHT_M",
-    "GRIPPER_INNER_RADIUS_M",
-    "GRIPPER_OPENING_HALF_ANGLE_RAD",
-    "GRIPPER_OUTER_RADIUS_M",
-    "GRIPPER_RGB",
-    "GRIPPER_SEGMENTS",
-    "GRIPPER_THICKNESS_M",
-    "MAX_FORWARD_SPEED_M_S",
-    "MAX_LIFT_M",
-    "MAX_PUCK_COLOURS",
-    "MAX_PUCK_OVERLAP_M",
-    "MAX_TILT_RAD",
-    "MAX_TURN_RATE_RAD_S",
-    "PUCK_BODY_RGB",
-    "PUCK_COLOURS_RGB",
-    "PUCK_COLOUR_NAMES",
-    "PUCK_DOT_RADIUS_M",
-    "PUCK_HEIGHT_M",
-    "PUCK_MASS_KG",
-    "PUCK_RADIUS_M",
-    "PUCK_SPACING_M",
-    "ROBOT_BODY_HEIGHT_M",
-    "ROBOT_COM_XY_M",
-    "ROBOT_HULL_XY_M",
-    "ROBOT_INERTIA_KG_M2",
-    "ROBOT_MASS_KG",
-    "ROBOT_SHOULDERS_XY_M",
-    "ROBOT_SPACING_M",
-    "ROBOT_TOP_RGB",
-    "ROBOT_WALL_CLEARANCE_M",
-    "SOLVER_RESIDUAL",
-    "TREAD_RGB",
-    "WALL_HEIGHT_M",
-    "WALL_RGB",
-    "WALL_THICKNESS_M",
-    "BodyIds",
-    "FaultCounts",
-    "PhysicsWorld",
-    "command_velocities",
-    "pucks_per_colour",
-    "rounded_square_sdf",
-]
 
 SOLVER_RESIDUAL = 1e-7
 """Default early-exit threshold of the constraint solver, (m/s)^2 (see PhysicsWorld)."""

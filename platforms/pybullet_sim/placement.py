@@ -72,7 +72,7 @@ __all__ = [
 
 # Reports go out under the physics world's logger name, which users see in log
 # lines and by which tools and benches filter them.
-logger = logging.getLogger("platforms.pybullet_sim.physics")
+logger = logging.getLogger(__name__)
 
 PUCK_SPACING_M = 2.0 * PUCK_RADIUS_M
 """Minimum distance between puck centres at placement (touching is allowed)."""

@@ -9,7 +9,6 @@ original sensed every robot on the same physics step.
 
 from __future__ import annotations
 
-import logging
 import math
 import time
 from collections.abc import Mapping
@@ -31,9 +30,11 @@ from platforms.pybullet_sim.cameras import (
     ViewRegion,
     restrict,
 )
-from platforms.pybullet_sim.physics import PUCK_COLOURS_RGB, FaultCounts, PhysicsWorld
+from platforms.pybullet_sim.invariants import FaultCounts
+from platforms.pybullet_sim.physics import PhysicsWorld
 from platforms.pybullet_sim.placement import check_capacity, pucks_per_colour
 from platforms.pybullet_sim.robot import GRIPPER_CENTRE_XY_M
+from platforms.pybullet_sim.visuals import PUCK_COLOURS_RGB
 from visionmap import calibration as C
 from visionmap.geometry import PUCK_DIAMETER_M, PUCK_DOT_RADIUS_M, PUCK_RADIUS_M
 from visionmap.palette import Palette, builtin_palette_path, load_palette
@@ -41,8 +42,6 @@ from visionmap.perceive import PerceptionParams, perceive_batch, perceive_sample
 from visionmap.schema import Schema, parse
 from visionmap.synthetic import reference_camera
 from visionmap.types import LocalMap
-
-log = logging.getLogger(__name__)
 
 CAMERAS = ("projected", "rendered")
 VIEWS = ("paper", "range")

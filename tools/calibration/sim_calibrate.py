@@ -65,7 +65,7 @@ def run_sim_calibrate(
     resolution, as a careful person would click on a zoomed picture, so that
     the clicks are sub-pixel exact at 160x120.
     """
-    from platforms.pybullet_sim.physics import GRIPPER_CENTRE_XY_M
+    from platforms.pybullet_sim.robot import GRIPPER_CENTRE_XY_M
     from platforms.pybullet_sim.sim import IMAGE_SIZE
 
     _check_options(face_px=face_px, click_scale=click_scale, max_range_m=max_range_m)
@@ -168,7 +168,7 @@ def _gripper_masks(
     world: Any, cam: Any, seg: np.ndarray, order: np.ndarray, xy: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
     """``(body, hole)``: the pixels that see the robot itself, and a puck in its pocket."""
-    from platforms.pybullet_sim.physics import GRIPPER_CENTRE_XY_M
+    from platforms.pybullet_sim.robot import GRIPPER_CENTRE_XY_M
 
     ids = world.body_ids()
     body = np.isin(seg, [ids.robots[0], *ids.robot_parts[0]])

@@ -66,7 +66,7 @@ def init_worker(stop: Any = None, parent_pid: int | None = None) -> None:
         os.close(devnull)
     import logging
 
-    logging.getLogger("platforms.pybullet_sim.physics").setLevel(logging.ERROR)
+    logging.getLogger("platforms.pybullet_sim").setLevel(logging.ERROR)
     import cv2
 
     cv2.setNumThreads(1)

@@ -289,8 +289,9 @@ class EmulatedArena:
 
         from platforms.pybullet_sim.arena import Arena
         from platforms.pybullet_sim.motion import CONTROL_STEP_S
-        from platforms.pybullet_sim.physics import PUCK_COLOURS_RGB, PhysicsWorld
+        from platforms.pybullet_sim.physics import PhysicsWorld
         from platforms.pybullet_sim.placement import check_capacity, pucks_per_colour
+        from platforms.pybullet_sim.visuals import PUCK_COLOURS_RGB
 
         self.cfg = cfg
         self.control_step_s = CONTROL_STEP_S
