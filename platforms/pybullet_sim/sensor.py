@@ -1,0 +1,451 @@
+"""A camera sensor model: what a real camera does to the image the renderer forms.
+
+The rendered camera draws a clean, schematic view.  A real SRV-1 frame differs
+from it in five ways, each modelled by one small, pure stage, applied in this
+order to a rendered BGR image:
+
+``lens``
+    the vignette, a gain ``1 + a rho^2 + b rho^4`` falling off with ``rho``, the
+    distance from the image circle's centre over its radius, and the fisheye's
+    black border: a soft-edged circle (``edge_px`` wide) outside which no light
+    arrives;
+``light``
+    the colour response: the image is decoded with ``gamma``
+    (``lin = (x / 255) ** gamma``), mixed by a 3x3 ``matrix`` whose rows sum to
+    1, scaled per channel by the ``white_balance`` gains, lifted by the
+    ``black`` level (linear, 0..1) and encoded again with ``1 / gamma``;
+``noise``
+    shot and read noise: Gaussian, independent per pixel and channel, of
+    variance ``read_dn**2 + shot_dn * level`` in digital numbers (DN, 0..255)
+    at the pixel's level, drawn from the ``numpy.random.Generator`` passed in;
+``blur``
+    a Gaussian of ``blur_px`` (the optics and the sensor's demosaicing);
+``jpeg``
+    encoding and decoding at the firmware's JPEG ``quality`` with OpenCV.
+
+Channels are in BGR order throughout, as OpenCV's images are.  Lengths in
+pixels (the circle's centre and radius, its edge, the blur) are given at the
+model's ``reference_size`` and scale with the image's width, as a palette's
+radii do; the vignette is in units of the circle's radius, and the colour
+response, the noise (per pixel, in DN) and the JPEG quality are the same at
+every size.  A model is read from YAML (``calib_data/sensors/srv1.yaml``, made
+by ``tools.calibration.sensor_fit`` from the real robots' grid images)::
+
+    format: cachecons-sensor/1
+    name: srv1
+    reference_size: [160, 120]
+    lens: {centre_px: [80.0, 60.0], radius_px: 78.0, edge_px: 1.5, vignette: [-0.3, 0.0]}
+    light:
+      matrix: [[1, 0, 0], [0, 1, 0], [0, 0, 1]]
+      white_balance: [1, 1, 1]
+      black: [0.0, 0.0, 0.0]
+      gamma: 1.0
+    noise: {read_dn: 1.0, shot_dn: 0.02}
+    blur: {sigma_px: 0.5}
+    jpeg: {quality: 95}
+
+The same image and the same generator state give the same output, bit for bit.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Annotated, Any, ClassVar
+
+import cv2
+import numpy as np
+import yaml
+from pydantic import Field, field_validator
+
+from visionmap.errors import InputError
+from visionmap.schema import SayKind, Schema, parse
+from visionmap.textfile import read_utf8
+
+FORMAT = "cachecons-sensor/1"
+"""The ``format`` a sensor file names."""
+
+
+class SensorError(InputError):
+    """A sensor model file is malformed; the message names the file and the field."""
+
+
+# --- the stages --------------------------------------------------------------------------
+
+
+def lens_gain(
+    image_size: tuple[int, int],
+    *,
+    centre_px: tuple[float, float],
+    radius_px: float,
+    edge_px: float,
+    vignette: tuple[float, float],
+) -> np.ndarray:
+    """The lens's gain per pixel, ``(H, W) float32``: vignette inside the circle, 0 outside.
+
+    ``rho`` is a pixel's distance from ``centre_px`` over ``radius_px``; the
+    vignette is ``1 + a rho^2 + b rho^4`` for ``vignette = (a, b)``, and the
+    circle's edge falls from 1 to 0 linearly over ``edge_px`` centred on the radius.
+
+    Examples
+    --------
+    >>> g = lens_gain((9, 9), centre_px=(4, 4), radius_px=4, edge_px=1, vignette=(-0.5, 0))
+    >>> float(g[4, 4]), float(g[4, 0]), float(g[0, 0])
+    (1.0, 0.25, 0.0)
+    """
+    w, h = image_size
+    if not (radius_px > 0 and edge_px >= 0):
+        raise ValueError(f"radius_px must be > 0 and edge_px >= 0, got {radius_px}, {edge_px}")
+    u = np.arange(w, dtype=np.float64) - centre_px[0]
+    v = np.arange(h, dtype=np.float64) - centre_px[1]
+    d = np.hypot(u[None, :], v[:, None])
+    rho2 = (d / radius_px) ** 2
+    a, b = vignette
+    gain = 1.0 + a * rho2 + b * rho2 * rho2
+    if edge_px > 0:
+        inside = np.clip((radius_px - d) / edge_px + 0.5, 0.0, 1.0)
+    else:
+        inside = (d <= radius_px).astype(np.float64)
+    return (np.clip(gain, 0.0, None) * inside).astype(np.float32)
+
+
+def lens(image: np.ndarray, *, gain: np.ndarray) -> np.ndarray:
+    """``image (H, W, 3)`` times the lens's ``gain (H, W)`` (see :func:`lens_gain`), float32."""
+    return image.astype(np.float32) * gain[:, :, None]
+
+
+def light(
+    image: np.ndarray,
+    *,
+    matrix: np.ndarray,
+    white_balance: tuple[float, float, float],
+    black: tuple[float, float, float],
+    gamma: float,
+) -> np.ndarray:
+    """The colour response: ``255 * (wb * (M @ (x/255)**gamma) + black) ** (1/gamma)``.
+
+    ``image (H, W, 3)`` holds BGR values in 0..255 (any dtype); the result is
+    float32 in 0..255.  ``matrix (3, 3)`` mixes the decoded channels (row ``i``
+    makes output channel ``i``), ``white_balance`` scales them and ``black``
+    (linear, 0..1) is the level no light gives.
+    """
+    if not gamma > 0:
+        raise ValueError(f"gamma must be > 0, got {gamma}")
+    a = np.asarray(white_balance, np.float32)[:, None] * np.asarray(matrix, np.float32)
+    x = np.asarray(image, np.float32) * np.float32(1.0 / 255.0)
+    lin = np.power(np.clip(x, 0.0, 1.0), np.float32(gamma))
+    y = lin @ a.T + np.asarray(black, np.float32)
+    return np.power(np.clip(y, 0.0, 1.0), np.float32(1.0 / gamma)) * np.float32(255.0)
+
+
+def noise(
+    image: np.ndarray, rng: np.random.Generator, *, read_dn: float, shot_dn: float
+) -> np.ndarray:
+    """``image`` (0..255) plus Gaussian noise of variance ``read_dn**2 + shot_dn * level``.
+
+    The noise is drawn from ``rng`` (one standard normal per pixel and channel,
+    float32); no other random state is used.
+    """
+    if read_dn < 0 or shot_dn < 0:
+        raise ValueError(f"read_dn and shot_dn must be >= 0, got {read_dn}, {shot_dn}")
+    x = np.asarray(image, np.float32)
+    if read_dn == 0 and shot_dn == 0:
+        return x.copy()
+    var = np.float32(read_dn * read_dn) + np.float32(shot_dn) * np.clip(x, 0.0, None)
+    return x + np.sqrt(var) * rng.standard_normal(x.shape, dtype=np.float32)
+
+
+def blur(image: np.ndarray, *, sigma_px: float) -> np.ndarray:
+    """``image`` smoothed by a Gaussian of ``sigma_px`` (0: unchanged), float32."""
+    if sigma_px < 0:
+        raise ValueError(f"sigma_px must be >= 0, got {sigma_px}")
+    x = np.asarray(image, np.float32)
+    if sigma_px == 0:
+        return x
+    k = 2 * int(np.ceil(3.0 * sigma_px)) + 1
+    return cv2.GaussianBlur(x, (k, k), sigma_px, borderType=cv2.BORDER_REFLECT)
+
+
+def jpeg(image: np.ndarray, *, quality: int) -> np.ndarray:
+    """``image`` rounded to uint8, JPEG-encoded at ``quality`` (1..100) and decoded."""
+    if not (isinstance(quality, int | np.integer) and 1 <= quality <= 100):
+        raise ValueError(f"quality must be an integer in 1..100, got {quality!r}")
+    x = np.clip(np.rint(np.asarray(image, np.float32)), 0, 255).astype(np.uint8)
+    ok, data = cv2.imencode(".jpg", x, [cv2.IMWRITE_JPEG_QUALITY, int(quality)])
+    if not ok:
+        raise ValueError("could not JPEG-encode the image")
+    return cv2.imdecode(data, cv2.IMREAD_COLOR)
+
+
+# --- the model ---------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class SensorModel:
+    """One camera's sensor model; the module docstring says what each field does.
+
+    Attributes
+    ----------
+    name : str
+    reference_size : (int, int)
+        The image size the pixel lengths are given at.
+    centre_px : (float, float)
+    radius_px, edge_px : float
+    vignette : (float, float)
+    matrix : ((float, float, float), ...)
+        3x3, BGR; rows sum to 1.
+    white_balance, black : (float, float, float)
+    gamma : float
+    read_dn, shot_dn : float
+    blur_px : float
+    jpeg_quality : int
+    """
+
+    name: str
+    reference_size: tuple[int, int] = (160, 120)
+    centre_px: tuple[float, float] = (79.5, 59.5)
+    radius_px: float = 80.0
+    edge_px: float = 1.0
+    vignette: tuple[float, float] = (0.0, 0.0)
+    matrix: tuple[tuple[float, float, float], ...] = ((1, 0, 0), (0, 1, 0), (0, 0, 1))
+    white_balance: tuple[float, float, float] = (1.0, 1.0, 1.0)
+    black: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    gamma: float = 1.0
+    read_dn: float = 0.0
+    shot_dn: float = 0.0
+    blur_px: float = 0.0
+    jpeg_quality: int = 95
+    _gains: dict = field(default_factory=dict, init=False, repr=False, compare=False)
+
+    def scale(self, image_size: tuple[int, int]) -> float:
+        """The factor from the reference size to ``image_size`` (by width)."""
+        return image_size[0] / self.reference_size[0]
+
+    def gain(self, image_size: tuple[int, int]) -> np.ndarray:
+        """The lens's gain at ``image_size`` (:func:`lens_gain`), computed once per size."""
+        key = (int(image_size[0]), int(image_size[1]))
+        if key not in self._gains:
+            s = self.scale(key)
+            g = lens_gain(
+                key,
+                centre_px=(
+                    (self.centre_px[0] + 0.5) * s - 0.5,
+                    (self.centre_px[1] + 0.5) * s - 0.5,
+                ),
+                radius_px=self.radius_px * s,
+                edge_px=self.edge_px * s,
+                vignette=self.vignette,
+            )
+            g.setflags(write=False)
+            self._gains[key] = g
+        return self._gains[key]
+
+    def apply(self, image: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+        """``image (H, W, 3) uint8`` BGR as this camera would see it: lens, light,
+        noise, blur, JPEG; ``(H, W, 3) uint8``."""
+        if image.ndim != 3 or image.shape[2] != 3:
+            raise ValueError(f"image must be (H, W, 3) BGR, got shape {image.shape}")
+        h, w = image.shape[:2]
+        x = lens(image, gain=self.gain((w, h)))
+        x = light(
+            x,
+            matrix=np.asarray(self.matrix),
+            white_balance=self.white_balance,
+            black=self.black,
+            gamma=self.gamma,
+        )
+        x = noise(x, rng, read_dn=self.read_dn, shot_dn=self.shot_dn)
+        x = blur(x, sigma_px=self.blur_px * self.scale((w, h)))
+        return jpeg(x, quality=self.jpeg_quality)
+
+    def to_yaml(self, *, description: str = "", residuals: dict[str, float] | None = None) -> str:
+        """The model as a sensor YAML file (``description`` and fit ``residuals`` kept in it)."""
+        r = lambda x: round(float(x), 5)  # noqa: E731
+        d: dict[str, Any] = {"format": FORMAT, "name": self.name}
+        if description:
+            d["description"] = description
+        d["reference_size"] = list(self.reference_size)
+        d["lens"] = {
+            "centre_px": [r(x) for x in self.centre_px],
+            "radius_px": r(self.radius_px),
+            "edge_px": r(self.edge_px),
+            "vignette": [r(x) for x in self.vignette],
+        }
+        d["light"] = {
+            "matrix": [[r(x) for x in row] for row in self.matrix],
+            "white_balance": [r(x) for x in self.white_balance],
+            "black": [r(x) for x in self.black],
+            "gamma": r(self.gamma),
+        }
+        d["noise"] = {"read_dn": r(self.read_dn), "shot_dn": r(self.shot_dn)}
+        d["blur"] = {"sigma_px": r(self.blur_px)}
+        d["jpeg"] = {"quality": int(self.jpeg_quality)}
+        if residuals:
+            d["residuals"] = {k: r(v) for k, v in residuals.items()}
+        return yaml.safe_dump(d, sort_keys=False, default_flow_style=None, width=100)
+
+
+# --- the file ----------------------------------------------------------------------------
+
+Finite = Annotated[float, Field(allow_inf_nan=False)]
+Triple = Annotated[list[Finite], Field(min_length=3, max_length=3)]
+
+
+class _Lens(Schema):
+    say_kind: ClassVar[SayKind] = "for a wrong type"
+    centre_px: Annotated[list[Finite], Field(min_length=2, max_length=2)]
+    radius_px: float = Field(gt=0, le=16384, allow_inf_nan=False)
+    edge_px: float = Field(0.0, ge=0, le=16384, allow_inf_nan=False)
+    vignette: Annotated[list[Finite], Field(min_length=2, max_length=2)] = Field(
+        default_factory=lambda: [0.0, 0.0]
+    )
+
+
+class _Light(Schema):
+    say_kind: ClassVar[SayKind] = "for a wrong type"
+    matrix: Annotated[list[Triple], Field(min_length=3, max_length=3)]
+    white_balance: Triple = Field(default_factory=lambda: [1.0, 1.0, 1.0])
+    black: Triple = Field(default_factory=lambda: [0.0, 0.0, 0.0])
+    gamma: float = Field(1.0, gt=0, le=10, allow_inf_nan=False)
+
+    @field_validator("white_balance")
+    @classmethod
+    def _positive(cls, value: list[float]) -> list[float]:
+        if min(value) <= 0:
+            raise ValueError(f"must be 3 gains > 0, got {value}")
+        return value
+
+    @field_validator("black")
+    @classmethod
+    def _level(cls, value: list[float]) -> list[float]:
+        if not all(0 <= x < 1 for x in value):
+            raise ValueError(f"must be 3 levels in [0, 1), got {value}")
+        return value
+
+
+class _Noise(Schema):
+    say_kind: ClassVar[SayKind] = "for a wrong type"
+    read_dn: float = Field(0.0, ge=0, le=255, allow_inf_nan=False)
+    shot_dn: float = Field(0.0, ge=0, le=255, allow_inf_nan=False)
+
+
+class _Blur(Schema):
+    say_kind: ClassVar[SayKind] = "for a wrong type"
+    sigma_px: float = Field(0.0, ge=0, le=100, allow_inf_nan=False)
+
+
+class _Jpeg(Schema):
+    say_kind: ClassVar[SayKind] = "for a wrong type"
+    quality: int = Field(95, ge=1, le=100)
+
+
+class SensorFile(Schema):
+    """The schema of a sensor model YAML file (the module docstring shows one)."""
+
+    say_kind: ClassVar[SayKind] = "for a wrong type"
+
+    format: str
+    name: str | None = None
+    """The model's name; the file's stem by default."""
+    description: str = ""
+    reference_size: Annotated[list[int], Field(min_length=2, max_length=2)] = Field(
+        default_factory=lambda: [160, 120]
+    )
+    lens: _Lens
+    light: _Light
+    noise: _Noise = _Noise()
+    blur: _Blur = _Blur()
+    jpeg: _Jpeg = _Jpeg()
+    residuals: dict[str, Finite] = Field(default_factory=dict)
+    """What the fit left unexplained (its figure's caption says the same)."""
+
+    @field_validator("format")
+    @classmethod
+    def _format(cls, value: str) -> str:
+        if value != FORMAT:
+            raise ValueError(f"must be {FORMAT!r}, got {value!r}")
+        return value
+
+    @field_validator("reference_size")
+    @classmethod
+    def _size(cls, value: list[int]) -> list[int]:
+        if min(value) <= 0 or max(value) > 16384:
+            raise ValueError(f"must be [width, height] > 0 in pixels, got {value!r}")
+        return value
+
+
+def sensor_from_dict(d: object, *, source: str = "<dict>") -> SensorModel:
+    """Build a sensor model from parsed YAML; errors name ``source`` and the field."""
+    if not isinstance(d, dict):
+        raise SensorError(
+            f"{source}: must be a mapping with keys {sorted(SensorFile.model_fields)}"
+        )
+    f = parse(SensorFile, d, error=SensorError, source=source)
+    return SensorModel(
+        name=Path(source).stem if f.name is None else f.name,
+        reference_size=(f.reference_size[0], f.reference_size[1]),
+        centre_px=(f.lens.centre_px[0], f.lens.centre_px[1]),
+        radius_px=f.lens.radius_px,
+        edge_px=f.lens.edge_px,
+        vignette=(f.lens.vignette[0], f.lens.vignette[1]),
+        matrix=tuple((row[0], row[1], row[2]) for row in f.light.matrix),
+        white_balance=(
+            f.light.white_balance[0],
+            f.light.white_balance[1],
+            f.light.white_balance[2],
+        ),
+        black=(f.light.black[0], f.light.black[1], f.light.black[2]),
+        gamma=f.light.gamma,
+        read_dn=f.noise.read_dn,
+        shot_dn=f.noise.shot_dn,
+        blur_px=f.blur.sigma_px,
+        jpeg_quality=f.jpeg.quality,
+    )
+
+
+def load_sensor(path: str | Path) -> SensorModel:
+    """Read a sensor model YAML file.
+
+    Raises
+    ------
+    SensorError
+        Naming the file and the field.
+    """
+    p = Path(path)
+    if not p.is_file():
+        raise SensorError(
+            f"{p}: " + ("is a directory, not a sensor model" if p.is_dir() else "no such file")
+        )
+    text = read_utf8(p, error=SensorError)
+    try:
+        d = yaml.safe_load(text)
+    except (yaml.YAMLError, RecursionError) as e:
+        raise SensorError(f"{p}: not valid YAML: {e}") from None
+    return sensor_from_dict(d, source=str(p))
+
+
+def builtin_sensor_path(name: str) -> Path:
+    """Path of a sensor model shipped in ``calib_data/sensors`` (``"srv1"``)."""
+    import calib_data
+
+    p = Path(calib_data.__file__).parent / "sensors" / f"{name}.yaml"
+    if not p.is_file():
+        raise ValueError(f"no built-in sensor model {name!r} (looked for {p})")
+    return p
+
+
+__all__ = [
+    "FORMAT",
+    "SensorError",
+    "SensorFile",
+    "SensorModel",
+    "blur",
+    "builtin_sensor_path",
+    "jpeg",
+    "lens",
+    "lens_gain",
+    "light",
+    "load_sensor",
+    "noise",
+    "sensor_from_dict",
+]

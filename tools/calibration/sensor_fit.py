@@ -1,0 +1,712 @@
+"""Fit a camera's sensor model (``platforms.pybullet_sim.sensor``) to its grid images.
+
+A real robot's grid image (the paper's 4x7 puck grid, with its clicked points)
+is held against the simulator's render of the same scene
+(``tools.calibration.sim_calibrate`` lays it out), and each stage of the model
+is fitted to what the real camera shows:
+
+- the image circle: a circle fitted to the edge of the lit region, the
+  points where dark scene parts touch the edge left out; its centre and radius
+  are the mean over the robots, its edge width the mean 10-90 % rise;
+- the vignette: the real floor's level against the distance from the circle's
+  centre (least squares of its two terms);
+- the colour response: a least-squares fit of the gamma, the 3x3 matrix, the
+  white balance and the black level, such that the modelled colour of each
+  sample of the render matches the real image's: the puck tops (at the clicked
+  points), the floor between them (the centre of each cell of 4 pucks and the
+  midpoint of each pair in a row), the wall behind the grid (the dark band
+  above the far row), the blue of the robot's own body (inside its gripper
+  mask) and the black border.  Each class (``CLASSES``) weighs the same;
+- the noise: the median local standard deviation in flat regions, dark and
+  bright, of the real image, matched by the modelled render's (after blur and
+  JPEG, which lower it);
+- the blur: the sharpness (mean absolute Laplacian over mean gradient) of the
+  grid's region, matched the same way;
+- the JPEG quality: read from the real files' quantisation tables (the IJG
+  quality whose tables they are); the blockiness of real and modelled images
+  is reported beside it.
+
+The real images are read where they lie and never copied.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+from collections.abc import Sequence
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import cv2
+import numpy as np
+from scipy.optimize import least_squares
+
+from platforms.pybullet_sim.sensor import SensorModel
+from visionmap import calibration as C
+
+log = logging.getLogger(__name__)
+
+ROBOTS = (113, 114, 115)
+"""The robots whose grid images the shipped model is fitted to."""
+FIT_SIZE = (320, 240)
+"""The image size the fit is made at (the model's lengths are stated at 160x120)."""
+REFERENCE_SIZE = (160, 120)
+SAMPLE_RADIUS_PX = 1.0
+"""Radius, at the reference size, of the disc whose median is a sample's colour."""
+CLASSES = ("red", "green", "floor", "wall", "robot", "border")
+GAMMA_PRIOR_DN = 25.0
+"""The colour fit's pull of the gamma toward 1, DN of residual per unit."""
+GAMMA_RANGE = (0.8, 2.5)
+"""The gammas the colour fit chooses from."""
+BLACK_MAX = 0.3
+"""The highest black level (linear, 0..1) the colour fit allows."""
+
+
+@dataclass(frozen=True)
+class GridView:
+    """One image of the grid scene and where its colour samples lie.
+
+    Attributes
+    ----------
+    image : (H, W, 3) uint8
+        BGR.
+    puck_uv : (28, 2) float
+        Each puck top's centre, far to near, left to right.
+    puck_colour : (28,) int
+        0 red, 1 green.
+    puck_bgr : (28, 3) float
+        Each puck top's colour (NaN where not seen).
+    floor_uv : (M, 2) float
+        Floor points between the pucks, the same points in every view.
+    wall : (H, W) bool
+        The wall's pixels.
+    robot : (H, W) bool
+        The blue pixels of the robot's own body.
+    grid : (H, W) bool
+        The grid's region (for sharpness).
+    """
+
+    image: np.ndarray
+    puck_uv: np.ndarray
+    puck_colour: np.ndarray
+    puck_bgr: np.ndarray
+    floor_uv: np.ndarray
+    wall: np.ndarray
+    robot: np.ndarray
+    grid: np.ndarray
+
+
+@dataclass(frozen=True)
+class SensorFit:
+    """A fitted model and what it left unexplained (``residuals``, by name)."""
+
+    model: SensorModel
+    residuals: dict[str, float]
+
+
+# --- measures on one image ---------------------------------------------------------------
+
+_IJG_LUMA = np.array(
+    [
+        [16, 11, 10, 16, 24, 40, 51, 61],
+        [12, 12, 14, 19, 26, 58, 60, 55],
+        [14, 13, 16, 24, 40, 57, 69, 56],
+        [14, 17, 22, 29, 51, 87, 80, 62],
+        [18, 22, 37, 56, 68, 109, 103, 77],
+        [24, 35, 55, 64, 81, 104, 113, 92],
+        [49, 64, 78, 87, 103, 121, 120, 101],
+        [72, 92, 95, 98, 112, 100, 103, 99],
+    ]
+)
+
+
+def _zigzag() -> np.ndarray:
+    """The natural-order index of each zigzag position of an 8x8 block."""
+    order = sorted(((i, j) for i in range(8) for j in range(8)), key=lambda p: _zig_key(*p))
+    return np.array([i * 8 + j for i, j in order])
+
+
+def _zig_key(i: int, j: int) -> tuple[int, int]:
+    s = i + j
+    return s, (j if s % 2 == 0 else i)
+
+
+def jpeg_quality_of(data: bytes) -> int:
+    """The IJG quality (1..100) whose luminance table a JPEG file's bytes carry.
+
+    Raises ``ValueError`` for bytes without an 8-bit luminance table.
+    """
+    k = data.find(b"\xff\xdb")
+    if k < 0 or len(data) < k + 5 + 64 or data[k + 4] != 0:
+        raise ValueError("no 8-bit luminance quantisation table (DQT 0) in the JPEG data")
+    table = np.frombuffer(data[k + 5 : k + 69], np.uint8).astype(int)
+    std = _IJG_LUMA.ravel()[_zigzag()]
+    best, err = 0, np.inf
+    for q in range(1, 101):
+        scale = 5000 // q if q < 50 else 200 - 2 * q
+        t = np.clip((std * scale + 50) // 100, 1, 255)
+        e = np.abs(t - table).sum()
+        if e < err:
+            best, err = q, e
+    return best
+
+
+def blockiness(image: np.ndarray) -> float:
+    """Mean step across 8x8 block edges over the mean step inside blocks (1: none)."""
+    g = image.astype(np.float32).mean(axis=2)
+    dx = np.abs(np.diff(g, axis=1))
+    at_edge = (np.arange(dx.shape[1]) % 8) == 7
+    return float(dx[:, at_edge].mean() / max(dx[:, ~at_edge].mean(), 1e-6))
+
+
+def _kasa(points: np.ndarray) -> tuple[np.ndarray, float]:
+    a = np.c_[2 * points, np.ones(len(points))]
+    c = np.linalg.lstsq(a, (points**2).sum(axis=1), rcond=None)[0]
+    return c[:2], float(np.sqrt(c[2] + c[0] ** 2 + c[1] ** 2))
+
+
+def image_circle(image: np.ndarray) -> tuple[float, float, float, float, float]:
+    """The fisheye's image circle: ``(cx_px, cy_px, radius_px, edge_px, rms_px)``.
+
+    The lit region is the image above a quarter of the way from the corners'
+    black to the median level; a circle is fitted to its outer edge inside the
+    image, dropping, round by round, edge points well inside the circle (where
+    a dark part of the scene meets the border).  ``edge_px`` is the 10-90 %
+    rise of the level across the circle, ``rms_px`` the fit's residual.
+    """
+    g = image.astype(np.float32).mean(axis=2)
+    h, w = g.shape
+    c = max(2, w // 50)
+    black = float(np.median(np.r_[g[:c, :c], g[:c, -c:], g[-c:, :c], g[-c:, -c:]]))
+    lit = cv2.GaussianBlur(g, (0, 0), w / 320) > black + 0.25 * (np.median(g) - black)
+    n, lab, stats, _ = cv2.connectedComponentsWithStats(lit.astype(np.uint8))
+    if n < 2:
+        raise ValueError("no lit region in the image")
+    big = (lab == 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))).astype(np.uint8)
+    contours, _ = cv2.findContours(big, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+    pts = max(contours, key=len).reshape(-1, 2).astype(float)
+    pts = pts[(pts[:, 0] > 1) & (pts[:, 0] < w - 2) & (pts[:, 1] > 1) & (pts[:, 1] < h - 2)]
+    keep = np.ones(len(pts), bool)
+    for _ in range(8):
+        centre, r = _kasa(pts[keep])
+        res = np.hypot(*(pts - centre).T) - r
+        keep = res > -1.5 * w / REFERENCE_SIZE[0]
+    edge = _edge_width(g, centre, r, black)
+    return float(centre[0]), float(centre[1]), r, edge, float(np.sqrt(np.mean(res[keep] ** 2)))
+
+
+def _edge_width(g: np.ndarray, centre: np.ndarray, r: float, black: float) -> float:
+    """The 10-90 % rise (px) of the median level against the distance from the circle."""
+    h, w = g.shape
+    d = np.hypot(*np.meshgrid(np.arange(w) - centre[0], np.arange(h) - centre[1])) - r
+    steps = np.arange(-6.0, 6.0, 0.5) * w / REFERENCE_SIZE[0]
+    prof = np.array([np.median(g[(d >= s) & (d < s + 0.5)]) for s in steps])
+    prof = (prof - black) / max(prof[0] - black, 1e-6)
+    cross = [
+        steps[np.flatnonzero(prof < t)[0]] if (prof < t).any() else steps[-1] for t in (0.9, 0.1)
+    ]
+    return float(max(cross[1] - cross[0], 0.0))
+
+
+def flat_noise(image: np.ndarray, *, bright_dn: float = 120.0) -> tuple[float, float]:
+    """Median local standard deviation (DN) in the flat dark and flat bright regions.
+
+    A pixel is flat where the gradient of the smoothed image is in its lowest
+    30 %; its noise is the standard deviation over the 5x5 pixels around it,
+    averaged over the channels; dark is a level within 20 DN of the darkest
+    flat pixel's, bright above ``bright_dn``.
+    """
+    x = image.astype(np.float32)
+    mu = cv2.blur(x, (5, 5))
+    sd = np.sqrt(np.clip(cv2.blur(x * x, (5, 5)) - mu * mu, 0, None)).mean(axis=2)
+    smooth = cv2.GaussianBlur(x, (0, 0), 2.0)
+    grad = np.hypot(cv2.Sobel(smooth, cv2.CV_32F, 1, 0), cv2.Sobel(smooth, cv2.CV_32F, 0, 1))
+    grad = grad.max(axis=2)
+    flat = grad < np.percentile(grad, 30)
+    level = mu.mean(axis=2)
+    darkest = float(level[flat].min()) if flat.any() else 0.0
+    dark, bright = flat & (level < darkest + 20), flat & (level > bright_dn)
+    return (
+        float(np.median(sd[dark])) if dark.sum() > 20 else float("nan"),
+        float(np.median(sd[bright])) if bright.sum() > 20 else float("nan"),
+    )
+
+
+def sharpness(image: np.ndarray, region: np.ndarray) -> float:
+    """Mean absolute Laplacian over mean gradient magnitude inside ``region``."""
+    g = image.astype(np.float32).mean(axis=2)
+    lap = np.abs(cv2.Laplacian(g, cv2.CV_32F))
+    grad = np.hypot(cv2.Sobel(g, cv2.CV_32F, 1, 0), cv2.Sobel(g, cv2.CV_32F, 0, 1))
+    return float(lap[region].mean() / max(grad[region].mean(), 1e-6))
+
+
+def sample_colours(image: np.ndarray, uv: np.ndarray, radius_px: float) -> np.ndarray:
+    """``(N, 3)`` median BGR over the disc of ``radius_px`` around each ``uv`` (NaN outside)."""
+    h, w = image.shape[:2]
+    r = int(np.ceil(radius_px))
+    dv, du = np.mgrid[-r : r + 1, -r : r + 1]
+    disc = du**2 + dv**2 <= radius_px**2 + 1e-9
+    out = np.full((len(uv), 3), np.nan)
+    for k, (u, v) in enumerate(np.nan_to_num(np.rint(uv), nan=-(10**6)).astype(int)):
+        uu, vv = u + du[disc], v + dv[disc]
+        ok = (uu >= 0) & (uu < w) & (vv >= 0) & (vv < h)
+        if ok.sum() >= max(1, disc.sum() // 2):
+            out[k] = np.median(image[vv[ok], uu[ok]].astype(float), axis=0)
+    return out
+
+
+# --- the grid scene's views --------------------------------------------------------------
+
+
+def floor_points(puck_points: np.ndarray) -> np.ndarray:
+    """Points between the 4x7 grid's pucks (any coordinates, far to near, left to right):
+    the centre of each cell of 4 and the midpoint of each pair in a row, ``(42, 2)``."""
+    g = np.asarray(puck_points, float).reshape(4, 7, 2)
+    cells = 0.25 * (g[:-1, :-1] + g[:-1, 1:] + g[1:, :-1] + g[1:, 1:])
+    pairs = 0.5 * (g[:, :-1] + g[:, 1:])
+    return np.r_[cells.reshape(-1, 2), pairs.reshape(-1, 2)]
+
+
+def _wall_band(image: np.ndarray, puck_uv: np.ndarray, floor_level: float) -> np.ndarray:
+    """The dark band behind the far row: the wall, as the real grid images show it."""
+    h, w = image.shape[:2]
+    g = image.astype(np.float32).mean(axis=2)
+    far = puck_uv[:7]
+    u0, u1 = int(far[:, 0].min()), int(far[:, 0].max()) + 1
+    v1 = int(far[:, 1].min())
+    v0 = max(0, v1 - int(0.2 * h))
+    win = np.zeros((h, w), bool)
+    win[v0:v1, u0:u1] = True
+    lo = float(np.percentile(g[win], 5))
+    dark = (win & (g < lo + 0.3 * (floor_level - lo))).astype(np.uint8)
+    n, lab, stats, _ = cv2.connectedComponentsWithStats(dark)
+    if n < 2:
+        return np.zeros((h, w), bool)
+    return lab == 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
+
+
+def _blue(image: np.ndarray) -> np.ndarray:
+    """The pixels of a saturated blue (the robot's body)."""
+    hsv = cv2.cvtColor(image, cv2.COLOR_BGR2HSV)
+    return (hsv[:, :, 0] >= 100) & (hsv[:, :, 0] <= 130) & (hsv[:, :, 1] >= 100)
+
+
+def _hull_mask(size: tuple[int, int], uv: np.ndarray) -> np.ndarray:
+    m = np.zeros((size[1], size[0]), np.uint8)
+    cv2.fillConvexPoly(m, cv2.convexHull(np.rint(uv).astype(np.int32)), 1)
+    return m > 0
+
+
+def real_view(folder: Path, image_size: tuple[int, int]) -> tuple[GridView, bytes]:
+    """A robot's stored grid image and clicks as a :class:`GridView`, with the JPEG's bytes."""
+    from tools.calibration.sim_calibrate import _grid_world
+
+    tag = f"{image_size[0]}x{image_size[1]}"
+    path = folder / f"grid_{tag}.jpg"
+    image = C.read_image(path, image_size=image_size)
+    uv, _ = C.load_clicks(folder / f"phase1_{tag}.csv", image_size=image_size)
+    puck_uv = uv[:28]
+    s = image_size[0] / REFERENCE_SIZE[0]
+    floor_uv = floor_points(puck_uv)
+    level = float(np.nanmedian(sample_colours(image, floor_uv, SAMPLE_RADIUS_PX * s)))
+    view = GridView(
+        image=image,
+        puck_uv=puck_uv,
+        puck_colour=_grid_world(0.0)[1],
+        puck_bgr=sample_colours(image, puck_uv, SAMPLE_RADIUS_PX * s),
+        floor_uv=floor_uv,
+        wall=_wall_band(image, puck_uv, level),
+        robot=_blue(image) & C.load_mask(folder / f"gripperBody_{tag}.png", image_size=image_size),
+        grid=_hull_mask(image_size, puck_uv),
+    )
+    return view, path.read_bytes()
+
+
+def sim_view(image_size: tuple[int, int], *, face_px: int | None = None) -> GridView:
+    """The simulator's clean render of the grid scene (sim-calibrate's) as a :class:`GridView`."""
+    from platforms.pybullet_sim.cameras import RenderedCamera
+    from platforms.pybullet_sim.physics import PhysicsWorld
+    from platforms.pybullet_sim.robot import GRIPPER_CENTRE_XY_M
+    from platforms.pybullet_sim.sim import SIM_CAMERA
+    from tools.calibration.sim_calibrate import _grid_world, _lay_out_grid
+
+    cam = SIM_CAMERA.scaled(image_size)
+    face = face_px or min(512, 128 * image_size[0] // REFERENCE_SIZE[0])
+    xy, col = _grid_world(GRIPPER_CENTRE_XY_M[0])
+    with PhysicsWorld(n_robots=1, n_pucks=29, n_colours=2, seed=0) as world:
+        world.set_robot_poses(np.array([[0.0, 0.0, 0.0]]))
+        order = _lay_out_grid(world, xy, col)
+        rc = RenderedCamera(world.client_id, cam, face_px=face, floor_only=False)
+        image = rc.render((0.0, 0.0, 0.0))
+        seg = rc.segmentation((0.0, 0.0, 0.0))
+        ids = world.body_ids()
+    puck_uv, puck_bgr = np.full((28, 2), np.nan), np.full((28, 3), np.nan)
+    for i in range(28):
+        dot = seg == ids.dots[order[i]]
+        if dot.any():
+            vv, uu = np.nonzero(dot)
+            puck_uv[i] = uu.mean(), vv.mean()
+            puck_bgr[i] = np.median(image[dot].astype(float), axis=0)
+    floor_uv = cam.project(np.c_[floor_points(xy), np.zeros(42)])
+    # A floor point hidden behind a puck in this view is no floor sample.
+    at = np.rint(floor_uv).astype(int)
+    near = [seg[max(v - 1, 0) : v + 2, max(u - 1, 0) : u + 2] for u, v in at]
+    floor_uv[[not (n == ids.floor).all() for n in near]] = np.nan
+    return GridView(
+        image=image,
+        puck_uv=puck_uv,
+        puck_colour=col,
+        puck_bgr=puck_bgr,
+        floor_uv=floor_uv,
+        wall=np.isin(seg, [ids.walls, *ids.wall_boxes]),
+        robot=_blue(image) & np.isin(seg, [ids.robots[0], *ids.robot_parts[0]]),
+        grid=_hull_mask(image_size, puck_uv[np.isfinite(puck_uv[:, 0])]),
+    )
+
+
+# --- the fit -----------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class _Samples:
+    """Paired colour samples: the render's ``clean``, the camera's ``real``, in BGR."""
+
+    clean: np.ndarray  # (N, 3)
+    real: np.ndarray  # (N, 3)
+    rho: np.ndarray  # (N,) distance from the real circle's centre over its radius
+    cls: np.ndarray  # (N,) index into CLASSES
+
+
+def _view_samples(real: GridView, clean: GridView, circle: tuple[float, float, float]) -> _Samples:
+    """The colour samples of one pair of views (the real one's circle for ``rho``)."""
+    s = real.image.shape[1] / REFERENCE_SIZE[0]
+    sc = clean.image.shape[1] / REFERENCE_SIZE[0]
+    cx, cy, r = circle
+    parts = [
+        (clean.puck_bgr, real.puck_bgr, real.puck_uv, real.puck_colour),
+        (
+            sample_colours(clean.image, clean.floor_uv, SAMPLE_RADIUS_PX * sc),
+            sample_colours(real.image, real.floor_uv, SAMPLE_RADIUS_PX * s),
+            real.floor_uv,
+            np.full(len(real.floor_uv), 2),
+        ),
+    ]
+    h, w = real.image.shape[:2]
+    d = np.hypot(*np.meshgrid(np.arange(w) - cx, np.arange(h) - cy))
+    outside = d > r + 4 * s  # beyond the circle's soft edge: the lens's gain there is 0
+    if outside.sum() > 20:
+        parts.append(
+            (
+                np.zeros((1, 3)),
+                np.median(real.image[outside].astype(float), axis=0)[None],
+                np.array([[cx, cy]]),
+                np.array([5]),
+            )
+        )
+    for k, name in ((3, "wall"), (4, "robot")):
+        a, b = getattr(clean, name), getattr(real, name)
+        if a.any() and b.any():
+            uv = np.argwhere(b)[:, ::-1].mean(axis=0)
+            parts.append(
+                (
+                    np.median(clean.image[a].astype(float), axis=0)[None],
+                    np.median(real.image[b].astype(float), axis=0)[None],
+                    uv[None],
+                    np.array([k]),
+                )
+            )
+    a, b, uv, k = (np.concatenate(x) for x in zip(*parts, strict=True))
+    ok = np.isfinite(a).all(axis=1) & np.isfinite(b).all(axis=1)
+    rho = np.hypot(uv[:, 0] - cx, uv[:, 1] - cy) / r
+    return _Samples(a[ok], b[ok], rho[ok], k[ok].astype(int))
+
+
+def _response(p: np.ndarray, clean: np.ndarray, rho: np.ndarray) -> np.ndarray:
+    """The modelled colour of ``clean`` samples at ``rho`` under parameters ``p``."""
+    gamma, a, black, vig = p[0], p[1:10].reshape(3, 3), p[10:13], p[13:15]
+    g = 1.0 + vig[0] * rho**2 + vig[1] * rho**4
+    lin = np.clip(clean * g[:, None] / 255.0, 0.0, 1.0) ** gamma
+    return 255.0 * np.clip(lin @ a.T + black, 1e-9, 1.0) ** (1.0 / gamma)
+
+
+def fit_vignette(samples: _Samples) -> tuple[float, float]:
+    """The vignette ``(a, b)`` of the real floor's level against ``rho``, by least squares.
+
+    The floor is one material under the lab's light, so its fall-off toward the
+    circle's edge is the lens's: ``level = L0 (1 + a rho^2 + b rho^4)``.
+    """
+    floor = samples.cls == CLASSES.index("floor")
+    level, r2 = samples.real[floor].mean(axis=1), samples.rho[floor] ** 2
+    c = np.linalg.lstsq(np.c_[np.ones_like(r2), r2, r2 * r2], level, rcond=None)[0]
+    return float(c[1] / c[0]), float(c[2] / c[0])
+
+
+def fit_light(
+    samples: _Samples, vignette: tuple[float, float]
+) -> tuple[np.ndarray, dict[str, float]]:
+    """Least squares for gamma, the 3x3 matrix (with the white balance) and the black
+    level, the clean samples seen through the ``vignette``: ``(params, rms DN per class)``,
+    each class weighing the same.
+
+    The render has few distinct colours, and the residual changes little with the
+    gamma (by 7 % from 0.4 to 2.2 on the SRV-1 images), so the gamma is held in
+    ``GAMMA_RANGE`` and pulled weakly toward 1 (``GAMMA_PRIOR_DN`` of residual per
+    unit, each class weighing 1)."""
+    counts = np.bincount(samples.cls, minlength=len(CLASSES)).astype(float)
+    w = 1.0 / np.sqrt(np.maximum(counts[samples.cls], 1.0))
+    vig = np.asarray(vignette, float)
+
+    def residuals(p: np.ndarray) -> np.ndarray:
+        d = _response(np.r_[p, vig], samples.clean, samples.rho) - samples.real
+        return np.r_[(d * w[:, None]).ravel(), GAMMA_PRIOR_DN * (p[0] - 1.0)]
+
+    p0 = np.r_[1.0, 0.6 * np.eye(3).ravel(), np.zeros(3)]  # unsaturated: every gradient alive
+    lo = np.r_[GAMMA_RANGE[0], np.full(9, -5.0), np.zeros(3)]
+    hi = np.r_[GAMMA_RANGE[1], np.full(9, 5.0), np.full(3, BLACK_MAX)]
+    sol = least_squares(residuals, p0, bounds=(lo, hi), x_scale="jac")
+    p = np.r_[sol.x, vig]
+    d = _response(p, samples.clean, samples.rho) - samples.real
+    rms = {
+        f"colour_{name}_dn": float(np.sqrt(np.mean(d[samples.cls == k] ** 2)))
+        for k, name in enumerate(CLASSES)
+        if (samples.cls == k).any()
+    }
+    return p, rms
+
+
+def _with_light(model: SensorModel, p: np.ndarray) -> SensorModel:
+    a = p[1:10].reshape(3, 3)
+    wb = a.sum(axis=1)
+    if not (wb > 0).all():
+        raise ValueError(f"the fitted colour matrix has a channel with no gain: {a.tolist()}")
+    m = a / wb[:, None]
+    return replace(
+        model,
+        gamma=float(p[0]),
+        matrix=tuple(tuple(float(x) for x in row) for row in m),  # type: ignore[arg-type]
+        white_balance=tuple(float(x) for x in wb),  # type: ignore[arg-type]
+        black=tuple(float(x) for x in p[10:13]),  # type: ignore[arg-type]
+        vignette=(float(p[13]), float(p[14])),
+    )
+
+
+def _modelled(model: SensorModel, clean: Sequence[GridView], seed: int) -> list[np.ndarray]:
+    return [model.apply(v.image, np.random.default_rng(seed)) for v in clean]
+
+
+def _mean_stats(images: Sequence[np.ndarray], regions: Sequence[np.ndarray]) -> np.ndarray:
+    """Mean over images of ``(dark noise, bright noise, sharpness, blockiness)``."""
+    rows = [
+        (*flat_noise(im), sharpness(im, reg), blockiness(im))
+        for im, reg in zip(images, regions, strict=True)
+    ]
+    return np.nanmean(np.array(rows, float), axis=0)
+
+
+def fit_noise_blur(
+    model: SensorModel, real: Sequence[GridView], clean: Sequence[GridView], *, seed: int = 0
+) -> tuple[SensorModel, np.ndarray, np.ndarray]:
+    """Noise and blur such that the modelled renders' flat-region noise and sharpness match
+    the real images'; ``(model, real stats, modelled stats)`` (see :func:`_mean_stats`)."""
+    target = _mean_stats([v.image for v in real], [v.grid for v in real])
+    dark_dn = 255.0 * float(np.mean(model.black)) ** (1.0 / model.gamma)
+    for _ in range(3):
+        for _ in range(3):
+            got = _mean_stats(_modelled(model, clean, seed), [v.grid for v in clean])
+            sd = max(model.read_dn, 0.3) * target[0] / max(got[0], 1e-3)
+            bright_level = 150.0
+            sb = np.sqrt(model.read_dn**2 + model.shot_dn * bright_level)
+            sb = max(sb, 0.3) * target[1] / max(got[1], 1e-3)
+            shot = max(sb**2 - sd**2, 0.0) / (bright_level - dark_dn)
+            model = replace(model, read_dn=float(sd), shot_dn=float(shot))
+        model = replace(model, blur_px=_best_blur(model, clean, target[2], seed))
+    got = _mean_stats(_modelled(model, clean, seed), [v.grid for v in clean])
+    return model, target, got
+
+
+def _best_blur(model: SensorModel, clean: Sequence[GridView], target: float, seed: int) -> float:
+    """The blur (reference px, in steps of 0.05) whose modelled sharpness is nearest ``target``."""
+    sigmas = np.arange(0.0, 1.51, 0.05)
+    errs = [
+        abs(
+            _mean_stats(
+                _modelled(replace(model, blur_px=float(s)), clean, seed), [v.grid for v in clean]
+            )[2]
+            - target
+        )
+        for s in sigmas
+    ]
+    return float(sigmas[int(np.argmin(errs))])
+
+
+def fit_circle(real: Sequence[GridView]) -> tuple[list[tuple[float, float, float]], dict]:
+    """Each real view's image circle (native px) and their mean at the reference size."""
+    found = [image_circle(v.image) for v in real]
+    scale = [REFERENCE_SIZE[0] / v.image.shape[1] for v in real]
+    ref = np.array(
+        [
+            [(c[0] + 0.5) * s - 0.5, (c[1] + 0.5) * s - 0.5, c[2] * s, c[3] * s, c[4] * s]
+            for c, s in zip(found, scale, strict=True)
+        ]
+    )
+    mean = ref.mean(axis=0)
+    out = {
+        "centre_px": (float(mean[0]), float(mean[1])),
+        "radius_px": float(mean[2]),
+        "edge_px": float(mean[3]),
+        "circle_rms_px": float(np.sqrt(np.mean(ref[:, 4] ** 2))),
+        "circle_centre_spread_px": float(np.hypot(*ref[:, :2].std(axis=0))),
+        "circle_radius_spread_px": float(ref[:, 2].std()),
+    }
+    return [(c[0], c[1], c[2]) for c in found], out
+
+
+def fit_sensor(
+    real: Sequence[GridView],
+    clean: Sequence[GridView],
+    jpeg_files: Sequence[bytes],
+    *,
+    name: str = "srv1",
+    seed: int = 0,
+) -> SensorFit:
+    """Fit a sensor model to real grid views against clean renders of the same scene.
+
+    ``real[i]`` and ``clean[i]`` are the same scene (the clean renders may be one
+    render repeated); ``jpeg_files`` are the real images' files, whose tables give
+    the JPEG quality.  The module docstring says what each stage is fitted to.
+    """
+    circles, circle = fit_circle(real)
+    samples = [_view_samples(r, c, k) for r, c, k in zip(real, clean, circles, strict=True)]
+    both = _Samples(*(np.concatenate([getattr(s, f) for s in samples]) for f in _FIELDS))
+    p, rms = fit_light(both, fit_vignette(both))
+    quality = int(np.median([jpeg_quality_of(d) for d in jpeg_files]))
+    model = SensorModel(
+        name=name,
+        reference_size=REFERENCE_SIZE,
+        centre_px=circle["centre_px"],
+        radius_px=circle["radius_px"],
+        edge_px=circle["edge_px"],
+        jpeg_quality=quality,
+        blur_px=0.5,
+    )
+    model = _with_light(model, p)
+    model, target, got = fit_noise_blur(model, real, clean, seed=seed)
+    residuals = {
+        **{k: v for k, v in circle.items() if k.startswith("circle")},
+        **rms,
+        "noise_dark_real_dn": target[0],
+        "noise_dark_model_dn": got[0],
+        "noise_bright_real_dn": target[1],
+        "noise_bright_model_dn": got[1],
+        "sharpness_real": target[2],
+        "sharpness_model": got[2],
+        "blockiness_real": target[3],
+        "blockiness_model": got[3],
+    }
+    return SensorFit(model, {k: float(v) for k, v in residuals.items()})
+
+
+_FIELDS = ("clean", "real", "rho", "cls")
+
+
+def fit_srv1(
+    data_dir: Path, *, robots: Sequence[int] = ROBOTS, image_size: tuple[int, int] = FIT_SIZE
+) -> tuple[SensorFit, list[GridView], GridView]:
+    """Fit the SRV-1 model to the stored grid images of ``robots`` under ``data_dir``.
+
+    Returns the fit, the real views and the clean render.
+    """
+    views = [real_view(data_dir / f"robot{r}", image_size) for r in robots]
+    clean = sim_view(image_size)
+    fit = fit_sensor([v for v, _ in views], [clean] * len(views), [d for _, d in views])
+    return fit, [v for v, _ in views], clean
+
+
+def _caption(fit: SensorFit) -> str:
+    r = fit.residuals
+    colours = ", ".join(f"{k} {r[f'colour_{k}_dn']:.1f}" for k in CLASSES if f"colour_{k}_dn" in r)
+    return (
+        f"colour RMS (DN): {colours}.  Image circle: RMS {r['circle_rms_px']:.2f} px, "
+        f"centres spread {r['circle_centre_spread_px']:.1f} px over the robots (at 160x120).\n"
+        f"Flat-region noise (DN) real/modelled: dark {r['noise_dark_real_dn']:.2f}/"
+        f"{r['noise_dark_model_dn']:.2f}, bright {r['noise_bright_real_dn']:.2f}/"
+        f"{r['noise_bright_model_dn']:.2f}; sharpness {r['sharpness_real']:.3f}/"
+        f"{r['sharpness_model']:.3f}; blockiness {r['blockiness_real']:.3f}/"
+        f"{r['blockiness_model']:.3f}; JPEG quality {fit.model.jpeg_quality}."
+    )
+
+
+def write_figure(
+    path: Path, fit: SensorFit, real: Sequence[GridView], clean: GridView, robots: Sequence[int]
+) -> None:
+    """The side-by-side figure: per robot, real | clean render | modelled render."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(len(real), 3, figsize=(9.6, 2.55 * len(real) + 0.9), squeeze=False)
+    modelled = fit.model.apply(clean.image, np.random.default_rng(0))
+    for i, (view, robot) in enumerate(zip(real, robots, strict=True)):
+        for j, (im, title) in enumerate(
+            ((view.image, f"robot {robot}"), (clean.image, "clean render"), (modelled, "modelled"))
+        ):
+            axes[i, j].imshow(im[:, :, ::-1], interpolation="nearest")
+            axes[i, j].set_title(title, fontsize=9)
+            axes[i, j].axis("off")
+    fig.text(0.01, 0.01, _caption(fit), fontsize=7, va="bottom", wrap=True)
+    fig.tight_layout(rect=(0, 0.07, 1, 1))
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=100, metadata={"Software": None})
+    plt.close(fig)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Fit the SRV-1 sensor model and write its YAML and figure (see ``--help``)."""
+    p = argparse.ArgumentParser(
+        prog="sensor-fit",
+        description="Fit the SRV-1 sensor model to the stored grid images of robots 113-115 "
+        "against the simulator's render of the same grid, and write the model's YAML and a "
+        "side-by-side figure (real | clean render | modelled render).",
+    )
+    p.add_argument(
+        "--data",
+        type=Path,
+        default=Path("../shared/srv1_data"),
+        metavar="DIR",
+        help="the real SRV-1 data, read in place (default: %(default)s)",
+    )
+    p.add_argument(
+        "--yaml",
+        type=Path,
+        default=Path("calib_data/sensors/srv1.yaml"),
+        metavar="PATH",
+        help="where the model goes (default: %(default)s)",
+    )
+    p.add_argument(
+        "--figure",
+        type=Path,
+        default=Path("docs/camera_srv1.png"),
+        metavar="PATH",
+        help="where the figure goes (default: %(default)s)",
+    )
+    args = p.parse_args(argv)
+    if not (args.data / f"robot{ROBOTS[0]}").is_dir():
+        p.error(f"no SRV-1 data at {args.data} (robot{ROBOTS[0]}/ missing)")
+    fit, real, clean = fit_srv1(args.data)
+    text = fit.model.to_yaml(
+        description=f"The SRV-1 camera, fitted by tools.calibration.sensor_fit to the grid "
+        f"images of robots {', '.join(map(str, ROBOTS))} at {FIT_SIZE[0]}x{FIT_SIZE[1]} "
+        "against the simulator's render of the same grid.",
+        residuals=fit.residuals,
+    )
+    args.yaml.parent.mkdir(parents=True, exist_ok=True)
+    C.write_file_atomic(args.yaml, text.encode())
+    write_figure(args.figure, fit, real, clean, ROBOTS)
+    print(_caption(fit))
+    print(f"model: {args.yaml}\nfigure: {args.figure}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
