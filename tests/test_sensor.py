@@ -1,0 +1,203 @@
+"""The sensor model's stages on synthetic inputs with known answers, its file, and its fit."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import cv2
+import numpy as np
+import pytest
+
+from platforms.pybullet_sim import sensor as S
+from tools.calibration import sensor_fit as F
+
+SIZE = (320, 240)
+
+
+def _flat(level: float, size: tuple[int, int] = SIZE) -> np.ndarray:
+    return np.full((size[1], size[0], 3), level, np.uint8)
+
+
+def test_lens_gain_circle_and_vignette():
+    g = S.lens_gain(
+        SIZE, centre_px=(150.0, 110.0), radius_px=100.0, edge_px=0.0, vignette=(-0.4, 0.1)
+    )
+    assert g[110, 150] == pytest.approx(1.0)
+    assert g[110, 250] == pytest.approx(1 - 0.4 + 0.1, abs=1e-6)  # on the circle: rho = 1
+    assert g[110, 251] == 0.0 and g[0, 0] == 0.0
+    assert g[110, 200] == pytest.approx(1 - 0.4 * 0.25 + 0.1 * 0.0625, abs=1e-6)
+
+
+def test_image_circle_measured_back():
+    model = S.SensorModel("t", centre_px=(76.0, 58.5), radius_px=70.0, edge_px=1.5, jpeg_quality=90)
+    out = model.apply(_flat(200), np.random.default_rng(1))
+    cx, cy, r, edge, rms = F.image_circle(out)
+    assert (cx, cy) == pytest.approx((76.5 * 2 - 0.5, 58.5 * 2 + 0.5), abs=0.6)
+    assert r == pytest.approx(140.0, abs=0.8)
+    assert 1.0 <= edge <= 5.0 and rms < 1.0
+
+
+@pytest.mark.parametrize(
+    ("read", "shot", "level"), [(2.0, 0.0, 10), (1.0, 0.05, 180), (0.5, 0.2, 100)]
+)
+def test_noise_level_measured_back(read, shot, level):
+    x = np.full((400, 400, 3), float(level), np.float32)
+    y = S.noise(x, np.random.default_rng(3), read_dn=read, shot_dn=shot)
+    assert y.std() == pytest.approx(np.sqrt(read**2 + shot * level), rel=0.02)
+    assert y.mean() == pytest.approx(level, abs=0.05)
+
+
+@pytest.mark.parametrize("quality", [20, 50, 75, 94, 100])
+def test_jpeg_quality_round_trip(quality):
+    rng = np.random.default_rng(0)
+    img = rng.integers(0, 255, (64, 64, 3), dtype=np.uint8)
+    ok, data = cv2.imencode(".jpg", img, [cv2.IMWRITE_JPEG_QUALITY, quality])
+    assert ok and F.jpeg_quality_of(data.tobytes()) == quality
+    out = S.jpeg(img, quality=quality)
+    assert out.shape == img.shape and out.dtype == np.uint8
+
+
+def test_light_known_answers():
+    img = np.array([[[10, 100, 250], [0, 0, 0]]], np.uint8)
+    same = S.light(img, matrix=np.eye(3), white_balance=(1, 1, 1), black=(0, 0, 0), gamma=2.2)
+    assert same == pytest.approx(img.astype(np.float32), abs=1e-3)
+    m = np.array([[0.5, 0.5, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]])
+    out = S.light(img, matrix=m, white_balance=(1.0, 0.5, 1.0), black=(0.1, 0, 0), gamma=1.0)
+    assert out[0, 0] == pytest.approx([55 + 25.5, 50, 250], abs=1e-3)
+    assert out[0, 1] == pytest.approx([25.5, 0, 0], abs=1e-3)
+
+
+def test_blur_keeps_the_mean_and_smooths():
+    x = np.zeros((41, 41, 3), np.float32)
+    x[20, 20] = 100.0
+    y = S.blur(x, sigma_px=1.5)
+    assert y.sum() == pytest.approx(x.sum(), rel=1e-4)
+    assert y.max() < 10 and S.blur(x, sigma_px=0) is not None
+
+
+def test_same_seed_same_image_bit_for_bit():
+    model = S.load_sensor(S.builtin_sensor_path("srv1"))
+    img = np.random.default_rng(5).integers(0, 255, (120, 160, 3), dtype=np.uint8)
+    a = model.apply(img, np.random.default_rng(7))
+    b = model.apply(img, np.random.default_rng(7))
+    c = model.apply(img, np.random.default_rng(8))
+    assert a.dtype == np.uint8 and a.shape == img.shape
+    assert np.array_equal(a, b) and not np.array_equal(a, c)
+
+
+def test_lengths_scale_with_the_image():
+    model = S.SensorModel("t", centre_px=(80.0, 60.0), radius_px=50.0, edge_px=0.0)
+    small, big = model.gain((160, 120)), model.gain((640, 480))
+    assert (small > 0).sum() * 16 == pytest.approx((big > 0).sum(), rel=0.02)
+
+
+def test_file_round_trip_and_errors(tmp_path):
+    model = S.load_sensor(S.builtin_sensor_path("srv1"))
+    p = tmp_path / "cam.yaml"
+    p.write_text(model.to_yaml())
+    again = S.load_sensor(p)
+    assert again == replace(model, name="srv1")
+    bad = p.read_text().replace("quality: ", "qualty: ")
+    p.write_text(bad)
+    with pytest.raises(
+        S.SensorError, match=r"cam.yaml: jpeg.qualty: unknown key; did you mean 'quality'"
+    ):
+        S.load_sensor(p)
+    p.write_text(model.to_yaml().replace("gamma: ", "gamma: -"))
+    with pytest.raises(S.SensorError, match=r"light.gamma: must be in \(0, 10\], got -"):
+        S.load_sensor(p)
+    with pytest.raises(S.SensorError, match="no such file"):
+        S.load_sensor(tmp_path / "none.yaml")
+
+
+def _synthetic_scene() -> F.GridView:
+    """A clean scene with the grid's classes: floor, 28 puck tops, a wall band, a blue robot."""
+    w, h = SIZE
+    img = np.full((h, w, 3), 210, np.uint8)
+    img[: h // 5] = 20  # the wall
+    img[int(0.85 * h) :, w // 3 : 2 * w // 3] = (200, 30, 20)  # the robot's blue
+    u = np.linspace(60, 260, 7)
+    v = np.linspace(70, 170, 4)
+    puck_uv = np.array([(a, b) for b in v for a in u])
+    colour = np.array([(i // 7 + i % 7 + 1) % 2 for i in range(28)])
+    for (a, b), k in zip(puck_uv, colour, strict=True):
+        cv2.circle(img, (int(a), int(b)), 7, (30, 200, 40) if k else (40, 30, 220), -1)
+    wall = np.zeros((h, w), bool)
+    wall[: h // 5] = True
+    return F.GridView(
+        image=img,
+        puck_uv=puck_uv,
+        puck_colour=colour,
+        puck_bgr=F.sample_colours(img, puck_uv, 2.0),
+        floor_uv=F.floor_points(puck_uv),
+        wall=wall,
+        robot=F._blue(img),
+        grid=F._hull_mask(SIZE, puck_uv),
+    )
+
+
+def _as_real(model: S.SensorModel, clean: F.GridView, seed: int) -> tuple[F.GridView, bytes]:
+    """The clean scene seen through ``model``: a view of it, and its JPEG file's bytes."""
+    img = model.apply(clean.image, np.random.default_rng(seed))
+    ok, data = cv2.imencode(".jpg", img, [cv2.IMWRITE_JPEG_QUALITY, model.jpeg_quality])
+    assert ok
+    return (
+        replace(
+            clean,
+            image=img,
+            puck_bgr=F.sample_colours(img, clean.puck_uv, 2.0),
+            wall=clean.wall
+            & (
+                S.lens_gain(
+                    SIZE, centre_px=(159.5, 119.5), radius_px=150, edge_px=0, vignette=(0, 0)
+                )
+                > 0
+            ),
+            robot=F._blue(img) & clean.robot,
+        ),
+        data.tobytes(),
+    )
+
+
+@pytest.mark.slow
+def test_fit_recovers_known_parameters():
+    truth = S.SensorModel(
+        "truth",
+        centre_px=(79.0, 60.5),
+        radius_px=76.0,
+        edge_px=2.0,
+        vignette=(-0.25, 0.0),
+        matrix=((0.9, 0.1, 0.0), (0.05, 0.9, 0.05), (0.0, 0.1, 0.9)),
+        white_balance=(0.85, 0.8, 0.9),
+        black=(0.02, 0.03, 0.04),
+        gamma=1.0,
+        read_dn=1.5,
+        shot_dn=0.02,
+        blur_px=0.5,
+        jpeg_quality=88,
+    )
+    clean = _synthetic_scene()
+    pairs = [_as_real(truth, clean, seed) for seed in (1, 2)]
+    fit = F.fit_sensor([v for v, _ in pairs], [clean, clean], [d for _, d in pairs], name="t")
+    m = fit.model
+    assert m.jpeg_quality == 88
+    assert m.centre_px == pytest.approx(truth.centre_px, abs=0.5)
+    assert m.radius_px == pytest.approx(truth.radius_px, abs=0.5)
+    assert m.gamma == pytest.approx(truth.gamma, abs=0.1)
+    assert m.white_balance == pytest.approx(truth.white_balance, abs=0.08)
+    assert m.blur_px == pytest.approx(truth.blur_px, abs=0.2)
+    assert m.read_dn == pytest.approx(truth.read_dn, rel=0.35)
+    for k in ("red", "green", "floor", "wall", "robot", "border"):
+        assert fit.residuals[f"colour_{k}_dn"] < 4.0, k
+
+
+@pytest.mark.srv1_data
+@pytest.mark.slow
+def test_fit_on_the_real_grid_images(srv1_data):
+    fit, real, _ = F.fit_srv1(srv1_data)
+    assert len(real) == 3
+    assert fit.model.jpeg_quality == 94
+    assert 70 < fit.model.radius_px < 82
+    assert fit.residuals["circle_rms_px"] < 1.0
+    shipped = S.load_sensor(S.builtin_sensor_path("srv1"))
+    assert shipped.radius_px == pytest.approx(fit.model.radius_px, abs=0.01)
