@@ -113,7 +113,7 @@ def test_homographies_inline_or_from_files(tmp_path):
     cfg["overhead"]["tags"]["homography"] = "h.yaml"
     assert np.array_equal(parse_config(cfg, base=tmp_path).overhead.tags.homography, H)
     cfg["overhead"]["tags"]["homography"] = [[1, 0], [0, 1]]
-    with pytest.raises(ValueError, match=r"overhead.tags.homography: .*3x3"):
+    with pytest.raises(ValueError, match=r"^overhead.tags.homography: must be a 3x3 matrix, got"):
         parse_config(cfg)
 
 

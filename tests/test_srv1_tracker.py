@@ -273,11 +273,20 @@ def test_bad_homography_files_are_refused(tmp_path):
     (tmp_path / "b.yaml").write_text(
         "format: cachecons-homography/1\nimage_to_arena: [[1, 0, 0], [0, 1, 0], [0, 0, 0]]\n"
     )
+    (tmp_path / "e.yaml").write_text(
+        "format: cachecons-homography/1\nimage_to_arena: [[1, 0, 0], [0, 1, 0], [0, 0, 1]]\n"
+        "notes: x\n"
+    )
+    (tmp_path / "f.yaml").write_text("format: cachecons-homography/1\nplane_z_m: high\n")
+    (tmp_path / "g.yaml").write_text("")
     np.save(tmp_path / "c.npy", np.array([object()]), allow_pickle=True)
     np.save(tmp_path / "d.npy", np.eye(2))
     for name, message in [
-        ("a.yaml", r"not a homography file"),
-        ("b.yaml", r"invertible"),
+        ("a.yaml", r"a.yaml: not a homography file \(format: cachecons-homography/1\); got format"),
+        ("b.yaml", r"b.yaml: image_to_arena: must be invertible"),
+        ("e.yaml", r"e.yaml: notes: unknown key; did you mean 'note'\?"),
+        ("f.yaml", r"f.yaml: image_to_arena: required \(the 3x3 matrix"),
+        ("g.yaml", r"g.yaml: not a homography file .*; the file is empty"),
         ("c.npy", r"not a readable homography|pickle"),
         ("d.npy", r"3x3"),
         ("missing.yaml", r"no such file"),

@@ -52,7 +52,7 @@ from pydantic import (
 
 from platforms.srv1.client import DEFAULT_PORT, RESOLUTION_COMMANDS
 from platforms.srv1.drive import DriveMapping
-from platforms.srv1.tracker import MAX_TAG_ID, as_homography
+from platforms.srv1.tracker import MAX_TAG_ID, load_homography, validate_homography
 from visionmap import calibration as C
 from visionmap.palette import Palette, builtin_palette_path, load_palette
 from visionmap.schema import SayKind, Schema, parse
@@ -215,6 +215,13 @@ def _source(value: Any, info: ValidationInfo) -> int | str:
     return value
 
 
+def _homography(value: Any) -> str | np.ndarray:
+    """A homography's file (loaded once the config has passed), or its 3x3 matrix inline."""
+    if isinstance(value, str) and value:
+        return value
+    return validate_homography(value)
+
+
 def _robot_id(value: Any) -> int | str:
     if isinstance(value, bool) or not isinstance(value, int | str) or value == "":
         raise ValueError(f"must be a number or a name, got {value!r}")
@@ -222,6 +229,7 @@ def _robot_id(value: Any) -> int | str:
 
 
 Resolution = Annotated[tuple[int, int], BeforeValidator(_resolution)]
+Homography = Annotated[Any, BeforeValidator(_homography)]
 Seconds = Annotated[float, Field(gt=0, le=60, allow_inf_nan=False)]
 _Palette = _non_empty("a palette name or path")
 _Real = Annotated[float, Field(allow_inf_nan=False)]
@@ -243,14 +251,14 @@ class _RobotFile(_File):
 
 
 class _TagsFile(_File):
-    homography: Any = Field(description="image to the plane of the tags")
+    homography: Homography = Field(description="image to the plane of the tags")
     hold_s: Annotated[float, Field(ge=0, allow_inf_nan=False)] = 1.0
     size_m: Annotated[float, Field(gt=0, allow_inf_nan=False)] | None = None
     quad_decimate: Annotated[float, Field(ge=1, allow_inf_nan=False)] = 2.0
 
 
 class _PucksFile(_File):
-    homography: Any
+    homography: Homography
     palette: _Palette  # type: ignore[valid-type]
 
 
@@ -329,11 +337,12 @@ def _palette(where: str, name: str, base: Path) -> Palette:
         raise ValueError(f"{where}: {e}") from None
 
 
-def _homography(where: str, value: Any, base: Path) -> np.ndarray:
+def _load_homography(where: str, value: str | np.ndarray, base: Path) -> np.ndarray:
+    """The homography a setting gives: its matrix, or the file it names, loaded."""
+    if not isinstance(value, str):
+        return value
     try:
-        if isinstance(value, str) and value:
-            return as_homography(_path(base, value))
-        return as_homography(value, where)
+        return load_homography(_path(base, value))
     except ValueError as e:
         raise ValueError(f"{where}: {e}") from None
 
@@ -408,7 +417,7 @@ def _overhead(ov: _OverheadFile, base: Path) -> OverheadSpec:
     """``overhead``: its source, the tags' tracking and, if given, the pucks'."""
     tg, pk = ov.tags, ov.pucks
     tags = TagsSpec(
-        homography=_homography("overhead.tags.homography", tg.homography, base),
+        homography=_load_homography("overhead.tags.homography", tg.homography, base),
         hold_s=tg.hold_s,
         size_m=tg.size_m,
         quad_decimate=tg.quad_decimate,
@@ -416,7 +425,7 @@ def _overhead(ov: _OverheadFile, base: Path) -> OverheadSpec:
     pucks = None
     if pk is not None:
         pucks = PucksSpec(
-            _homography("overhead.pucks.homography", pk.homography, base),
+            _load_homography("overhead.pucks.homography", pk.homography, base),
             _palette("overhead.pucks.palette", pk.palette, base),
         )
     return OverheadSpec(ov.source, tags, pucks, ov.timeout_s)

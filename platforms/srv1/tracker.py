@@ -26,14 +26,16 @@ import logging
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any, ClassVar, Literal
 
 import cv2
 import numpy as np
 import yaml
+from pydantic import BeforeValidator, Field, model_validator
 
 from visionmap.geometry import PUCK_DOT_RADIUS_M
 from visionmap.palette import Palette
+from visionmap.schema import SayKind, Schema, parse
 
 log = logging.getLogger(__name__)
 
@@ -65,20 +67,79 @@ def _points(name: str, a: Any, dim: int = 2) -> np.ndarray:
     return p
 
 
-def check_homography(h: Any, name: str = "image_to_arena") -> np.ndarray:
-    """``h`` as a finite, invertible ``(3, 3) float64`` matrix, or ``ValueError``."""
+def _matrix(h: Any) -> tuple[np.ndarray | None, str]:
+    """``h`` as a ``(3, 3) float64`` matrix and ``""``, or ``None`` and what is wrong with it
+    (``must be finite``)."""
     try:
         m = np.array(h, dtype=float)
     except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a 3x3 matrix of numbers") from None
+        return None, "must be a 3x3 matrix of numbers"
     if m.shape != (3, 3):
-        raise ValueError(f"{name} must be a 3x3 matrix, got shape {m.shape}")
+        return None, f"must be a 3x3 matrix, got shape {m.shape}"
     if not np.isfinite(m).all():
-        raise ValueError(f"{name} must be finite")
+        return None, "must be finite"
     scale = np.abs(m).max()
     if scale == 0 or abs(np.linalg.det(m / scale)) < 1e-12:
-        raise ValueError(f"{name} must be invertible (its determinant is 0)")
+        return None, "must be invertible (its determinant is 0)"
+    return m, ""
+
+
+def check_homography(h: Any, name: str = "image_to_arena") -> np.ndarray:
+    """``h`` as a finite, invertible ``(3, 3) float64`` matrix, or ``ValueError``."""
+    m, problem = _matrix(h)
+    if m is None:
+        raise ValueError(f"{name} {problem}")
     return m
+
+
+def validate_homography(value: Any) -> np.ndarray:
+    """A schema's homography matrix, or a ``ValueError`` saying what is wrong with it
+    (``must be finite``), which the formatter puts after the YAML path."""
+    m, problem = _matrix(value)
+    if m is None:
+        raise ValueError(problem)
+    return m
+
+
+HomographyMatrix = Annotated[Any, BeforeValidator(validate_homography)]
+"""A schema field holding a homography given as a 3x3 list of lists: a ``(3, 3) float64``
+array once validated, finite and invertible."""
+
+
+class HomographyFile(Schema):
+    """The schema of a homography's YAML, as :func:`save_homography` writes it::
+
+        format: cachecons-homography/1
+        image_to_arena: [[0.0021, 0.0, -1.076], [0.0, -0.0021, 1.072], [0.0, 6.4e-05, 1.0]]
+        plane_z_m: 0.1        # the height of the plane it maps (optional)
+        note: 'the tags'' plane'
+
+    A file whose ``format`` is not this one is refused as not a homography file
+    before its keys are looked at (a palette given by mistake, say).
+    """
+
+    say_kind: ClassVar[SayKind] = "always"
+
+    format: Literal["cachecons-homography/1"]
+    image_to_arena: HomographyMatrix = Field(
+        description="the 3x3 matrix from image pixels to arena metres"
+    )
+    plane_z_m: Annotated[float, Field(allow_inf_nan=False)] | None = None
+    note: str = ""
+
+    @model_validator(mode="before")
+    @classmethod
+    def _a_homography(cls, data: Any) -> Any:
+        fmt = data.get("format") if isinstance(data, dict) else None
+        if fmt != HOMOGRAPHY_FORMAT:
+            if data is None:
+                got = "the file is empty"
+            elif not isinstance(data, dict):
+                got = f"got a {type(data).__name__}"
+            else:
+                got = f"got format {fmt!r}" if "format" in data else "it has no format"
+            raise ValueError(f"not a homography file (format: {HOMOGRAPHY_FORMAT}); {got}")
+        return data
 
 
 def _spread(p: np.ndarray) -> tuple[float, float]:
@@ -193,7 +254,8 @@ def save_homography(
 
 
 def load_homography(path: str | Path) -> np.ndarray:
-    """Read a homography written by :func:`save_homography` (``.npy`` or YAML)."""
+    """Read a homography written by :func:`save_homography` (``.npy``, or YAML through
+    :class:`HomographyFile`)."""
     p = Path(path)
     try:
         if p.suffix == ".npy":
@@ -201,13 +263,12 @@ def load_homography(path: str | Path) -> np.ndarray:
                 raw: Any = np.load(fh, allow_pickle=False)
         else:
             doc = yaml.safe_load(p.read_text())
-            if not isinstance(doc, dict) or doc.get("format") != HOMOGRAPHY_FORMAT:
-                raise ValueError(f"{p}: not a homography file (format: {HOMOGRAPHY_FORMAT})")
-            raw = doc.get("image_to_arena")
     except FileNotFoundError:
         raise ValueError(f"{p}: no such file") from None
     except (OSError, yaml.YAMLError, UnicodeDecodeError) as e:
         raise ValueError(f"{p}: not a readable homography file ({e})") from None
+    if p.suffix != ".npy":
+        return parse(HomographyFile, doc, source=str(p)).image_to_arena  # type: ignore[no-any-return]
     try:
         return check_homography(raw, f"{p}: image_to_arena")
     except ValueError as e:
@@ -649,6 +710,8 @@ def _split(pts: np.ndarray, k: int, iterations: int = 10) -> np.ndarray:
 
 __all__ = [
     "MIN_DECIMATED_TAG_PX",
+    "HomographyFile",
+    "HomographyMatrix",
     "PinholeCamera",
     "PuckLocator",
     "TagPose",
@@ -661,4 +724,5 @@ __all__ = [
     "load_homography",
     "save_homography",
     "tag_side_px",
+    "validate_homography",
 ]
