@@ -318,7 +318,10 @@ def test_render_gives_an_overhead_rgb_frame():
         ({"behaviour": {"name": "bhd"}}, r"behaviour: not an environment setting"),
         ({"steps": 5}, r"steps: not an environment setting: use max_steps"),
         ({"max_steps": 0}, r"max_steps: must be an integer >= 1, got 0"),
-        ({"obs_type": "imge"}, r"obs_type: must be one of map, image; did you mean 'image'\?"),
+        (
+            {"obs_type": "imge"},
+            r"obs_type: must be one of map, image, got 'imge'; did you mean 'image'\?",
+        ),
         ({"reward": {"kind": "pcc"}}, r"reward.kind: must be one of pc, colour"),
         ({"reward": {"break_penalty": -1}}, r"reward.break_penalty: must be in \[0, 100\]"),
         ({"map": {"cell_m": 0}}, r"map.cell_m: must be in \(0, 0.2\], got 0.0"),

@@ -28,19 +28,15 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Any, Literal
+from typing import Any, ClassVar, Literal
 
-from pydantic import Field
+from pydantic import Field, create_model, field_validator, model_validator
 
 from tools.config import ConfigError, TrialConfig, config_from_dict
-from visionmap.schema import Schema, parse
-from visionmap.suggest import did_you_mean
+from visionmap.schema import PartError, SayKind, Schema, parse
 
 WORLD_KEYS = ("platform", "seed", "arena", "pucks", "robots", "camera", "disturbances")
 """The trial config's sections that an environment takes, with the trial's checks."""
-
-ENV_KEYS = ("max_steps", "obs_type", "reward", "map")
-"""The environment's own settings."""
 
 NOT_ENV_KEYS = {
     "behaviour": "the policy drives the robots (tools.rl.behaviour_policy runs a behaviour)",
@@ -49,7 +45,8 @@ NOT_ENV_KEYS = {
     "description": "an environment has no description",
 }
 
-OBS_TYPES = ("map", "image")
+MAX_MAP_CELLS = 512
+"""The most cells along either side of the map observation's grid."""
 
 
 class RewardConfig(Schema):
@@ -70,6 +67,56 @@ class MapConfig(Schema):
     def shape(self) -> tuple[int, int]:
         """``(rows, cols)``: rows run along y (row 0 the left-most), columns along x."""
         return round(2 * self.side_m / self.cell_m), round(self.forward_m / self.cell_m)
+
+    @model_validator(mode="after")
+    def _cells(self) -> MapConfig:
+        rows, cols = self.shape
+        if not (1 <= rows <= MAX_MAP_CELLS and 1 <= cols <= MAX_MAP_CELLS):
+            raise ValueError(
+                f"{rows} x {cols} cells; each side must be 1..{MAX_MAP_CELLS} cells "
+                f"(2 * side_m / cell_m and forward_m / cell_m)"
+            )
+        return self
+
+
+class EnvSettings(Schema):
+    """An environment's own settings (``ENV_KEYS``), as the module docstring says."""
+
+    say_kind: ClassVar[SayKind] = "always"
+
+    max_steps: int = Field(1000, ge=1)
+    obs_type: Literal["map", "image"] = "map"
+    reward: RewardConfig = RewardConfig()
+    map: MapConfig = MapConfig()
+
+    @field_validator("reward", "map", mode="before")
+    @classmethod
+    def _default(cls, value: Any) -> Any:
+        """An empty section (``reward:`` alone) is the default one."""
+        return {} if value is None else value
+
+    @model_validator(mode="before")
+    @classmethod
+    def _not_env(cls, data: Any) -> Any:
+        """A trial's setting that an environment has no use for is refused, saying why (in
+        the order given: an unknown key before it is the unknown key's error)."""
+        for key in data if isinstance(data, dict) else ():
+            if key in NOT_ENV_KEYS:
+                raise PartError((key,), f"not an environment setting: {NOT_ENV_KEYS[key]}")
+            if key not in cls.model_fields:
+                break
+        return data
+
+
+EnvFile = create_model(  # type: ignore[call-overload]
+    "EnvFile",
+    __base__=EnvSettings,
+    __doc__="The schema of an environment's config: its own settings, and the trial config's "
+    "world sections (``WORLD_KEYS``), which the trial's schema checks.",
+    **{key: (Any, None) for key in WORLD_KEYS},
+)
+ENV_KEYS = tuple(EnvSettings.model_fields)
+"""The environment's own settings: ``max_steps``, ``obs_type``, ``reward``, ``map``."""
 
 
 @dataclass(frozen=True)
@@ -94,7 +141,9 @@ class EnvConfig:
 def env_config(config: Mapping[str, Any] | None = None, *, source: str = "config") -> EnvConfig:
     """Parse and check an environment config (keyword arguments or a mapping).
 
-    Errors are :class:`tools.config.ConfigError`, naming the key as a trial's do.
+    The environment's settings go through :class:`EnvFile`, then the world sections
+    through the trial config's schema.  Errors are :class:`tools.config.ConfigError`,
+    naming the key as a trial's do.
 
     Examples
     --------
@@ -107,39 +156,21 @@ def env_config(config: Mapping[str, Any] | None = None, *, source: str = "config
     tools.config.ConfigError: steps: not an environment setting: use max_steps
     """
     data = dict(config or {})
-    allowed = [*WORLD_KEYS, *ENV_KEYS]
-    for key in data:
-        if key in NOT_ENV_KEYS:
-            raise ConfigError(f"{key}: not an environment setting: {NOT_ENV_KEYS[key]}")
-        if key not in allowed:
-            raise ConfigError(
-                f"{key}: unknown key{did_you_mean(str(key), allowed)} "
-                f"(allowed: {', '.join(sorted(allowed))})"
-            )
-    max_steps = data.pop("max_steps", 1000)
-    if not (isinstance(max_steps, int) and not isinstance(max_steps, bool) and max_steps >= 1):
-        raise ConfigError(f"max_steps: must be an integer >= 1, got {max_steps!r}")
-    obs_type = data.pop("obs_type", "map")
-    if obs_type not in OBS_TYPES:
-        raise ConfigError(
-            f"obs_type: must be one of {', '.join(OBS_TYPES)}"
-            f"{did_you_mean(str(obs_type), OBS_TYPES)}, got {obs_type!r}"
-        )
-    reward, grid = (
-        parse(cls, {} if section is None else section, error=ConfigError, prefix=key)
-        for key, cls, section in (
-            ("reward", RewardConfig, data.pop("reward", None)),
-            ("map", MapConfig, data.pop("map", None)),
-        )
+    f = parse(EnvFile, data, error=ConfigError)
+    world = {key: value for key, value in data.items() if key in WORLD_KEYS}
+    trial = config_from_dict({**world, "steps": f.max_steps}, source=source)
+    return EnvConfig(
+        trial=trial, max_steps=f.max_steps, obs_type=f.obs_type, reward=f.reward, map=f.map
     )
-    rows, cols = grid.shape
-    if not (1 <= rows <= 512 and 1 <= cols <= 512):
-        raise ConfigError(
-            f"map: {rows} x {cols} cells; each side must be 1..512 cells "
-            f"(2 * side_m / cell_m and forward_m / cell_m)"
-        )
-    trial = config_from_dict({**data, "steps": max_steps}, source=source)
-    return EnvConfig(trial=trial, max_steps=max_steps, obs_type=obs_type, reward=reward, map=grid)
 
 
-__all__ = ["ENV_KEYS", "WORLD_KEYS", "EnvConfig", "MapConfig", "RewardConfig", "env_config"]
+__all__ = [
+    "ENV_KEYS",
+    "WORLD_KEYS",
+    "EnvConfig",
+    "EnvFile",
+    "EnvSettings",
+    "MapConfig",
+    "RewardConfig",
+    "env_config",
+]
