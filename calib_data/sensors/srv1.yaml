@@ -16,11 +16,11 @@ light:
   white_balance: [0.46251, 0.51898, 0.47485]
   black: [0.00217, 0.01023, 0.0073]
   gamma: 1.99615
-noise: {read_dn: 3.25583, shot_dn: 0.03721}
+noise: {read_dn: 3.23502, shot_dn: 0.0383}
 blur: {sigma_px: 0.25}
 jpeg: {quality: 94}
 residuals: {circle_rms_px: 0.49222, circle_centre_spread_px: 3.33809, circle_radius_spread_px: 0.20271,
   colour_red_dn: 14.96447, colour_green_dn: 25.04078, colour_floor_dn: 12.92233, colour_wall_dn: 8.02466,
-  colour_robot_dn: 23.83302, colour_border_dn: 9.65715, noise_dark_real_dn: 1.29957, noise_dark_model_dn: 1.28689,
-  noise_bright_real_dn: 1.56913, noise_bright_model_dn: 1.60829, sharpness_real: 0.26432, sharpness_model: 0.25709,
-  blockiness_real: 1.19896, blockiness_model: 1.14963}
+  colour_robot_dn: 23.83302, colour_border_dn: 9.65715, noise_dark_real_dn: 1.29957, noise_dark_model_dn: 1.2857,
+  noise_bright_real_dn: 1.56913, noise_bright_model_dn: 1.61314, sharpness_real: 0.26432, sharpness_model: 0.25726,
+  blockiness_real: 1.19896, blockiness_model: 1.14781}

@@ -131,11 +131,12 @@ def light(
     """
     if not gamma > 0:
         raise ValueError(f"gamma must be > 0, got {gamma}")
-    a = np.asarray(white_balance, np.float32)[:, None] * np.asarray(matrix, np.float32)
+    a = np.asarray(white_balance, np.float64)[:, None] * np.asarray(matrix, np.float64)
     x = np.asarray(image, np.float32) * np.float32(1.0 / 255.0)
-    lin = np.power(np.clip(x, 0.0, 1.0), np.float32(gamma))
-    y = lin @ a.T + np.asarray(black, np.float32)
-    return np.power(np.clip(y, 0.0, 1.0), np.float32(1.0 / gamma)) * np.float32(255.0)
+    # OpenCV's pow and transform: the same arithmetic as numpy's, several times faster.
+    lin = cv2.pow(np.clip(x, 0.0, 1.0), float(gamma))
+    y = cv2.transform(lin, np.c_[a, np.asarray(black, np.float64)])
+    return cv2.pow(np.clip(y, 0.0, 1.0), 1.0 / float(gamma)) * np.float32(255.0)
 
 
 def noise(
@@ -152,7 +153,7 @@ def noise(
     if read_dn == 0 and shot_dn == 0:
         return x.copy()
     var = np.float32(read_dn * read_dn) + np.float32(shot_dn) * np.clip(x, 0.0, None)
-    return x + np.sqrt(var) * rng.standard_normal(x.shape, dtype=np.float32)
+    return x + cv2.sqrt(var).reshape(x.shape) * rng.standard_normal(x.shape, dtype=np.float32)
 
 
 def blur(image: np.ndarray, *, sigma_px: float) -> np.ndarray:

@@ -657,7 +657,7 @@ def write_figure(
     fig.text(0.01, 0.01, _caption(fit), fontsize=7, va="bottom", wrap=True)
     fig.tight_layout(rect=(0, 0.07, 1, 1))
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=100, metadata={"Software": None})
+    fig.savefig(path, dpi=80, metadata={"Software": None})
     plt.close(fig)
 
 
