@@ -227,6 +227,44 @@ def describe_range(field: FieldInfo | None, tp: Any = float) -> str:
     return text + note
 
 
+def check_range(name: str, value: Any, bounds: FieldInfo, kind: type = float) -> Any:
+    """``value`` if it is a finite number (an int for ``kind=int``) within ``bounds``; else
+    ``ValueError`` saying ``name must be <range>, got <value>``.
+
+    For a library constructor that takes a value a schema also reads: the range is one
+    ``Field(...)`` constant, which the schema's field puts in its ``Annotated`` metadata
+    and the constructor checks with this.
+
+    Examples
+    --------
+    >>> from pydantic import Field
+    >>> RUN_S = Field(ge=0.01, le=2.55)
+    >>> check_range("run_s", 0.075, RUN_S)
+    0.075
+    >>> check_range("run_s", 0.0, RUN_S)
+    Traceback (most recent call last):
+    ...
+    ValueError: run_s must be in [0.01, 2.55], got 0.0
+    """
+    ok = (
+        isinstance(value, int | float)
+        and not isinstance(value, bool)
+        and (kind is not int or isinstance(value, int))
+        and math.isfinite(value)
+    )
+    for m in _metadata(bounds) if ok else ():
+        if (
+            (isinstance(m, at.Gt) and not value > m.gt)
+            or (isinstance(m, at.Ge) and not value >= m.ge)
+            or (isinstance(m, at.Lt) and not value < m.lt)
+            or (isinstance(m, at.Le) and not value <= m.le)
+        ):
+            ok = False
+    if not ok:
+        raise ValueError(f"{name} must be {describe_range(bounds, kind)}, got {value!r}")
+    return value
+
+
 def _allowed_keys(model: type[BaseModel], loc: Sequence[str | int]) -> list[str]:
     _, tp = _walk(model, loc)
     tp = _unwrap(tp)
@@ -341,6 +379,7 @@ __all__ = [
     "PartError",
     "SayKind",
     "Schema",
+    "check_range",
     "describe_range",
     "format_error",
     "parse",

@@ -35,7 +35,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Annotated, Any, ClassVar, Literal
 
@@ -51,7 +51,7 @@ from pydantic import (
 )
 
 from platforms.srv1.client import DEFAULT_PORT, RESOLUTION_COMMANDS
-from platforms.srv1.drive import DriveMapping
+from platforms.srv1.drive import DRIVE_RANGES, DriveMapping
 from platforms.srv1.tracker import MAX_TAG_ID, load_homography, validate_homography
 from visionmap import calibration as C
 from visionmap.palette import Palette, builtin_palette_path, load_palette
@@ -282,8 +282,8 @@ _DriveFile = create_model(  # type: ignore[call-overload]
     __doc__="``drive``: :class:`DriveMapping`'s settings (those given) and ``wait_for_run``.",
     wait_for_run=(bool, True),
     **{
-        f.name: (Annotated[float, Field(gt=0, allow_inf_nan=False)], None)
-        for f in fields(DriveMapping)
+        name: (Annotated[float, bounds, Field(allow_inf_nan=False)], None)
+        for name, bounds in DRIVE_RANGES.items()
     },
 )
 
@@ -432,17 +432,12 @@ def _overhead(ov: _OverheadFile, base: Path) -> OverheadSpec:
 
 
 def _drive(dr: Any) -> DriveSpec:
-    """``drive``: the command mapping (:class:`DriveMapping` checks its ranges) and
-    ``wait_for_run``."""
+    """``drive``: the command mapping (the settings given) and ``wait_for_run``."""
     if dr is None:
         return DriveSpec()
     values = dr.model_dump(exclude_unset=True)
     wait = values.pop("wait_for_run", True)
-    try:
-        mapping = DriveMapping(**values)
-    except ValueError as e:  # DriveMapping's own ranges, said as "run_s must be ..."
-        raise ValueError(f"drive.{e}") from None
-    return DriveSpec(mapping, wait)
+    return DriveSpec(DriveMapping(**values), wait)
 
 
 def load_config(path: str | Path) -> SRV1Config:

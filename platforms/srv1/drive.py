@@ -41,9 +41,23 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from pydantic import Field
+from pydantic.fields import FieldInfo
+
 from behaviours.contract import Command
+from visionmap.schema import check_range
 
 QUARTER_TURN_RAD = math.pi / 4.0
+
+DRIVE_RANGES: dict[str, FieldInfo] = {
+    "run_s": Field(ge=0.01, le=2.55),  # the firmware counts 1..255 units of 10 ms
+    "max_speed_m_s": Field(gt=0),
+    "max_turn_rate_rad_s": Field(gt=0),
+    "track_m": Field(gt=0),
+    "speed_at_100_m_s": Field(gt=0),
+}
+"""The range of each :class:`DriveMapping` setting, which it checks and the platform's and
+the emulator's YAML schemas (``drive:``) state."""
 
 
 @dataclass(frozen=True)
@@ -53,7 +67,8 @@ class DriveMapping:
     Attributes
     ----------
     run_s : float
-        Duration of each step's run, in [0.01, 2.55] s.
+        Duration of each step's run, in [0.01, 2.55] s (each setting's range is
+        in ``DRIVE_RANGES``; the others are > 0).
     max_speed_m_s : float
         Speed asked for by ``forward = 1`` (the simulator's 0.201 m/s).
     max_turn_rate_rad_s : float
@@ -72,12 +87,8 @@ class DriveMapping:
     speed_at_100_m_s: float = 0.201
 
     def __post_init__(self) -> None:
-        if not (math.isfinite(self.run_s) and 0.01 <= self.run_s <= 2.55):
-            raise ValueError(f"run_s must be in [0.01, 2.55], got {self.run_s!r}")
-        for name in ("max_speed_m_s", "max_turn_rate_rad_s", "track_m", "speed_at_100_m_s"):
-            v = getattr(self, name)
-            if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
-                raise ValueError(f"{name} must be > 0, got {v!r}")
+        for name, bounds in DRIVE_RANGES.items():
+            check_range(name, getattr(self, name), bounds)
 
     def body_velocities(self, command: Command) -> tuple[float, float]:
         """The speed (m/s) and turn rate (rad/s) ``command`` asks for (step 1)."""
@@ -133,4 +144,4 @@ def command_for_velocities(
     return forward + 0.0, turn + 0.0
 
 
-__all__ = ["DriveMapping", "command_for_velocities"]
+__all__ = ["DRIVE_RANGES", "DriveMapping", "command_for_velocities"]

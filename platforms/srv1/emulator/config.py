@@ -8,14 +8,14 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Annotated, Any, ClassVar, Literal
 
 import yaml
 from pydantic import BeforeValidator, Field, create_model, field_validator
 
-from platforms.srv1.drive import DriveMapping
+from platforms.srv1.drive import DRIVE_RANGES, DriveMapping
 from platforms.srv1.tracker import MAX_TAG_ID
 from visionmap.geometry import ARENA_SCALE_MAX, MAX_PUCKS
 from visionmap.labels import MAX_PUCK_COLOURS
@@ -156,7 +156,10 @@ _DriveFile = create_model(  # type: ignore[call-overload]
     "_DriveFile",
     __base__=_File,
     __doc__="``drive``: the emulated robots' :class:`DriveMapping` (the settings given).",
-    **{f.name: (_number(), None) for f in fields(DriveMapping)},
+    **{
+        name: (Annotated[float, bounds, Field(allow_inf_nan=False)], None)
+        for name, bounds in DRIVE_RANGES.items()
+    },
 )
 
 
@@ -207,10 +210,7 @@ def emulator_config_from_dict(d: Any) -> EmulatorConfig:
             raise ValueError(
                 f"faults[{i}].robot: must be an integer in 0..{len(robots) - 1}, got {fault.robot}"
             )
-    try:  # DriveMapping's own ranges, said as "run_s must be ..."
-        drive = DriveMapping(**({} if f.drive is None else f.drive.model_dump(exclude_unset=True)))
-    except ValueError as e:
-        raise ValueError(f"drive.{e}") from None
+    drive = DriveMapping(**({} if f.drive is None else f.drive.model_dump(exclude_unset=True)))
     return EmulatorConfig(
         robots=robots,
         seed=f.seed,
