@@ -74,7 +74,7 @@ from pathlib import Path
 from typing import Annotated, Any, ClassVar
 
 import yaml
-from pydantic import BeforeValidator, Field
+from pydantic import BeforeValidator, Field, ValidationError
 
 from tools.config import ConfigError, TrialConfig, config_changes, config_from_dict, load_config
 from tools.experiments.worker import THREAD_ENV, init_worker, running_trial
@@ -89,7 +89,7 @@ from tools.rundir import (
     trial_status,
     write_trials_csv,
 )
-from visionmap.schema import PartError, SayKind, Schema, parse
+from visionmap.schema import PartError, SayKind, Schema, format_error, parse
 
 log = logging.getLogger(__name__)
 
@@ -349,11 +349,16 @@ def sweep_from_dict(
         raise ConfigError(f"{source}: {e}") from None
 
 
-def _option(name: str, v: Any, lo: int) -> int:
-    """A command-line option's count (``--trials``, ``--steps``), as the file's would be."""
-    if not isinstance(v, int) or isinstance(v, bool) or v < lo:
-        raise ConfigError(f"{name}: must be an int >= {lo}, got {v!r}")
-    return v
+def _option(name: str, value: Any) -> int:
+    """A command-line option's count (``--trials``, ``--steps``), checked by the file's key of
+    the same name (its range is stated once, in :class:`SweepFile`)."""
+    key = name.removeprefix("--")
+    try:
+        SweepFile.model_validate({key: value})
+    except ValidationError as e:
+        problem = format_error(e, SweepFile).removeprefix(f"{key}: ")
+        raise ConfigError(f"{name}: {problem}") from None
+    return int(value)
 
 
 def _resolve_base(base: str | dict[str, Any], base_dir: Path) -> str | dict[str, Any]:
@@ -371,7 +376,7 @@ def _parse(
     f: SweepFile, source: str, base_dir: Path, trials: int | None, steps: int | None
 ) -> Sweep:
     base = _resolve_base(f.base, base_dir)
-    n_trials = _option("--trials", trials, 1) if trials is not None else f.trials
+    n_trials = _option("--trials", trials) if trials is not None else f.trials
     raw: list[tuple[str | None, dict[str, Any], str]] = []
     if f.grid:
         keys = list(f.grid)
@@ -388,7 +393,7 @@ def _parse(
         raw.append((None, {}, "base"))
 
     # the steps: the sweep's, else the base config's (which no condition may change)
-    n_steps: int | None = _option("--steps", steps, 0) if steps is not None else f.steps
+    n_steps: int | None = _option("--steps", steps) if steps is not None else f.steps
 
     columns: list[str] = []
     conditions: list[Condition] = []
