@@ -122,7 +122,10 @@ class _RobotFile(_File):
 
 
 class _ArenaFile(_File):
-    scale: _number(0.1, ARENA_SCALE_MAX) = 1.0  # type: ignore[valid-type]
+    """``arena``: its scale, in the trial config's range (an arena too small for the robots
+    and pucks is refused when the world is built, saying so)."""
+
+    scale: float = Field(1.0, gt=0, le=ARENA_SCALE_MAX)
 
 
 class _PucksFile(_File):
