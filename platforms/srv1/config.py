@@ -49,10 +49,16 @@ from pydantic import (
     field_validator,
     model_validator,
 )
+from pydantic.fields import FieldInfo
 
 from platforms.srv1.client import DEFAULT_PORT, RESOLUTION_COMMANDS
 from platforms.srv1.drive import DRIVE_RANGES, DriveMapping
-from platforms.srv1.tracker import MAX_TAG_ID, load_homography, validate_homography
+from platforms.srv1.tracker import (
+    MAX_TAG_ID,
+    TRACKER_RANGES,
+    load_homography,
+    validate_homography,
+)
 from visionmap import calibration as C
 from visionmap.palette import Palette, builtin_palette_path, load_palette
 from visionmap.schema import SayKind, Schema, parse
@@ -228,6 +234,12 @@ def _robot_id(value: Any) -> int | str:
     return value
 
 
+def _within(bounds: FieldInfo) -> Any:
+    """A finite number in ``bounds``: a range stated where what it sets is (the tracker's,
+    the drive's)."""
+    return Annotated[float, bounds, Field(allow_inf_nan=False)]
+
+
 Resolution = Annotated[tuple[int, int], BeforeValidator(_resolution)]
 Homography = Annotated[Any, BeforeValidator(_homography)]
 Seconds = Annotated[float, Field(gt=0, le=60, allow_inf_nan=False)]
@@ -252,9 +264,9 @@ class _RobotFile(_File):
 
 class _TagsFile(_File):
     homography: Homography = Field(description="image to the plane of the tags")
-    hold_s: Annotated[float, Field(ge=0, allow_inf_nan=False)] = 1.0
-    size_m: Annotated[float, Field(gt=0, allow_inf_nan=False)] | None = None
-    quad_decimate: Annotated[float, Field(ge=1, allow_inf_nan=False)] = 2.0
+    hold_s: _within(TRACKER_RANGES["hold_s"]) = 1.0  # type: ignore[valid-type]
+    size_m: _within(TRACKER_RANGES["tag_size_m"]) | None = None  # type: ignore[valid-type]
+    quad_decimate: _within(TRACKER_RANGES["quad_decimate"]) = 2.0  # type: ignore[valid-type]
 
 
 class _PucksFile(_File):
@@ -281,10 +293,7 @@ _DriveFile = create_model(  # type: ignore[call-overload]
     __base__=_File,
     __doc__="``drive``: :class:`DriveMapping`'s settings (those given) and ``wait_for_run``.",
     wait_for_run=(bool, True),
-    **{
-        name: (Annotated[float, bounds, Field(allow_inf_nan=False)], None)
-        for name, bounds in DRIVE_RANGES.items()
-    },
+    **{name: (_within(bounds), None) for name, bounds in DRIVE_RANGES.items()},
 )
 
 

@@ -32,10 +32,11 @@ import cv2
 import numpy as np
 import yaml
 from pydantic import BeforeValidator, Field, model_validator
+from pydantic.fields import FieldInfo
 
 from visionmap.geometry import PUCK_DOT_RADIUS_M
 from visionmap.palette import Palette
-from visionmap.schema import SayKind, Schema, parse
+from visionmap.schema import SayKind, Schema, check_range, parse
 
 log = logging.getLogger(__name__)
 
@@ -44,6 +45,13 @@ TAG_FAMILY = "tag36h11"
 MAX_TAG_ID = 586
 """The largest tag id of the family (tag36h11 has 587 tags): a config's ``tag`` is in
 ``0..MAX_TAG_ID``."""
+TRACKER_RANGES: dict[str, FieldInfo] = {
+    "hold_s": Field(ge=0),
+    "tag_size_m": Field(gt=0),
+    "quad_decimate": Field(ge=1),
+}
+"""The ranges of :class:`TagTracker`'s settings, which it checks and the SRV-1 config's
+``overhead.tags`` schema states (``hold_s``, ``size_m``, ``quad_decimate``)."""
 MIN_DECIMATED_TAG_PX = 15.0
 """The smallest tag side, in pixels of the image that pupil-apriltags decimates by
 ``quad_decimate`` to find quads, at which it finds every tag: 30 px at the
@@ -427,12 +435,10 @@ class TagTracker:
         min_margin: float = 10.0,
     ) -> None:
         self.image_to_arena = as_homography(image_to_arena)
-        if not (isinstance(hold_s, int | float) and math.isfinite(hold_s) and hold_s >= 0):
-            raise ValueError(f"hold_s must be >= 0, got {hold_s!r}")
-        if tag_size_m is not None and not tag_size_m > 0:
-            raise ValueError(f"tag_size_m must be > 0, got {tag_size_m!r}")
-        if not quad_decimate >= 1:
-            raise ValueError(f"quad_decimate must be >= 1, got {quad_decimate!r}")
+        check_range("hold_s", hold_s, TRACKER_RANGES["hold_s"])
+        if tag_size_m is not None:
+            check_range("tag_size_m", tag_size_m, TRACKER_RANGES["tag_size_m"])
+        check_range("quad_decimate", quad_decimate, TRACKER_RANGES["quad_decimate"])
         self.hold_s = float(hold_s)
         self.tag_ids = None if tag_ids is None else frozenset(int(t) for t in tag_ids)
         self.tag_size_m = tag_size_m
@@ -710,6 +716,7 @@ def _split(pts: np.ndarray, k: int, iterations: int = 10) -> np.ndarray:
 
 __all__ = [
     "MIN_DECIMATED_TAG_PX",
+    "TRACKER_RANGES",
     "HomographyFile",
     "HomographyMatrix",
     "PinholeCamera",
