@@ -7,6 +7,7 @@ from dataclasses import replace
 import cv2
 import numpy as np
 import pytest
+import yaml
 
 from platforms.pybullet_sim import sensor as S
 from tools.calibration import sensor_fit as F
@@ -201,3 +202,23 @@ def test_fit_on_the_real_grid_images(srv1_data):
     assert fit.residuals["circle_rms_px"] < 1.0
     shipped = S.load_sensor(S.builtin_sensor_path("srv1"))
     assert shipped.radius_px == pytest.approx(fit.model.radius_px, abs=0.01)
+
+
+def test_noise_and_blur_by_size():
+    model = S.SensorModel(
+        "t",
+        read_dn=2.0,
+        shot_dn=0.1,
+        blur_px=0.5,
+        sizes=(S.SizeNoise((160, 120), 1.0, 0.2, 0.4),),
+    )
+    assert model.noise_at((160, 120)) == S.SizeNoise((160, 120), 1.0, 0.2, 0.4)
+    assert model.noise_at((640, 480)) == S.SizeNoise((640, 480), 2.0, 0.1, 2.0)
+    text = model.to_yaml()
+    assert "sizes:" in text
+    assert S.sensor_from_dict(yaml.safe_load(text)) == model
+    twice = text.replace(
+        "sizes:\n", "sizes:\n- {size: [160, 120], read_dn: 1, shot_dn: 0, blur_px: 0}\n"
+    )
+    with pytest.raises(S.SensorError, match=r"sizes: each size at most once"):
+        S.sensor_from_dict(yaml.safe_load(twice))

@@ -10,17 +10,38 @@ lens:
   vignette: [-0.04284, -0.06093]
 light:
   matrix:
-  - [0.27336, 0.41774, 0.30891]
-  - [0.03043, 0.77742, 0.19215]
-  - [-1.32459, 0.06965, 2.25494]
-  white_balance: [0.46251, 0.51898, 0.47485]
-  black: [0.00217, 0.01023, 0.0073]
-  gamma: 1.99615
-noise: {read_dn: 3.23502, shot_dn: 0.0383}
+  - [0.32006, 0.38826, 0.29168]
+  - [0.03435, 0.80006, 0.16559]
+  - [-1.30564, -0.00284, 2.30848]
+  white_balance: [0.46628, 0.52708, 0.49572]
+  black: [0.00329, 0.01467, 0.01031]
+  gamma: 1.85887
+noise: {read_dn: 3.2167, shot_dn: 0.0369}
 blur: {sigma_px: 0.25}
 jpeg: {quality: 94}
+sizes:
+- size: [160, 120]
+  read_dn: 1.72892
+  shot_dn: 0.24025
+  blur_px: 0.5
+- size: [320, 240]
+  read_dn: 3.22593
+  shot_dn: 0.03948
+  blur_px: 0.5
+- size: [640, 480]
+  read_dn: 3.95067
+  shot_dn: 0.0108
+  blur_px: 0.6
 residuals: {circle_rms_px: 0.49222, circle_centre_spread_px: 3.33809, circle_radius_spread_px: 0.20271,
-  colour_red_dn: 14.96447, colour_green_dn: 25.04078, colour_floor_dn: 12.92233, colour_wall_dn: 8.02466,
-  colour_robot_dn: 23.83302, colour_border_dn: 9.65715, noise_dark_real_dn: 1.29957, noise_dark_model_dn: 1.2857,
-  noise_bright_real_dn: 1.56913, noise_bright_model_dn: 1.61314, sharpness_real: 0.26432, sharpness_model: 0.25726,
-  blockiness_real: 1.19896, blockiness_model: 1.14781}
+  colour_red_dn: 9.21833, colour_green_dn: 15.8801, colour_floor_dn: 11.29936, colour_wall_dn: 7.85503,
+  colour_robot_dn: 23.77632, colour_border_dn: 9.91526, noise_dark_real_dn: 1.29957, noise_dark_model_dn: 1.2979,
+  noise_bright_real_dn: 1.56913, noise_bright_model_dn: 1.58633, sharpness_real: 0.26432, sharpness_model: 0.25544,
+  blockiness_real: 1.19896, blockiness_model: 1.14779, noise_dark_real_dn_160x120: 1.21146, noise_dark_model_dn_160x120: 1.20377,
+  noise_bright_real_dn_160x120: 2.6101, noise_bright_model_dn_160x120: 2.79192, sharpness_real_160x120: 0.28171,
+  sharpness_model_160x120: 0.27953, blockiness_real_160x120: 1.0856, blockiness_model_160x120: 1.06013,
+  noise_dark_real_dn_320x240: 1.29957, noise_dark_model_dn_320x240: 1.29937, noise_bright_real_dn_320x240: 1.56913,
+  noise_bright_model_dn_320x240: 1.61285, sharpness_real_320x240: 0.26432, sharpness_model_320x240: 0.25615,
+  blockiness_real_320x240: 1.19896, blockiness_model_320x240: 1.15123, noise_dark_real_dn_640x480: 1.18533,
+  noise_dark_model_dn_640x480: 1.18554, noise_bright_real_dn_640x480: 1.24455, noise_bright_model_dn_640x480: 1.24948,
+  sharpness_real_640x480: 0.22604, sharpness_model_640x480: 0.2066, blockiness_real_640x480: 1.16149,
+  blockiness_model_640x480: 1.32453}

@@ -27,9 +27,15 @@ Channels are in BGR order throughout, as OpenCV's images are.  Lengths in
 pixels (the circle's centre and radius, its edge, the blur) are given at the
 model's ``reference_size`` and scale with the image's width, as a palette's
 radii do; the vignette is in units of the circle's radius, and the colour
-response, the noise (per pixel, in DN) and the JPEG quality are the same at
-every size.  A model is read from YAML (``calib_data/sensors/srv1.yaml``, made
-by ``tools.calibration.sensor_fit`` from the real robots' grid images)::
+response and the JPEG quality are the same at every size.  The noise (per
+pixel, in DN) and the blur are not a matter of scale: a camera makes its
+smaller images by binning or resampling its sensor's, which changes the noise
+and changes the blur, so they are fitted at each size the camera gives and
+listed under ``sizes`` (the blur there in that size's own pixels); at a size
+not listed, the ``noise`` and ``blur`` sections hold (the blur scaled by width).
+
+A model is read from YAML (``calib_data/sensors/srv1.yaml``, made by
+``tools.calibration.sensor_fit`` from the real robots' grid images)::
 
     format: cachecons-sensor/1
     name: srv1
@@ -43,6 +49,8 @@ by ``tools.calibration.sensor_fit`` from the real robots' grid images)::
     noise: {read_dn: 1.0, shot_dn: 0.02}
     blur: {sigma_px: 0.5}
     jpeg: {quality: 95}
+    sizes:
+      - {size: [320, 240], read_dn: 2.0, shot_dn: 0.03, blur_px: 0.6}
 
 The same image and the same generator state give the same output, bit for bit.
 """
@@ -182,6 +190,16 @@ def jpeg(image: np.ndarray, *, quality: int) -> np.ndarray:
 
 
 @dataclass(frozen=True)
+class SizeNoise:
+    """The noise and blur fitted at one image size (``blur_px`` in its own pixels)."""
+
+    image_size: tuple[int, int]
+    read_dn: float
+    shot_dn: float
+    blur_px: float
+
+
+@dataclass(frozen=True)
 class SensorModel:
     """One camera's sensor model; the module docstring says what each field does.
 
@@ -199,7 +217,10 @@ class SensorModel:
     gamma : float
     read_dn, shot_dn : float
     blur_px : float
+        At the reference size; used at sizes ``sizes`` does not list.
     jpeg_quality : int
+    sizes : tuple of SizeNoise
+        The noise and blur at each size they were fitted at.
     """
 
     name: str
@@ -216,6 +237,7 @@ class SensorModel:
     shot_dn: float = 0.0
     blur_px: float = 0.0
     jpeg_quality: int = 95
+    sizes: tuple[SizeNoise, ...] = ()
     _gains: dict = field(default_factory=dict, init=False, repr=False, compare=False)
 
     def scale(self, image_size: tuple[int, int]) -> float:
@@ -241,6 +263,14 @@ class SensorModel:
             self._gains[key] = g
         return self._gains[key]
 
+    def noise_at(self, image_size: tuple[int, int]) -> SizeNoise:
+        """The noise and blur at ``image_size``: its entry in ``sizes``, else the defaults."""
+        for n in self.sizes:
+            if n.image_size == tuple(image_size):
+                return n
+        s = self.scale(image_size)
+        return SizeNoise(tuple(image_size), self.read_dn, self.shot_dn, self.blur_px * s)  # type: ignore[arg-type]
+
     def apply(self, image: np.ndarray, rng: np.random.Generator) -> np.ndarray:
         """``image (H, W, 3) uint8`` BGR as this camera would see it: lens, light,
         noise, blur, JPEG; ``(H, W, 3) uint8``."""
@@ -255,8 +285,9 @@ class SensorModel:
             black=self.black,
             gamma=self.gamma,
         )
-        x = noise(x, rng, read_dn=self.read_dn, shot_dn=self.shot_dn)
-        x = blur(x, sigma_px=self.blur_px * self.scale((w, h)))
+        n = self.noise_at((w, h))
+        x = noise(x, rng, read_dn=n.read_dn, shot_dn=n.shot_dn)
+        x = blur(x, sigma_px=n.blur_px)
         return jpeg(x, quality=self.jpeg_quality)
 
     def to_yaml(self, *, description: str = "", residuals: dict[str, float] | None = None) -> str:
@@ -281,6 +312,16 @@ class SensorModel:
         d["noise"] = {"read_dn": r(self.read_dn), "shot_dn": r(self.shot_dn)}
         d["blur"] = {"sigma_px": r(self.blur_px)}
         d["jpeg"] = {"quality": int(self.jpeg_quality)}
+        if self.sizes:
+            d["sizes"] = [
+                {
+                    "size": list(n.image_size),
+                    "read_dn": r(n.read_dn),
+                    "shot_dn": r(n.shot_dn),
+                    "blur_px": r(n.blur_px),
+                }
+                for n in self.sizes
+            ]
         if residuals:
             d["residuals"] = {k: r(v) for k, v in residuals.items()}
         return yaml.safe_dump(d, sort_keys=False, default_flow_style=None, width=100)
@@ -340,6 +381,21 @@ class _Jpeg(Schema):
     quality: int = Field(95, ge=1, le=100)
 
 
+class _Size(Schema):
+    say_kind: ClassVar[SayKind] = "for a wrong type"
+    size: Annotated[list[int], Field(min_length=2, max_length=2)]
+    read_dn: float = Field(ge=0, le=255, allow_inf_nan=False)
+    shot_dn: float = Field(ge=0, le=255, allow_inf_nan=False)
+    blur_px: float = Field(ge=0, le=100, allow_inf_nan=False)
+
+    @field_validator("size")
+    @classmethod
+    def _size(cls, value: list[int]) -> list[int]:
+        if min(value) <= 0 or max(value) > 16384:
+            raise ValueError(f"must be [width, height] > 0 in pixels, got {value!r}")
+        return value
+
+
 class SensorFile(Schema):
     """The schema of a sensor model YAML file (the module docstring shows one)."""
 
@@ -357,6 +413,7 @@ class SensorFile(Schema):
     noise: _Noise = _Noise()
     blur: _Blur = _Blur()
     jpeg: _Jpeg = _Jpeg()
+    sizes: list[_Size] = Field(default_factory=list)
     residuals: dict[str, Finite] = Field(default_factory=dict)
     """What the fit left unexplained (its figure's caption says the same)."""
 
@@ -372,6 +429,14 @@ class SensorFile(Schema):
     def _size(cls, value: list[int]) -> list[int]:
         if min(value) <= 0 or max(value) > 16384:
             raise ValueError(f"must be [width, height] > 0 in pixels, got {value!r}")
+        return value
+
+    @field_validator("sizes")
+    @classmethod
+    def _once(cls, value: list[_Size]) -> list[_Size]:
+        seen = [tuple(n.size) for n in value]
+        if len(set(seen)) != len(seen):
+            raise ValueError(f"each size at most once, got {[list(x) for x in seen]}")
         return value
 
 
@@ -401,6 +466,9 @@ def sensor_from_dict(d: object, *, source: str = "<dict>") -> SensorModel:
         shot_dn=f.noise.shot_dn,
         blur_px=f.blur.sigma_px,
         jpeg_quality=f.jpeg.quality,
+        sizes=tuple(
+            SizeNoise((n.size[0], n.size[1]), n.read_dn, n.shot_dn, n.blur_px) for n in f.sizes
+        ),
     )
 
 
@@ -440,6 +508,7 @@ __all__ = [
     "SensorError",
     "SensorFile",
     "SensorModel",
+    "SizeNoise",
     "blur",
     "builtin_sensor_path",
     "jpeg",

@@ -41,7 +41,7 @@ import cv2
 import numpy as np
 from scipy.optimize import least_squares
 
-from platforms.pybullet_sim.sensor import SensorModel
+from platforms.pybullet_sim.sensor import SensorModel, SizeNoise
 from visionmap import calibration as C
 
 log = logging.getLogger(__name__)
@@ -51,9 +51,15 @@ ROBOTS = (113, 114, 115)
 FIT_SIZE = (320, 240)
 """The image size the fit is made at (the model's lengths are stated at 160x120)."""
 REFERENCE_SIZE = (160, 120)
+SIZES = ((160, 120), (320, 240), (640, 480))
+"""The sizes the SRV-1 gives, at each of which the noise and the blur are fitted."""
 SAMPLE_RADIUS_PX = 1.0
 """Radius, at the reference size, of the disc whose median is a sample's colour."""
 CLASSES = ("red", "green", "floor", "wall", "robot", "border")
+NEAR_PUCKS = slice(14, 28)
+"""The pucks whose tops the colour fit uses: the two nearest rows.  Further tops are a
+few pixels across, and the blur and JPEG's halved chroma resolution mix them with
+the pucks' white sides (in the real images and in the modelled renders alike)."""
 GAMMA_PRIOR_DN = 25.0
 """The colour fit's pull of the gamma toward 1, DN of residual per unit."""
 GAMMA_RANGE = (0.8, 2.5)
@@ -383,7 +389,12 @@ def _view_samples(real: GridView, clean: GridView, circle: tuple[float, float, f
     sc = clean.image.shape[1] / REFERENCE_SIZE[0]
     cx, cy, r = circle
     parts = [
-        (clean.puck_bgr, real.puck_bgr, real.puck_uv, real.puck_colour),
+        (
+            clean.puck_bgr[NEAR_PUCKS],
+            real.puck_bgr[NEAR_PUCKS],
+            real.puck_uv[NEAR_PUCKS],
+            real.puck_colour[NEAR_PUCKS],
+        ),
         (
             sample_colours(clean.image, clean.floor_uv, SAMPLE_RADIUS_PX * sc),
             sample_colours(real.image, real.floor_uv, SAMPLE_RADIUS_PX * s),
@@ -610,16 +621,39 @@ _FIELDS = ("clean", "real", "rho", "cls")
 
 
 def fit_srv1(
-    data_dir: Path, *, robots: Sequence[int] = ROBOTS, image_size: tuple[int, int] = FIT_SIZE
+    data_dir: Path,
+    *,
+    robots: Sequence[int] = ROBOTS,
+    image_size: tuple[int, int] = FIT_SIZE,
+    noise_sizes: Sequence[tuple[int, int]] = (),
 ) -> tuple[SensorFit, list[GridView], GridView]:
     """Fit the SRV-1 model to the stored grid images of ``robots`` under ``data_dir``.
 
-    Returns the fit, the real views and the clean render.
+    The lens and the light are fitted at ``image_size``; the noise and the blur
+    also at each of ``noise_sizes``, which the model lists in its ``sizes``
+    (the residuals there are named with the size: ``noise_dark_real_dn_160x120``).
+    Returns the fit, the real views and the clean render at ``image_size``.
     """
     views = [real_view(data_dir / f"robot{r}", image_size) for r in robots]
     clean = sim_view(image_size)
     fit = fit_sensor([v for v, _ in views], [clean] * len(views), [d for _, d in views])
-    return fit, [v for v, _ in views], clean
+    sizes, residuals = [], dict(fit.residuals)
+    for size in noise_sizes:
+        real = [real_view(data_dir / f"robot{r}", size)[0] for r in robots]
+        at = fit_noise_blur(fit.model, real, [sim_view(size)] * len(real))
+        sizes.append(
+            SizeNoise(
+                size, at[0].read_dn, at[0].shot_dn, at[0].blur_px * size[0] / REFERENCE_SIZE[0]
+            )
+        )
+        tag = f"{size[0]}x{size[1]}"
+        for k, (want, got) in enumerate(zip(at[1], at[2], strict=True)):
+            name = ("noise_dark", "noise_bright", "sharpness", "blockiness")[k]
+            unit = "_dn" if k < 2 else ""
+            residuals[f"{name}_real{unit}_{tag}"] = float(want)
+            residuals[f"{name}_model{unit}_{tag}"] = float(got)
+    model = replace(fit.model, sizes=tuple(sizes))
+    return SensorFit(model, residuals), [v for v, _ in views], clean
 
 
 def _caption(fit: SensorFit) -> str:
@@ -633,6 +667,18 @@ def _caption(fit: SensorFit) -> str:
         f"{r['noise_bright_model_dn']:.2f}; sharpness {r['sharpness_real']:.3f}/"
         f"{r['sharpness_model']:.3f}; blockiness {r['blockiness_real']:.3f}/"
         f"{r['blockiness_model']:.3f}; JPEG quality {fit.model.jpeg_quality}."
+        + "".join(_size_caption(r, n.image_size) for n in fit.model.sizes)
+    )
+
+
+def _size_caption(r: dict[str, float], size: tuple[int, int]) -> str:
+    t = f"{size[0]}x{size[1]}"
+    return (
+        f"\nAt {t}, real/modelled: noise dark {r[f'noise_dark_real_dn_{t}']:.2f}/"
+        f"{r[f'noise_dark_model_dn_{t}']:.2f}, bright {r[f'noise_bright_real_dn_{t}']:.2f}/"
+        f"{r[f'noise_bright_model_dn_{t}']:.2f} DN; sharpness {r[f'sharpness_real_{t}']:.3f}/"
+        f"{r[f'sharpness_model_{t}']:.3f}; blockiness {r[f'blockiness_real_{t}']:.3f}/"
+        f"{r[f'blockiness_model_{t}']:.3f}."
     )
 
 
@@ -655,7 +701,7 @@ def write_figure(
             axes[i, j].set_title(title, fontsize=9)
             axes[i, j].axis("off")
     fig.text(0.01, 0.01, _caption(fit), fontsize=7, va="bottom", wrap=True)
-    fig.tight_layout(rect=(0, 0.07, 1, 1))
+    fig.tight_layout(rect=(0, 0.1, 1, 1))
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=80, metadata={"Software": None})
     plt.close(fig)
@@ -693,7 +739,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = p.parse_args(argv)
     if not (args.data / f"robot{ROBOTS[0]}").is_dir():
         p.error(f"no SRV-1 data at {args.data} (robot{ROBOTS[0]}/ missing)")
-    fit, real, clean = fit_srv1(args.data)
+    fit, real, clean = fit_srv1(args.data, noise_sizes=SIZES)
     text = fit.model.to_yaml(
         description=f"The SRV-1 camera, fitted by tools.calibration.sensor_fit to the grid "
         f"images of robots {', '.join(map(str, ROBOTS))} at {FIT_SIZE[0]}x{FIT_SIZE[1]} "
