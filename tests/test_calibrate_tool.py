@@ -225,7 +225,7 @@ def test_no_numpy_warnings_on_nonsense(tmp_path):
         (["synth-grid", "--image-size", "2000x2000", "-o", "d"], "too large for synth-grid"),
         (["sim-calibrate", "--click-scale", "0"], "--click-scale: must be in 1..8, got '0'"),
         (["sim-calibrate", "--click-scale", "1.5"], "must be an integer in 1..8"),
-        (["sim-calibrate", "--face-px", "100000"], "--face-px: must be in 32..1024"),
+        (["sim-calibrate", "--face-px", "100000"], "--face-px: must be in 32..512"),
     ],
 )
 def test_numeric_options_have_ranges(tmp_path, capsys, monkeypatch, argv, message):
@@ -243,11 +243,21 @@ def test_library_ranges():
 
     with pytest.raises(ValueError, match=r"click_scale must be an integer in 1\.\.8, got 0"):
         run_sim_calibrate("never", click_scale=0)
+    with pytest.raises(ValueError, match=r"max_range_m must be in 0\.01\.\.100 m, got 0\.0"):
+        run_sim_calibrate("never", max_range_m=0.0)
     with pytest.raises(ValueError, match="image_size 99999999x99999999 is too large"):
         make_synthetic_grid((99999999, 99999999), "never")
     with pytest.raises(ValueError, match="max_range_m must be in"):
         run_calibrate("c.csv", image_size=(160, 120), out="c.npz", max_range_m=0.0)
     assert not Path("never").exists()
+
+
+def test_sim_calibrate_renders_no_face_the_renderer_refuses():
+    from platforms.pybullet_sim import cameras
+    from tools.calibration import sim_calibrate
+
+    assert sim_calibrate.FACE_PX_RANGE[1] == cameras.FACE_PX_RANGE[1]
+    assert sim_calibrate.FACE_PX_RANGE[0] >= cameras.FACE_PX_RANGE[0]
 
 
 def test_sim_calibrate_writes_under_the_working_directory_by_default():

@@ -108,15 +108,17 @@ def run_sim_calibrate(
 
 
 def _check_options(*, face_px: int, click_scale: int, max_range_m: float) -> None:
-    """Raise ``ValueError`` naming the first option out of its range."""
+    """Raise ``ValueError`` naming the first option out of its range (``max_range_m``'s is
+    ``cachecons calibrate``'s)."""
+    from tools.calibration.calibrate import check_max_range
+
     lo, hi = FACE_PX_RANGE
     if not (isinstance(face_px, int) and lo <= face_px <= hi):
         raise ValueError(f"face_px must be an integer in {lo}..{hi}, got {face_px!r}")
     lo, hi = CLICK_SCALE_RANGE
     if not (isinstance(click_scale, int) and lo <= click_scale <= hi):
         raise ValueError(f"click_scale must be an integer in {lo}..{hi}, got {click_scale!r}")
-    if not 0 < max_range_m <= 100:
-        raise ValueError(f"max_range_m must be in (0, 100] m, got {max_range_m!r}")
+    check_max_range(max_range_m)
 
 
 def _render_grid(
@@ -128,6 +130,7 @@ def _render_grid(
     ``click_scale`` times larger (to find the pucks in), ``body`` and ``hole``
     the gripper masks (bool, the camera's size).
     """
+    from platforms.pybullet_sim.cameras import FACE_PX_RANGE as RENDERED_FACE_PX_RANGE
     from platforms.pybullet_sim.cameras import RenderedCamera
     from platforms.pybullet_sim.physics import PhysicsWorld
     from platforms.pybullet_sim.sim import IMAGE_SIZE, SIM_CAMERA
@@ -142,7 +145,7 @@ def _render_grid(
         big_cam = RenderedCamera(
             world.client_id,
             SIM_CAMERA.scaled(big_size),
-            face_px=min(512, face_px * click_scale),
+            face_px=min(RENDERED_FACE_PX_RANGE[1], face_px * click_scale),
             floor_only=True,
         )
         big = big_cam.render((0.0, 0.0, 0.0))
@@ -299,8 +302,12 @@ def _png(arr: np.ndarray, path: Path) -> bytes:
 
 DEFAULT_OUT = Path("calib_data") / "sim"
 """Where ``sim-calibrate`` writes without ``-o``: relative to the working directory."""
-FACE_PX_RANGE = (32, 1024)
+FACE_PX_RANGE = (32, 512)
+"""The range of ``--face-px``: at least 32 pixels a cube face, and at most the renderer's
+largest (``platforms.pybullet_sim.cameras.FACE_PX_RANGE``, which this module cannot import
+before the command runs: it imports pybullet; a test holds the two equal)."""
 CLICK_SCALE_RANGE = (1, 8)
+"""The range of ``--click-scale``."""
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
