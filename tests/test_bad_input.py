@@ -96,7 +96,9 @@ def test_yaml_errors_name_the_line(tmp_path):
         C.load_clicks(write(tmp_path, text, "c.yaml"))
     with pytest.raises(C.CalibrationInputError, match=r"units.ground: must be one of"):
         C.load_clicks(write(tmp_path, "units: {ground: inch}\npoints: []\n", "c.yaml"))
-    with pytest.raises(C.CalibrationInputError, match=r"unknown key 'pionts'"):
+    with pytest.raises(
+        C.CalibrationInputError, match=r"pionts: unknown key; did you mean 'points'\?"
+    ):
         C.load_clicks(write(tmp_path, "units: {ground: m}\npionts: []\n", "c.yaml"))
 
 

@@ -372,7 +372,7 @@ def test_clicks_yaml_edges(tmp_path):
         ("image_size: [320, 240]\n", r"image_size: the file is for 320x240"),
         ("image_size: [1.5, 2]\n", r"image_size: must be \[width, height\]"),
         ("points: []\n", r"line \d+: duplicate key 'points' \(first on line \d+\)"),
-        ("unitz: {}\n", r"unknown key 'unitz'; did you mean 'units'\?"),
+        ("unitz: {}\n", r"unitz: unknown key; did you mean 'units'\?"),
     ]:
         p.write_text(head + extra + "points:\n" + pts)
         with pytest.raises(C.CalibrationInputError, match=r"c\.yaml: " + pattern):
@@ -381,7 +381,10 @@ def test_clicks_yaml_edges(tmp_path):
     with pytest.raises(C.CalibrationInputError, match=r"format: must be 'cachecons-clicks/1'"):
         C.load_clicks(p)
     p.write_text(head + "points:\n  - {uv: '12', xy: [1, 2]}\n" + pts)
-    with pytest.raises(C.CalibrationInputError, match=r"points\[0\]: uv and xy must be pairs"):
+    with pytest.raises(
+        C.CalibrationInputError,
+        match=r"line 4: points\[0\]\.uv: must be a pair of numbers, got '12'",
+    ):
         C.load_clicks(p)
     p.write_text(head + "points:\n  - {uv: [1, 2], xy: [1e400, 2]}\n" + pts)
     with pytest.raises(C.CalibrationInputError, match=r"line 4: value is NaN or infinite"):

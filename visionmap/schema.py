@@ -280,6 +280,13 @@ def _shown(value: Any, tp: Any) -> str:
     return repr(value)
 
 
+def first_error(error: ValidationError) -> Any:
+    """The problem of ``error`` that :func:`format_error` reports: an unknown key, else the
+    first (pydantic's ``ErrorDetails``; its ``loc`` is where in the data it is)."""
+    errors = error.errors(include_url=False)
+    return next((e for e in errors if e["type"] == "extra_forbidden"), errors[0])
+
+
 def format_error(
     error: ValidationError, model: type[BaseModel], *, source: str | None = None, prefix: str = ""
 ) -> str:
@@ -291,8 +298,7 @@ def format_error(
     ``source`` is the file (or what stands for it) and ``prefix`` the YAML path of
     ``model``'s data inside it (``platform.params``), both optional.
     """
-    errors = error.errors(include_url=False)
-    e = next((e for e in errors if e["type"] == "extra_forbidden"), errors[0])
+    e = first_error(error)
     loc, kind, value = tuple(e["loc"]), e["type"], e.get("input")
     part = e.get("ctx", {}).get("error")
     if isinstance(part, PartError):
@@ -381,6 +387,7 @@ __all__ = [
     "Schema",
     "check_range",
     "describe_range",
+    "first_error",
     "format_error",
     "parse",
     "yaml_path",

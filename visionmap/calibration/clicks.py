@@ -12,9 +12,11 @@ import io
 import math
 import re
 from pathlib import Path
+from typing import Annotated, Any, Literal
 
 import numpy as np
 import yaml
+from pydantic import BeforeValidator, Field, ValidationError, field_validator
 from scipy.spatial import cKDTree
 
 from visionmap.calibration.common import (
@@ -26,7 +28,7 @@ from visionmap.calibration.common import (
     _atomic_write_text,
     _check_image_size,
 )
-from visionmap.suggest import did_you_mean
+from visionmap.schema import Schema, first_error, format_error
 from visionmap.textfile import read_utf8
 
 
@@ -178,6 +180,57 @@ def _number_pair(value: object) -> tuple[float, float] | None:
     return out[0], out[1]
 
 
+def _pair(value: Any) -> tuple[float, float]:
+    pair = _number_pair(value)
+    if pair is None:
+        raise ValueError(f"must be a pair of numbers, got {value!r}")
+    return pair
+
+
+def _image_size(value: Any) -> tuple[int, int]:
+    size = _number_pair(value)
+    if size is None or not all(math.isfinite(s) and s > 0 and s == int(s) for s in size):
+        raise ValueError(f"must be [width, height] in pixels, got {value!r}")
+    return int(size[0]), int(size[1])
+
+
+_Pair = Annotated[tuple[float, float], BeforeValidator(_pair)]
+
+
+class _ClickPoint(Schema):
+    """``points[k]``: one clicked point; ``xy`` in the file's ``units.ground``."""
+
+    uv: _Pair = Field(description="the pixel, [column, row]")
+    xy: _Pair = Field(description="the ground point, [x forward, y left] in units.ground")
+
+
+class _ClickUnits(Schema):
+    ground: Literal["m", "cm", "mm"] = "m"
+    pixels: Literal["px"] = "px"
+
+
+class ClicksFile(Schema):
+    """The schema of a clicks file's YAML form (:func:`load_clicks` shows one).
+
+    Infinite values pass here, for :func:`validate_clicks` to name their line.
+    """
+
+    format: Literal["cachecons-clicks/1"] = CLICKS_FORMAT
+    description: str = ""
+    units: _ClickUnits = _ClickUnits()
+    image_size: Annotated[tuple[int, int], BeforeValidator(_image_size)] | None = None
+    points: list[_ClickPoint] = Field(description="a list of {uv: [u, v], xy: [x, y]}")
+
+    @field_validator("points", mode="before")
+    @classmethod
+    def _points(cls, value: Any) -> Any:
+        if not isinstance(value, list):
+            raise ValueError(f"must be a list of {{uv: [u, v], xy: [x, y]}}, got {value!r}")
+        if len(value) > MAX_POINTS:
+            raise ValueError(f"too many points: at most {MAX_POINTS}, got {len(value)}")
+        return value
+
+
 def _yaml_mapping_keys(path: Path, node: yaml.Node) -> dict[str, yaml.Node]:
     """The top-level keys of a YAML mapping node and their value nodes; a duplicate is an error."""
     seen: dict[str, yaml.Node] = {}
@@ -200,6 +253,8 @@ def _yaml_mapping_keys(path: Path, node: yaml.Node) -> dict[str, yaml.Node]:
 def _load_clicks_yaml(
     path: Path, image_size: tuple[int, int] | None
 ) -> tuple[np.ndarray, np.ndarray, list[int]]:
+    """The points of a clicks file's YAML form (through :class:`ClicksFile`) and their lines;
+    a problem in a point names its line (``c.yaml: line 5: points[1].uv: ...``)."""
     text = read_utf8(path, error=CalibrationInputError)
     try:
         node = yaml.compose(text, Loader=yaml.SafeLoader)
@@ -208,71 +263,33 @@ def _load_clicks_yaml(
         raise CalibrationInputError(f"{path}: not valid YAML: {e}") from None
     if not isinstance(data, dict) or not isinstance(node, yaml.MappingNode):
         raise CalibrationInputError(f"{path}: expected a mapping with keys 'units' and 'points'")
-    nodes = _yaml_mapping_keys(path, node)
-    allowed = {"format", "units", "image_size", "points", "description"}
-    for k in data:
-        if k not in allowed:
-            raise CalibrationInputError(
-                f"{path}: unknown key {k!r}{did_you_mean(str(k), sorted(allowed))}; "
-                f"allowed keys are {sorted(allowed)}"
-            )
-    if "format" in data and data["format"] != CLICKS_FORMAT:
+    pts_node = _yaml_mapping_keys(path, node).get("points")
+    point_lines = (
+        [pn.start_mark.line + 1 for pn in pts_node.value]
+        if isinstance(pts_node, yaml.SequenceNode)
+        else []
+    )
+    try:
+        f = ClicksFile.model_validate(data)
+    except ValidationError as e:
+        loc = first_error(e)["loc"]
+        where = str(path)
+        if len(loc) > 1 and loc[0] == "points" and isinstance(loc[1], int):
+            where += f": line {point_lines[loc[1]]}"
+        raise CalibrationInputError(format_error(e, ClicksFile, source=where)) from None
+    if image_size is not None and f.image_size is not None and f.image_size != tuple(image_size):
         raise CalibrationInputError(
-            f"{path}: format: must be {CLICKS_FORMAT!r}, got {data['format']!r}"
+            f"{path}: image_size: the file is for {f.image_size[0]}x{f.image_size[1]}, "
+            f"but the image size is {image_size[0]}x{image_size[1]}"
         )
-    if "image_size" in data:
-        size = _number_pair(data["image_size"])
-        if size is None or not all(math.isfinite(s) and s > 0 and s == int(s) for s in size):
-            raise CalibrationInputError(
-                f"{path}: image_size: must be [width, height] in pixels, got {data['image_size']!r}"
-            )
-        if image_size is not None and (int(size[0]), int(size[1])) != tuple(image_size):
-            raise CalibrationInputError(
-                f"{path}: image_size: the file is for {int(size[0])}x{int(size[1])}, "
-                f"but the image size is {image_size[0]}x{image_size[1]}"
-            )
-    units = data.get("units", {})
-    if not isinstance(units, dict):
-        raise CalibrationInputError(f"{path}: units: must be a mapping like {{ground: cm}}")
-    for k in units:
-        if k not in ("ground", "pixels"):
-            raise CalibrationInputError(
-                f"{path}: units.{k}: unknown key{did_you_mean(str(k), ['ground', 'pixels'])}; "
-                "allowed keys are ['ground', 'pixels']"
-            )
-    gu = units.get("ground", "m")
-    if not isinstance(gu, str) or gu not in _YAML_GROUND_UNITS:
-        raise CalibrationInputError(
-            f"{path}: units.ground: must be one of {list(_YAML_GROUND_UNITS)}, got {gu!r}"
-        )
-    pu = units.get("pixels", "px")
-    if pu != "px":
-        raise CalibrationInputError(f"{path}: units.pixels: must be 'px', got {pu!r}")
-    pts = data.get("points")
-    pts_node = nodes.get("points")
-    if not isinstance(pts, list) or not isinstance(pts_node, yaml.SequenceNode):
-        raise CalibrationInputError(f"{path}: points: must be a list of {{uv: [u, v], xy: [x, y]}}")
-    if len(pts) > MAX_POINTS:
-        raise CalibrationInputError(
-            f"{path}: points: too many points: at most {MAX_POINTS}, got {len(pts)}"
-        )
-    scale = _YAML_GROUND_UNITS[gu]
-    uv, xy, lines = [], [], []
-    for k, (p, pn) in enumerate(zip(pts, pts_node.value, strict=True)):
-        lineno = pn.start_mark.line + 1
-        if not isinstance(p, dict) or set(p) != {"uv", "xy"}:
-            raise CalibrationInputError(
-                f"{path}: line {lineno}: points[{k}] must have exactly the keys uv and xy"
-            )
-        puv, pxy = _number_pair(p["uv"]), _number_pair(p["xy"])
-        if puv is None or pxy is None:
-            raise CalibrationInputError(
-                f"{path}: line {lineno}: points[{k}]: uv and xy must be pairs of numbers"
-            )
-        uv.append(list(puv))
-        xy.append([pxy[0] * scale, pxy[1] * scale])
-        lines.append(lineno)
-    return np.array(uv, float).reshape(-1, 2), np.array(xy, float).reshape(-1, 2), lines
+    scale = _YAML_GROUND_UNITS[f.units.ground]
+    uv = [list(p.uv) for p in f.points]
+    xy = [[p.xy[0] * scale, p.xy[1] * scale] for p in f.points]
+    return (
+        np.array(uv, float).reshape(-1, 2),
+        np.array(xy, float).reshape(-1, 2),
+        point_lines,
+    )
 
 
 def load_clicks(
