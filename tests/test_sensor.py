@@ -58,6 +58,19 @@ def test_jpeg_quality_round_trip(quality):
     assert out.shape == img.shape and out.dtype == np.uint8
 
 
+@pytest.mark.parametrize("sampling", ["4:4:4", "4:2:2", "4:2:0"])
+def test_jpeg_sampling_round_trip(sampling):
+    img = np.random.default_rng(0).integers(0, 255, (64, 64, 3), dtype=np.uint8)
+    options = [cv2.IMWRITE_JPEG_QUALITY, 90, cv2.IMWRITE_JPEG_SAMPLING_FACTOR]
+    ok, data = cv2.imencode(".jpg", img, [*options, S.JPEG_SAMPLINGS[sampling]])
+    assert ok and F.jpeg_sampling_of(data.tobytes()) == sampling
+    # Halving the chroma loses colour detail that keeping it does not.
+    err = np.abs(S.jpeg(img, quality=100, sampling=sampling).astype(int) - img).mean()
+    assert (err < 2.0) == (sampling == "4:4:4")
+    with pytest.raises(ValueError, match="sampling must be one of"):
+        S.jpeg(img, quality=90, sampling="4:1:1")
+
+
 def test_light_known_answers():
     img = np.array([[[10, 100, 250], [0, 0, 0]]], np.uint8)
     same = S.light(img, matrix=np.eye(3), white_balance=(1, 1, 1), black=(0, 0, 0), gamma=2.2)
@@ -140,7 +153,8 @@ def _synthetic_scene() -> F.GridView:
 def _as_real(model: S.SensorModel, clean: F.GridView, seed: int) -> tuple[F.GridView, bytes]:
     """The clean scene seen through ``model``: a view of it, and its JPEG file's bytes."""
     img = model.apply(clean.image, np.random.default_rng(seed))
-    ok, data = cv2.imencode(".jpg", img, [cv2.IMWRITE_JPEG_QUALITY, model.jpeg_quality])
+    options = [cv2.IMWRITE_JPEG_QUALITY, model.jpeg_quality, cv2.IMWRITE_JPEG_SAMPLING_FACTOR]
+    ok, data = cv2.imencode(".jpg", img, [*options, S.JPEG_SAMPLINGS[model.jpeg_sampling]])
     assert ok
     return (
         replace(
@@ -176,12 +190,13 @@ def test_fit_recovers_known_parameters():
         shot_dn=0.02,
         blur_px=0.5,
         jpeg_quality=88,
+        jpeg_sampling="4:2:2",
     )
     clean = _synthetic_scene()
     pairs = [_as_real(truth, clean, seed) for seed in (1, 2)]
     fit = F.fit_sensor([v for v, _ in pairs], [clean, clean], [d for _, d in pairs], name="t")
     m = fit.model
-    assert m.jpeg_quality == 88
+    assert (m.jpeg_quality, m.jpeg_sampling) == (88, "4:2:2")
     assert m.centre_px == pytest.approx(truth.centre_px, abs=0.5)
     assert m.radius_px == pytest.approx(truth.radius_px, abs=0.5)
     assert m.gamma == pytest.approx(truth.gamma, abs=0.1)
@@ -197,7 +212,8 @@ def test_fit_recovers_known_parameters():
 def test_fit_on_the_real_grid_images(srv1_data):
     fit, real, _ = F.fit_srv1(srv1_data)
     assert len(real) == 3
-    assert fit.model.jpeg_quality == 94
+    assert (fit.model.jpeg_quality, fit.model.jpeg_sampling) == (94, "4:2:2")
+    assert 90 < fit.residuals["circle_edge_angle_deg"] < 95
     assert 70 < fit.model.radius_px < 82
     assert fit.residuals["circle_rms_px"] < 1.0
     shipped = S.load_sensor(S.builtin_sensor_path("srv1"))

@@ -4,8 +4,8 @@ description: The SRV-1 camera, fitted by tools.calibration.sensor_fit to the gri
   114, 115 at 320x240 against the simulator's render of the same grid.
 reference_size: [160, 120]
 lens:
-  centre_px: [75.15277, 58.95221]
-  radius_px: 75.77862
+  centre_px: [78.58203, 61.42051]
+  radius_px: 79.05993
   edge_px: 3.0
   vignette: [-0.04284, -0.06093]
 light:
@@ -16,32 +16,32 @@ light:
   white_balance: [0.46628, 0.52708, 0.49572]
   black: [0.00329, 0.01467, 0.01031]
   gamma: 1.85887
-noise: {read_dn: 3.2167, shot_dn: 0.0369}
+noise: {read_dn: 2.98254, shot_dn: 0.03667}
 blur: {sigma_px: 0.25}
-jpeg: {quality: 94}
+jpeg: {quality: 94, sampling: '4:2:2'}
 sizes:
 - size: [160, 120]
-  read_dn: 1.72892
-  shot_dn: 0.24025
+  read_dn: 1.73415
+  shot_dn: 0.21245
   blur_px: 0.5
 - size: [320, 240]
-  read_dn: 3.22593
-  shot_dn: 0.03948
+  read_dn: 2.99562
+  shot_dn: 0.03634
   blur_px: 0.5
 - size: [640, 480]
-  read_dn: 3.95067
-  shot_dn: 0.0108
+  read_dn: 3.62841
+  shot_dn: 0.00723
   blur_px: 0.6
 residuals: {circle_rms_px: 0.49222, circle_centre_spread_px: 3.33809, circle_radius_spread_px: 0.20271,
-  colour_red_dn: 9.21833, colour_green_dn: 15.8801, colour_floor_dn: 11.29936, colour_wall_dn: 7.85503,
-  colour_robot_dn: 23.77632, colour_border_dn: 9.91526, noise_dark_real_dn: 1.29957, noise_dark_model_dn: 1.2979,
-  noise_bright_real_dn: 1.56913, noise_bright_model_dn: 1.58633, sharpness_real: 0.26432, sharpness_model: 0.25544,
-  blockiness_real: 1.19896, blockiness_model: 1.14779, noise_dark_real_dn_160x120: 1.21146, noise_dark_model_dn_160x120: 1.20377,
-  noise_bright_real_dn_160x120: 2.6101, noise_bright_model_dn_160x120: 2.79192, sharpness_real_160x120: 0.28171,
-  sharpness_model_160x120: 0.27953, blockiness_real_160x120: 1.0856, blockiness_model_160x120: 1.06013,
-  noise_dark_real_dn_320x240: 1.29957, noise_dark_model_dn_320x240: 1.29937, noise_bright_real_dn_320x240: 1.56913,
-  noise_bright_model_dn_320x240: 1.61285, sharpness_real_320x240: 0.26432, sharpness_model_320x240: 0.25615,
-  blockiness_real_320x240: 1.19896, blockiness_model_320x240: 1.15123, noise_dark_real_dn_640x480: 1.18533,
-  noise_dark_model_dn_640x480: 1.18554, noise_bright_real_dn_640x480: 1.24455, noise_bright_model_dn_640x480: 1.24948,
-  sharpness_real_640x480: 0.22604, sharpness_model_640x480: 0.2066, blockiness_real_640x480: 1.16149,
-  blockiness_model_640x480: 1.32453}
+  circle_edge_angle_deg: 92.40129, circle_edge_angle_spread_deg: 0.30983, colour_red_dn: 9.21833, colour_green_dn: 15.8801,
+  colour_floor_dn: 11.29936, colour_wall_dn: 7.85503, colour_robot_dn: 23.77632, colour_border_dn: 9.91526,
+  noise_dark_real_dn: 1.29957, noise_dark_model_dn: 1.29704, noise_bright_real_dn: 1.56913, noise_bright_model_dn: 1.6105,
+  sharpness_real: 0.26432, sharpness_model: 0.25477, blockiness_real: 1.19896, blockiness_model: 1.16655,
+  noise_dark_real_dn_160x120: 1.21146, noise_dark_model_dn_160x120: 1.23117, noise_bright_real_dn_160x120: 2.6101,
+  noise_bright_model_dn_160x120: 2.82267, sharpness_real_160x120: 0.28171, sharpness_model_160x120: 0.27494,
+  blockiness_real_160x120: 1.0856, blockiness_model_160x120: 1.03469, noise_dark_real_dn_320x240: 1.29957,
+  noise_dark_model_dn_320x240: 1.29925, noise_bright_real_dn_320x240: 1.56913, noise_bright_model_dn_320x240: 1.61186,
+  sharpness_real_320x240: 0.26432, sharpness_model_320x240: 0.25457, blockiness_real_320x240: 1.19896,
+  blockiness_model_320x240: 1.16743, noise_dark_real_dn_640x480: 1.18533, noise_dark_model_dn_640x480: 1.18725,
+  noise_bright_real_dn_640x480: 1.24455, noise_bright_model_dn_640x480: 1.25461, sharpness_real_640x480: 0.22604,
+  sharpness_model_640x480: 0.20539, blockiness_real_640x480: 1.16149, blockiness_model_640x480: 1.32365}

@@ -21,7 +21,9 @@ order to a rendered BGR image:
 ``blur``
     a Gaussian of ``blur_px`` (the optics and the sensor's demosaicing);
 ``jpeg``
-    encoding and decoding at the firmware's JPEG ``quality`` with OpenCV.
+    encoding and decoding at the firmware's JPEG ``quality`` and chroma
+    ``sampling`` (``4:2:2`` halves the colour's horizontal resolution, as the
+    SRV-1's firmware does; ``4:2:0`` both ways; ``4:4:4`` keeps it) with OpenCV.
 
 Channels are in BGR order throughout, as OpenCV's images are.  Lengths in
 pixels (the circle's centre and radius, its edge, the blur) are given at the
@@ -48,7 +50,7 @@ A model is read from YAML (``calib_data/sensors/srv1.yaml``, made by
       gamma: 1.0
     noise: {read_dn: 1.0, shot_dn: 0.02}
     blur: {sigma_px: 0.5}
-    jpeg: {quality: 95}
+    jpeg: {quality: 95, sampling: "4:2:2"}
     sizes:
       - {size: [320, 240], read_dn: 2.0, shot_dn: 0.03, blur_px: 0.6}
 
@@ -59,7 +61,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Annotated, Any, ClassVar
+from typing import Annotated, Any, ClassVar, Literal
 
 import cv2
 import numpy as np
@@ -175,12 +177,25 @@ def blur(image: np.ndarray, *, sigma_px: float) -> np.ndarray:
     return cv2.GaussianBlur(x, (k, k), sigma_px, borderType=cv2.BORDER_REFLECT)
 
 
-def jpeg(image: np.ndarray, *, quality: int) -> np.ndarray:
-    """``image`` rounded to uint8, JPEG-encoded at ``quality`` (1..100) and decoded."""
+JPEG_SAMPLINGS = {
+    "4:4:4": cv2.IMWRITE_JPEG_SAMPLING_FACTOR_444,
+    "4:2:2": cv2.IMWRITE_JPEG_SAMPLING_FACTOR_422,
+    "4:2:0": cv2.IMWRITE_JPEG_SAMPLING_FACTOR_420,
+}
+"""The chroma samplings :func:`jpeg` writes, by name."""
+
+
+def jpeg(image: np.ndarray, *, quality: int, sampling: str = "4:2:0") -> np.ndarray:
+    """``image`` rounded to uint8, JPEG-encoded at ``quality`` (1..100) with the chroma
+    ``sampling`` (a key of ``JPEG_SAMPLINGS``) and decoded."""
     if not (isinstance(quality, int | np.integer) and 1 <= quality <= 100):
         raise ValueError(f"quality must be an integer in 1..100, got {quality!r}")
+    if sampling not in JPEG_SAMPLINGS:
+        raise ValueError(f"sampling must be one of {', '.join(JPEG_SAMPLINGS)}, got {sampling!r}")
     x = np.clip(np.rint(np.asarray(image, np.float32)), 0, 255).astype(np.uint8)
-    ok, data = cv2.imencode(".jpg", x, [cv2.IMWRITE_JPEG_QUALITY, int(quality)])
+    options = [cv2.IMWRITE_JPEG_QUALITY, int(quality)]
+    options += [cv2.IMWRITE_JPEG_SAMPLING_FACTOR, JPEG_SAMPLINGS[sampling]]
+    ok, data = cv2.imencode(".jpg", x, options)
     if not ok:
         raise ValueError("could not JPEG-encode the image")
     return cv2.imdecode(data, cv2.IMREAD_COLOR)
@@ -219,6 +234,8 @@ class SensorModel:
     blur_px : float
         At the reference size; used at sizes ``sizes`` does not list.
     jpeg_quality : int
+    jpeg_sampling : str
+        ``4:4:4``, ``4:2:2`` or ``4:2:0``.
     sizes : tuple of SizeNoise
         The noise and blur at each size they were fitted at.
     """
@@ -237,6 +254,7 @@ class SensorModel:
     shot_dn: float = 0.0
     blur_px: float = 0.0
     jpeg_quality: int = 95
+    jpeg_sampling: str = "4:2:0"
     sizes: tuple[SizeNoise, ...] = ()
     _gains: dict = field(default_factory=dict, init=False, repr=False, compare=False)
 
@@ -288,7 +306,7 @@ class SensorModel:
         n = self.noise_at((w, h))
         x = noise(x, rng, read_dn=n.read_dn, shot_dn=n.shot_dn)
         x = blur(x, sigma_px=n.blur_px)
-        return jpeg(x, quality=self.jpeg_quality)
+        return jpeg(x, quality=self.jpeg_quality, sampling=self.jpeg_sampling)
 
     def to_yaml(self, *, description: str = "", residuals: dict[str, float] | None = None) -> str:
         """The model as a sensor YAML file (``description`` and fit ``residuals`` kept in it)."""
@@ -311,7 +329,7 @@ class SensorModel:
         }
         d["noise"] = {"read_dn": r(self.read_dn), "shot_dn": r(self.shot_dn)}
         d["blur"] = {"sigma_px": r(self.blur_px)}
-        d["jpeg"] = {"quality": int(self.jpeg_quality)}
+        d["jpeg"] = {"quality": int(self.jpeg_quality), "sampling": self.jpeg_sampling}
         if self.sizes:
             d["sizes"] = [
                 {
@@ -379,6 +397,7 @@ class _Blur(Schema):
 class _Jpeg(Schema):
     say_kind: ClassVar[SayKind] = "for a wrong type"
     quality: int = Field(95, ge=1, le=100)
+    sampling: Literal["4:4:4", "4:2:2", "4:2:0"] = "4:2:0"
 
 
 class _Size(Schema):
@@ -466,6 +485,7 @@ def sensor_from_dict(d: object, *, source: str = "<dict>") -> SensorModel:
         shot_dn=f.noise.shot_dn,
         blur_px=f.blur.sigma_px,
         jpeg_quality=f.jpeg.quality,
+        jpeg_sampling=f.jpeg.sampling,
         sizes=tuple(
             SizeNoise((n.size[0], n.size[1]), n.read_dn, n.shot_dn, n.blur_px) for n in f.sizes
         ),
@@ -505,6 +525,7 @@ def builtin_sensor_path(name: str) -> Path:
 
 __all__ = [
     "FORMAT",
+    "JPEG_SAMPLINGS",
     "SensorError",
     "SensorFile",
     "SensorModel",

@@ -22,9 +22,9 @@ is fitted to what the real camera shows:
   JPEG, which lower it);
 - the blur: the sharpness (mean absolute Laplacian over mean gradient) of the
   grid's region, matched the same way;
-- the JPEG quality: read from the real files' quantisation tables (the IJG
-  quality whose tables they are); the blockiness of real and modelled images
-  is reported beside it.
+- the JPEG quality and chroma sampling: read from the real files' quantisation
+  tables (the IJG quality whose tables they are) and frame headers; the
+  blockiness of real and modelled images is reported beside them.
 
 The real images are read where they lie and never copied.
 """
@@ -43,6 +43,7 @@ from scipy.optimize import least_squares
 
 from platforms.pybullet_sim.sensor import SensorModel, SizeNoise
 from visionmap import calibration as C
+from visionmap.camera import FisheyeCamera
 
 log = logging.getLogger(__name__)
 
@@ -137,15 +138,30 @@ def _zig_key(i: int, j: int) -> tuple[int, int]:
     return s, (j if s % 2 == 0 else i)
 
 
+def _jpeg_segments(data: bytes) -> dict[int, bytes]:
+    """A JPEG file's header segments before its scan, by marker (the first of each kind)."""
+    if data[:2] != b"\xff\xd8":
+        raise ValueError("not JPEG data (no start-of-image marker)")
+    out: dict[int, bytes] = {}
+    k = 2
+    while k + 4 <= len(data) and data[k] == 0xFF:
+        marker, length = data[k + 1], int.from_bytes(data[k + 2 : k + 4], "big")
+        out.setdefault(marker, data[k + 4 : k + 2 + length])
+        if marker == 0xDA:  # start of scan: the entropy-coded data follows
+            break
+        k += 2 + length
+    return out
+
+
 def jpeg_quality_of(data: bytes) -> int:
     """The IJG quality (1..100) whose luminance table a JPEG file's bytes carry.
 
     Raises ``ValueError`` for bytes without an 8-bit luminance table.
     """
-    k = data.find(b"\xff\xdb")
-    if k < 0 or len(data) < k + 5 + 64 or data[k + 4] != 0:
+    dqt = _jpeg_segments(data).get(0xDB, b"")
+    if len(dqt) < 65 or dqt[0] != 0:
         raise ValueError("no 8-bit luminance quantisation table (DQT 0) in the JPEG data")
-    table = np.frombuffer(data[k + 5 : k + 69], np.uint8).astype(int)
+    table = np.frombuffer(dqt[1:65], np.uint8).astype(int)
     std = _IJG_LUMA.ravel()[_zigzag()]
     best, err = 0, np.inf
     for q in range(1, 101):
@@ -155,6 +171,20 @@ def jpeg_quality_of(data: bytes) -> int:
         if e < err:
             best, err = q, e
     return best
+
+
+def jpeg_sampling_of(data: bytes) -> str:
+    """The chroma sampling (``4:4:4``, ``4:2:2`` or ``4:2:0``) of a JPEG file's bytes, read
+    from its frame header's luma sampling factors."""
+    seg = _jpeg_segments(data)
+    sof = next((seg[m] for m in (0xC0, 0xC1, 0xC2) if m in seg), None)
+    if sof is None or len(sof) < 9:
+        raise ValueError("no JPEG frame header (SOF0, SOF1 or SOF2) in the data")
+    h, v = sof[7] >> 4, sof[7] & 15
+    names = {(1, 1): "4:4:4", (2, 1): "4:2:2", (2, 2): "4:2:0"}
+    if (h, v) not in names:
+        raise ValueError(f"unsupported JPEG luma sampling {h}x{v}")
+    return names[(h, v)]
 
 
 def blockiness(image: np.ndarray) -> float:
@@ -572,11 +602,39 @@ def fit_circle(real: Sequence[GridView]) -> tuple[list[tuple[float, float, float
     return [(c[0], c[1], c[2]) for c in found], out
 
 
+def circle_in_render(
+    circles: Sequence[tuple[float, float, float]],
+    real_cameras: Sequence[FisheyeCamera],
+    render_camera: FisheyeCamera,
+) -> tuple[tuple[float, float], float, np.ndarray]:
+    """The real image circles carried into the render's lens: ``(centre_px, radius_px,
+    edge angles)``, the centre and radius at the reference size, the angles in radians.
+
+    The circle is where the lens stops seeing: a ray at an angle from the optical
+    axis.  Each real circle's edge angle comes from that robot's calibrated camera,
+    and the render's camera puts the mean angle at its radius, around its own
+    principal point moved by the mean offset of the real circles' centres from
+    their principal points (in the render's focal lengths).
+    """
+    angles, offsets = [], []
+    for (cx, cy, r), cam in zip(circles, real_cameras, strict=True):
+        th = np.linspace(0.0, cam.theta_max_rad, 4000)
+        angles.append(float(np.interp(r, cam.f_px * cam.rho(th), th)))
+        offsets.append(((cx - cam.cx_px) / cam.f_px, (cy - cam.cy_px) / cam.f_px))
+    rc = render_camera
+    s = REFERENCE_SIZE[0] / rc.image_size[0]
+    off = np.mean(offsets, axis=0) * rc.f_px
+    centre = ((rc.cx_px + off[0] + 0.5) * s - 0.5, (rc.cy_px + off[1] + 0.5) * s - 0.5)
+    radius = float(rc.f_px * rc.rho(np.array([np.mean(angles)]))[0]) * s
+    return (float(centre[0]), float(centre[1])), radius, np.array(angles)
+
+
 def fit_sensor(
     real: Sequence[GridView],
     clean: Sequence[GridView],
     jpeg_files: Sequence[bytes],
     *,
+    cameras: tuple[Sequence[FisheyeCamera], FisheyeCamera] | None = None,
     name: str = "srv1",
     seed: int = 0,
 ) -> SensorFit:
@@ -585,12 +643,24 @@ def fit_sensor(
     ``real[i]`` and ``clean[i]`` are the same scene (the clean renders may be one
     render repeated); ``jpeg_files`` are the real images' files, whose tables give
     the JPEG quality.  The module docstring says what each stage is fitted to.
+    Where the real and rendered cameras differ, ``cameras`` gives them (the real
+    views' calibrated cameras, the render's) and the image circle is carried into
+    the render's lens by angle (:func:`circle_in_render`); without them the circle
+    is the real images' own.
     """
     circles, circle = fit_circle(real)
+    if cameras is not None:
+        centre, radius, angles = circle_in_render(circles, *cameras)
+        circle = {**circle, "centre_px": centre, "radius_px": radius}
+        circle["circle_edge_angle_deg"] = float(np.degrees(angles.mean()))
+        circle["circle_edge_angle_spread_deg"] = float(np.degrees(angles.std()))
     samples = [_view_samples(r, c, k) for r, c, k in zip(real, clean, circles, strict=True)]
     both = _Samples(*(np.concatenate([getattr(s, f) for s in samples]) for f in _FIELDS))
     p, rms = fit_light(both, fit_vignette(both))
     quality = int(np.median([jpeg_quality_of(d) for d in jpeg_files]))
+    samplings = sorted({jpeg_sampling_of(d) for d in jpeg_files})
+    if len(samplings) != 1:
+        raise ValueError(f"the real images' JPEG chroma samplings differ: {samplings}")
     model = SensorModel(
         name=name,
         reference_size=REFERENCE_SIZE,
@@ -598,6 +668,7 @@ def fit_sensor(
         radius_px=circle["radius_px"],
         edge_px=circle["edge_px"],
         jpeg_quality=quality,
+        jpeg_sampling=samplings[0],
         blur_px=0.5,
     )
     model = _with_light(model, p)
@@ -620,6 +691,13 @@ def fit_sensor(
 _FIELDS = ("clean", "real", "rho", "cls")
 
 
+def _real_camera(folder: Path, image_size: tuple[int, int]) -> FisheyeCamera:
+    """A robot's camera, fitted to its clicked points (``visionmap.calibration``'s model)."""
+    tag = f"{image_size[0]}x{image_size[1]}"
+    uv, xy = C.load_clicks(folder / f"phase1_{tag}.csv", image_size=image_size)
+    return C.fit_camera(uv, xy, image_size=image_size).camera
+
+
 def fit_srv1(
     data_dir: Path,
     *,
@@ -634,9 +712,17 @@ def fit_srv1(
     (the residuals there are named with the size: ``noise_dark_real_dn_160x120``).
     Returns the fit, the real views and the clean render at ``image_size``.
     """
+    from platforms.pybullet_sim.sim import SIM_CAMERA
+
     views = [real_view(data_dir / f"robot{r}", image_size) for r in robots]
     clean = sim_view(image_size)
-    fit = fit_sensor([v for v, _ in views], [clean] * len(views), [d for _, d in views])
+    cams = [_real_camera(data_dir / f"robot{r}", image_size) for r in robots]
+    fit = fit_sensor(
+        [v for v, _ in views],
+        [clean] * len(views),
+        [d for _, d in views],
+        cameras=(cams, SIM_CAMERA.scaled(image_size)),
+    )
     sizes, residuals = [], dict(fit.residuals)
     for size in noise_sizes:
         real = [real_view(data_dir / f"robot{r}", size)[0] for r in robots]
@@ -661,12 +747,19 @@ def _caption(fit: SensorFit) -> str:
     colours = ", ".join(f"{k} {r[f'colour_{k}_dn']:.1f}" for k in CLASSES if f"colour_{k}_dn" in r)
     return (
         f"colour RMS (DN): {colours}.  Image circle: RMS {r['circle_rms_px']:.2f} px, "
-        f"centres spread {r['circle_centre_spread_px']:.1f} px over the robots (at 160x120).\n"
-        f"Flat-region noise (DN) real/modelled: dark {r['noise_dark_real_dn']:.2f}/"
+        f"centres spread {r['circle_centre_spread_px']:.1f} px over the robots (at 160x120)"
+        + (
+            f", edge at {r['circle_edge_angle_deg']:.1f} +- "
+            f"{r['circle_edge_angle_spread_deg']:.1f} deg from the axis.\n"
+            if "circle_edge_angle_deg" in r
+            else ".\n"
+        )
+        + f"Flat-region noise (DN) real/modelled: dark {r['noise_dark_real_dn']:.2f}/"
         f"{r['noise_dark_model_dn']:.2f}, bright {r['noise_bright_real_dn']:.2f}/"
         f"{r['noise_bright_model_dn']:.2f}; sharpness {r['sharpness_real']:.3f}/"
         f"{r['sharpness_model']:.3f}; blockiness {r['blockiness_real']:.3f}/"
-        f"{r['blockiness_model']:.3f}; JPEG quality {fit.model.jpeg_quality}."
+        f"{r['blockiness_model']:.3f}; JPEG quality {fit.model.jpeg_quality}, "
+        f"{fit.model.jpeg_sampling}."
         + "".join(_size_caption(r, n.image_size) for n in fit.model.sizes)
     )
 
