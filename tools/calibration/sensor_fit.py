@@ -6,8 +6,12 @@ is held against the simulator's render of the same scene
 is fitted to what the real camera shows:
 
 - the image circle: a circle fitted to the edge of the lit region, the
-  points where dark scene parts touch the edge left out; its centre and radius
-  are the mean over the robots, its edge width the mean 10-90 % rise;
+  points where dark scene parts touch the edge left out, its edge width the
+  mean 10-90 % rise.  The render's camera is not the real one, so the circle
+  is carried over by angle: the mean angle from the optical axis at which the
+  robots' lenses stop seeing (each robot's camera fitted to its clicks) is put
+  at the render's radius for that angle, around the render's principal point
+  moved as the real circles' centres are from theirs;
 - the vignette: the real floor's level against the distance from the circle's
   centre (least squares of its two terms);
 - the colour response: a least-squares fit of the gamma, the 3x3 matrix, the
