@@ -24,7 +24,8 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-from tools.experiments.sweep import run_sweep, sweep_from_dict  # noqa: E402
+from tools.experiments.sweep import run_sweep  # noqa: E402
+from tools.experiments.sweepfile import sweep_from_dict  # noqa: E402
 
 TARGET = 1.8
 

@@ -21,7 +21,8 @@ from tools.experiments.report import (
     make_report,
     trial_length_note,
 )
-from tools.experiments.sweep import load_sweep, run_sweep
+from tools.experiments.sweep import run_sweep
+from tools.experiments.sweepfile import load_sweep
 
 logging.getLogger("platforms.pybullet_sim").setLevel(logging.ERROR)
 

@@ -20,14 +20,10 @@ from conftest import REPO
 
 from tools.cli import main
 from tools.config import ConfigError, flatten
-from tools.experiments.sweep import (
-    FAULT_COLUMNS,
-    load_sweep,
-    run_sweep,
-    sweep_from_dict,
-    trial_state,
-)
+from tools.experiments.sweep import run_sweep
+from tools.experiments.sweepfile import FAULT_COLUMNS, load_sweep, sweep_from_dict
 from tools.experiments.worker import THREAD_ENV, init_worker
+from tools.rundir import trial_state
 from tools.trial import run_trial
 
 logging.getLogger("platforms.pybullet_sim").setLevel(logging.ERROR)
