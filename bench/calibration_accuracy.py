@@ -143,10 +143,7 @@ def main() -> int:
         print(f"no SRV-1 data at {DATA}; set CACHECONS_SRV1_DATA", file=sys.stderr)
         return 1
     rows = real_robots()
-    print(
-        "targets: model median <= 0.4 cm at 320x240 with max <= 2.5 cm; "
-        "<= 0.6 cm at 160x120"
-    )
+    print("targets: model median <= 0.4 cm at 320x240 with max <= 2.5 cm; <= 0.6 cm at 160x120")
     small = [r for r in rows if r["size"] == "160x120"]
     print(
         "at 160x120 the found grid's leave-one-out median is "
