@@ -238,3 +238,60 @@ def test_noise_and_blur_by_size():
     )
     with pytest.raises(S.SensorError, match=r"sizes: each size at most once"):
         S.sensor_from_dict(yaml.safe_load(twice))
+
+
+# --- domain randomisation ----------------------------------------------------------------
+
+
+def _srv1() -> S.SensorModel:
+    return S.load_sensor(S.builtin_sensor_path("srv1"))
+
+
+def test_randomised_spread_zero_is_identity():
+    model, rng = _srv1(), np.random.default_rng(5)
+    state = rng.bit_generator.state
+    assert model.randomised(rng, 0.0) is model
+    assert rng.bit_generator.state == state  # nothing drawn
+    with pytest.raises(ValueError, match="spread must be"):
+        model.randomised(rng, -0.5)
+    with pytest.raises(ValueError, match="spread must be"):
+        model.randomised(rng, float("nan"))
+
+
+def test_randomised_same_generator_state_same_model():
+    model = _srv1()
+    a = model.randomised(np.random.default_rng(11), 1.0)
+    b = model.randomised(np.random.default_rng(11), 1.0)
+    c = model.randomised(np.random.default_rng(12), 1.0)
+    assert a == b and a != c and a != model
+    img = np.full((120, 160, 3), 120, np.uint8)
+    out_a = a.apply(img, np.random.default_rng(0))
+    assert np.array_equal(out_a, b.apply(img, np.random.default_rng(0)))
+
+
+@pytest.mark.parametrize("spread", [0.5, 1.0, 2.0, 50.0])
+def test_randomised_draws_in_range_and_valid(spread):
+    model, rng = _srv1(), np.random.default_rng(7)
+    h = lambda key, k=0: np.sqrt(3) * spread * S.RANDOMISATION_SD[key][k] + 1e-9  # noqa: E731
+    for _ in range(40):
+        m = model.randomised(rng, spread)
+        assert abs(m.centre_px[0] - model.centre_px[0]) <= h("centre_px", 0)
+        assert abs(m.centre_px[1] - model.centre_px[1]) <= h("centre_px", 1)
+        assert m.radius_px > 0 and abs(m.radius_px - model.radius_px) <= h("radius_px")
+        assert 0 <= m.edge_px <= model.edge_px + h("edge_px")
+        assert abs(m.vignette[0] - model.vignette[0]) <= h("vignette_edge")
+        assert m.vignette[1] == model.vignette[1] and m.matrix == model.matrix
+        assert 0 < m.gamma <= 10 and abs(m.gamma - model.gamma) <= h("gamma")
+        for k in range(3):
+            ratio = m.white_balance[k] / model.white_balance[k]
+            assert abs(np.log(ratio)) <= h("log_white_balance", k)
+            assert 0 <= m.black[k] < 1 and abs(m.black[k] - model.black[k]) <= h("black", k)
+        assert 0 <= m.read_dn <= model.read_dn * (1 + h("read_rel"))
+        assert 0 <= m.shot_dn <= model.shot_dn * (1 + h("shot_rel"))
+        assert 1 <= m.jpeg_quality <= 100
+        assert abs(m.jpeg_quality - model.jpeg_quality) <= h("jpeg_quality") + 0.5
+        assert m.jpeg_sampling == model.jpeg_sampling
+        assert [n.image_size for n in m.sizes] == [n.image_size for n in model.sizes]
+        # Valid by the file's schema: it reads back as the same model.
+        again = S.sensor_from_dict(yaml.safe_load(m.to_yaml()), source="drawn.yaml")
+        assert again.jpeg_quality == m.jpeg_quality and again.sizes[0].image_size == (160, 120)

@@ -59,7 +59,7 @@ The same image and the same generator state give the same output, bit for bit.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Annotated, Any, ClassVar, Literal
 
@@ -203,6 +203,27 @@ def jpeg(image: np.ndarray, *, quality: int, sampling: str = "4:2:0") -> np.ndar
 
 # --- the model ---------------------------------------------------------------------------
 
+RANDOMISATION_SD: dict[str, tuple[float, ...]] = {
+    "centre_px": (0.10, 0.51),
+    "radius_px": (0.27,),
+    "edge_px": (0.41,),
+    "vignette_edge": (0.030,),
+    "gamma": (0.26,),
+    "log_white_balance": (0.042, 0.080, 0.068),
+    "black": (0.0016, 0.0083, 0.0061),
+    "read_rel": (0.11,),
+    "shot_rel": (0.71,),
+    "blur_px": (0.041,),
+    "jpeg_quality": (3.0,),
+}
+"""The standard deviation of each parameter at ``spread = 1`` (see
+:meth:`SensorModel.randomised`): the spread of the SRV-1 model fitted to each of
+robots 113, 114 and 115 alone (lengths in pixels at 160x120), except the JPEG
+quality, which the three robots' firmware sets alike (94) and which is given 3."""
+
+_SQRT3 = float(np.sqrt(3.0))
+_DRAWS = sum(len(v) for v in RANDOMISATION_SD.values())
+
 
 @dataclass(frozen=True)
 class SizeNoise:
@@ -307,6 +328,73 @@ class SensorModel:
         x = noise(x, rng, read_dn=n.read_dn, shot_dn=n.shot_dn)
         x = blur(x, sigma_px=n.blur_px)
         return jpeg(x, quality=self.jpeg_quality, sampling=self.jpeg_sampling)
+
+    def randomised(self, rng: np.random.Generator, spread: float) -> SensorModel:
+        """A model drawn around this one for domain randomisation; ``spread = 0`` gives self.
+
+        Each parameter is drawn uniformly from a range centred on its value whose
+        standard deviation is ``spread`` times its entry in ``RANDOMISATION_SD``
+        (half-width ``sqrt(3) * spread * sd``).  At ``spread = 1`` each stage varies
+        as the model fitted to robot 113, 114 or 115 alone does:
+
+        - lens: the circle's centre by 0.10 px (u) and 0.51 px (v), its radius by
+          0.27 px and its edge by 0.41 px (at 160x120); the vignette's gain at the
+          circle's edge, ``1 + a + b``, by 0.030 (``a`` moves);
+        - light: the gamma by 0.26; each white-balance gain by a factor
+          ``exp(d)``, ``d`` of 0.042 (B), 0.080 (G), 0.068 (R); the black level
+          by 0.0016, 0.0083, 0.0061.  The matrix is kept: fitted per robot it
+          trades off against the gamma, and the white balance carries the cast;
+        - noise: ``read_dn`` by 11 % and ``shot_dn`` by 71 % of their values;
+        - blur: by 0.041 px (at 160x120, scaled by width at each size);
+        - JPEG: the quality by 3 (the robots agree, at 94; 3 is a choice, not a
+          measurement); the chroma sampling is kept.
+
+        The same draws scale the noise and blur at every size in ``sizes``.  Draws
+        are clipped to the values the sensor file allows (radius > 0, gains > 0,
+        black in [0, 1), gamma in (0, 10], noise 0..255 DN, blur 0..100 px, quality
+        1..100).
+        Only ``rng`` is used: ``spread = 0`` draws nothing, any other spread the same
+        number of draws whatever the model, so the same generator state gives the
+        same model.
+        """
+        if not (np.isfinite(spread) and spread >= 0):
+            raise ValueError(f"spread must be a finite number >= 0, got {spread!r}")
+        if spread == 0:
+            return self
+        z = rng.uniform(-_SQRT3, _SQRT3, _DRAWS)
+        d, i = {}, 0
+        for key, sd in RANDOMISATION_SD.items():
+            d[key] = z[i : i + len(sd)] * np.asarray(sd) * float(spread)
+            i += len(sd)
+        read = max(0.0, 1.0 + float(d["read_rel"][0]))
+        shot = max(0.0, 1.0 + float(d["shot_rel"][0]))
+        blur = float(d["blur_px"][0])
+
+        def at(n: SizeNoise) -> SizeNoise:
+            b = min(100.0, max(0.0, n.blur_px + blur * self.scale(n.image_size)))
+            return SizeNoise(
+                n.image_size, min(255.0, n.read_dn * read), min(255.0, n.shot_dn * shot), b
+            )
+
+        t3 = lambda a: (float(a[0]), float(a[1]), float(a[2]))  # noqa: E731
+        return replace(
+            self,
+            centre_px=(
+                float(self.centre_px[0] + d["centre_px"][0]),
+                float(self.centre_px[1] + d["centre_px"][1]),
+            ),
+            radius_px=float(max(1e-3, self.radius_px + d["radius_px"][0])),
+            edge_px=float(max(0.0, self.edge_px + d["edge_px"][0])),
+            vignette=(self.vignette[0] + float(d["vignette_edge"][0]), self.vignette[1]),
+            gamma=float(np.clip(self.gamma + d["gamma"][0], 0.05, 10.0)),
+            white_balance=t3(np.asarray(self.white_balance) * np.exp(d["log_white_balance"])),
+            black=t3(np.clip(np.asarray(self.black) + d["black"], 0.0, 0.999)),
+            read_dn=min(255.0, self.read_dn * read),
+            shot_dn=min(255.0, self.shot_dn * shot),
+            blur_px=min(100.0, max(0.0, self.blur_px + blur)),
+            jpeg_quality=int(np.clip(round(self.jpeg_quality + d["jpeg_quality"][0]), 1, 100)),
+            sizes=tuple(at(n) for n in self.sizes),
+        )
 
     def to_yaml(self, *, description: str = "", residuals: dict[str, float] | None = None) -> str:
         """The model as a sensor YAML file (``description`` and fit ``residuals`` kept in it)."""
@@ -526,6 +614,7 @@ def builtin_sensor_path(name: str) -> Path:
 __all__ = [
     "FORMAT",
     "JPEG_SAMPLINGS",
+    "RANDOMISATION_SD",
     "SensorError",
     "SensorFile",
     "SensorModel",
