@@ -83,15 +83,32 @@ class CameraConfig(Schema):
 
     ``view`` is ``paper`` (the original's calibrated region, 2.5-35.6 cm ahead
     and +-30.5 cm to the sides) or ``range`` (everything within ``max_range_m``).
-    ``face_px`` is the rendered camera's cube-face resolution.  The platform
-    checks these settings' values (which cameras it has); unset (null) ones
-    take the platform's defaults.
+    ``face_px`` is the rendered camera's cube-face resolution.  ``sensor`` is
+    what a real camera does to the rendered image: ``none`` (the clean render),
+    a built-in sensor model's name (``srv1``) or the path of a sensor model
+    YAML file; ``sensor_spread`` above 0 draws each trial's sensor parameters
+    around the model's (0: the model as fitted).  The platform checks these
+    settings' values (which cameras and sensor models it has); unset (null)
+    ones take the platform's defaults.
     """
 
     type: str = "projected"
     view: str = "paper"
     max_range_m: float | None = None
     face_px: int | None = None
+    sensor: str = "none"
+    sensor_spread: Annotated[float, Field(ge=0, allow_inf_nan=False), Note("0: as fitted")] = 0.0
+
+    @field_validator("sensor")
+    @classmethod
+    def _sensor(cls, value: str) -> str:
+        """A name or a path: not empty (the platform checks what it names)."""
+        if not value.strip():
+            raise ValueError(
+                f"must be none, a built-in sensor model's name or a sensor YAML file's path, "
+                f"got {value!r}"
+            )
+        return value
 
 
 class DisturbanceConfig(Schema):

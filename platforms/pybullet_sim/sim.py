@@ -9,6 +9,7 @@ original sensed every robot on the same physics step.
 
 from __future__ import annotations
 
+import logging
 import math
 import time
 from collections.abc import Mapping
@@ -34,14 +35,19 @@ from platforms.pybullet_sim.invariants import FaultCounts
 from platforms.pybullet_sim.physics import PhysicsWorld
 from platforms.pybullet_sim.placement import check_capacity, pucks_per_colour
 from platforms.pybullet_sim.robot import GRIPPER_CENTRE_XY_M
+from platforms.pybullet_sim.sensor import SensorModel, builtin_sensor_path, load_sensor
 from platforms.pybullet_sim.visuals import PUCK_COLOURS_RGB
 from visionmap import calibration as C
+from visionmap.errors import InputError
 from visionmap.geometry import PUCK_DIAMETER_M, PUCK_DOT_RADIUS_M, PUCK_RADIUS_M
 from visionmap.palette import Palette, builtin_palette_path, load_palette
 from visionmap.perceive import PerceptionParams, perceive_batch, perceive_samples_batch
 from visionmap.schema import Schema, parse
+from visionmap.suggest import did_you_mean
 from visionmap.synthetic import reference_camera
 from visionmap.types import LocalMap
+
+log = logging.getLogger(__name__)
 
 CAMERAS = ("projected", "rendered")
 VIEWS = ("paper", "range")
@@ -55,6 +61,93 @@ TRIAL_PATHS = {
     "modified_puck_placement": "pucks.modified_placement",
 }
 """The trial config's path of each world setting, for the messages of what does not fit."""
+NO_SENSOR = "none"
+"""``camera.sensor``'s value for the clean render."""
+SENSOR_STREAM = 0x5E_2503
+"""The seed stream of the sensor models' noise: each robot's generator is spawned from
+``SeedSequence([seed, SENSOR_STREAM])``, apart from every other generator of a trial."""
+SENSOR_DRAW_STREAM = 0x5E_2504
+"""The seed stream from which ``camera.sensor_spread`` draws a trial's sensor parameters."""
+
+
+def _builtins(folder: str) -> list[str]:
+    """The names of the built-in files in ``calib_data/<folder>`` (``sensors``, ``palettes``)."""
+    import calib_data
+
+    return sorted(p.stem for p in (Path(calib_data.__file__).parent / folder).glob("*.yaml"))
+
+
+def _is_path(value: str) -> bool:
+    return "/" in value or "\\" in value or value.endswith((".yaml", ".yml"))
+
+
+def sensor_path(value: str | Path) -> Path | None:
+    """The sensor model file that a ``camera.sensor`` setting names; None for ``none``.
+
+    A bare name is a built-in model's (``srv1``, in ``calib_data/sensors``);
+    anything with a ``/`` or a ``.yaml`` suffix is a path, relative to the
+    working directory as ``platform.params``' files are.  An unknown name is
+    an :class:`InputError` listing the built-in ones.
+    """
+    if isinstance(value, Path) or _is_path(value):
+        return Path(value)
+    if value == NO_SENSOR:
+        return None
+    names = _builtins("sensors")
+    if value not in names:
+        raise InputError(
+            f"unknown sensor model {value!r}{did_you_mean(value, [NO_SENSOR, *names])} "
+            f"(allowed: {', '.join([NO_SENSOR, *names])}, or a sensor YAML file's path)"
+        )
+    return builtin_sensor_path(value)
+
+
+def palette_path(value: str | Path) -> Path:
+    """The palette file that a ``platform.params.palette`` setting names.
+
+    A file of that name wins; otherwise a bare name is a built-in palette's
+    (``sim``, ``srv1``, in ``calib_data/palettes``).
+    """
+    p = Path(value)
+    if (
+        p.is_file()
+        or isinstance(value, Path)
+        or _is_path(value)
+        or value not in _builtins("palettes")
+    ):
+        return p
+    return builtin_palette_path(value)
+
+
+def _sensor_model(
+    sensor: str | Path | SensorModel | None, camera: str, spread: float
+) -> SensorModel | None:
+    """The sensor model a camera's settings name, loaded; refuse what cannot be used.
+
+    A sensor model acts on rendered images, so the projected camera takes none;
+    ``spread`` draws its parameters and needs a model to draw from.
+    """
+    if not (math.isfinite(spread) and spread >= 0):
+        raise ValueError(f"camera.sensor_spread: must be >= 0, got {spread!r}")
+    if isinstance(sensor, SensorModel):
+        model: SensorModel | None = sensor
+    else:
+        path = None if sensor is None else sensor_path(sensor)
+        model = None if path is None else load_sensor(path)
+    if model is None:
+        if spread > 0:
+            raise ValueError(
+                f"camera.sensor_spread: {spread:g} draws a sensor model's parameters, but "
+                "camera.sensor is none; name a sensor model (srv1) or set sensor_spread: 0"
+            )
+        return None
+    if camera != "rendered":
+        raise ValueError(
+            f"camera.sensor: {sensor if isinstance(sensor, str) else model.name}: a sensor "
+            f"model acts on the rendered camera's images, and camera.type is {camera}; set "
+            "camera.type: rendered, or camera.sensor: none"
+        )
+    return model
 
 
 def _file_path(value: Any) -> str:
@@ -72,12 +165,14 @@ class SimCamera(Schema):
     view: Literal[VIEWS] = "paper"  # type: ignore[valid-type]
     max_range_m: Annotated[float, Field(gt=0, le=MAX_RANGE_LIMIT_M)] | None = None
     face_px: Annotated[int, Field(ge=FACE_PX_RANGE[0], le=FACE_PX_RANGE[1])] | None = None
+    sensor: str = NO_SENSOR
+    sensor_spread: Annotated[float, Field(ge=0, allow_inf_nan=False)] = 0.0
 
 
 class SimParams(Schema):
     """The platform's own config parameters (``platform.params``): the paths of the camera
-    calibration (``.npz``) and of the palette (``.yaml``) to use instead of the simulator's
-    stored ones."""
+    calibration (``.npz``) and of the palette (``.yaml``, or a built-in palette's name:
+    ``sim``, ``srv1``) to use instead of the simulator's stored ones."""
 
     key_called: ClassVar[str] = "parameter"
 
@@ -234,6 +329,13 @@ class PyBulletSim:
     perception : PerceptionParams
     face_px : int
         Cube-face resolution of the rendered camera.
+    sensor : "none", a built-in name, path or SensorModel, optional
+        What a real camera does to the rendered images (:func:`sensor_path`);
+        ``None`` or ``"none"``: the clean render.  Each robot's noise comes from
+        its own generator, spawned from the seed's :data:`SENSOR_STREAM`.
+    sensor_spread : float
+        Above 0, the sensor's parameters are drawn around the model's once per
+        seed (``SensorModel.randomised``, from :data:`SENSOR_DRAW_STREAM`).
     modified_puck_placement : bool
         Colour 0 in x < 0, the others in x > 0 (an option of the original).
     physics : dict, optional
@@ -255,6 +357,8 @@ class PyBulletSim:
         palette: Palette | None = None,
         perception: PerceptionParams | None = None,
         face_px: int = FACE_PX_DEFAULT,
+        sensor: str | Path | SensorModel | None = None,
+        sensor_spread: float = 0.0,
         modified_puck_placement: bool = False,
         physics: dict | None = None,
     ) -> None:
@@ -271,6 +375,14 @@ class PyBulletSim:
             else C.load(calibration or default_calibration_path())
         )
         check_calibration(cal, perception or PerceptionParams())
+        self._fitted_sensor = _sensor_model(sensor, camera, sensor_spread)
+        self._sensor_spread = float(sensor_spread)
+        if self._fitted_sensor is not None and palette is None:
+            log.warning(
+                "camera.sensor %s with the sim palette, which is fitted to clean renders: "
+                "pair a sensor model with its camera's palette (platform.params.palette: srv1)",
+                self._fitted_sensor.name,
+            )
         self.calibration = restrict(cal, self.view)
         base_palette = palette or load_palette(builtin_palette_path("sim"))
         if n_colours > len(base_palette.pucks):
@@ -305,6 +417,7 @@ class PyBulletSim:
         else:
             self._rendered = RenderedCamera(self.world.client_id, SIM_CAMERA, face_px=face_px)
             self._setup_culling()
+        self._seed_sensor(seed)
         self._commands = [Command()] * n_robots
         self._cache: list[Observation] | None = None
         self._carried: list[str | None] = [None] * n_robots
@@ -317,8 +430,15 @@ class PyBulletSim:
         """Refuse, with a ``ValueError`` naming the trial config's path, what cannot be
         simulated: the camera section and the params (:class:`SimCamera`, :class:`SimParams`),
         what does not fit the arena, and files that cannot be used."""
-        parse(SimCamera, dict(spec.camera), prefix="camera")
+        camera = parse(SimCamera, dict(spec.camera), prefix="camera")
         files = parse(SimParams, dict(params), prefix="platform.params")
+        try:
+            _sensor_model(camera.sensor, camera.type, camera.sensor_spread)
+        except (ValueError, OSError) as e:
+            message = str(e) if isinstance(e, ValueError) else f"{camera.sensor}: {e.strerror}"
+            raise ValueError(
+                message if message.startswith("camera.") else f"camera.sensor: {message}"
+            ) from None
         check_capacity(
             Arena.scaled(spec.arena_scale),
             n_robots=spec.n_robots,
@@ -332,7 +452,7 @@ class PyBulletSim:
             if path is None:
                 continue
             try:
-                loaded = load(path)
+                loaded = load(palette_path(path) if key == "palette" else path)
                 if key == "calibration":
                     check_calibration(loaded, PerceptionParams())
             except (ValueError, OSError) as e:
@@ -352,6 +472,8 @@ class PyBulletSim:
         cls.check_spec(spec, params)
         cam = {k: v for k, v in spec.camera.items() if v is not None}
         palette = params.get("palette")
+        if palette is not None and palette_path(palette) == builtin_palette_path("sim"):
+            palette = None  # the same palette, and the sensor's warning knows it
         return cls(
             n_robots=spec.n_robots,
             n_pucks=spec.n_pucks,
@@ -360,14 +482,15 @@ class PyBulletSim:
             camera=cam.pop("type", "projected"),
             seed=spec.seed,
             calibration=params.get("calibration"),
-            palette=load_palette(palette) if palette else None,
+            palette=load_palette(palette_path(palette)) if palette else None,
             modified_puck_placement=spec.modified_puck_placement,
-            **cam,  # view, max_range_m, face_px: the constructor's defaults where unset
+            **cam,  # view, max_range_m, face_px, sensor: the constructor's defaults where unset
         )
 
     def reset(self, seed: int) -> None:
         """Place pucks and robots anew from ``seed``."""
         self.world.reset(seed)
+        self._seed_sensor(seed)
         if self._rendered is not None:
             self._setup_culling()  # the rebuilt world shows every shape again
         self._commands = [Command()] * self.n_robots
@@ -508,7 +631,10 @@ class PyBulletSim:
             self.world.sync_visuals()
             for r in range(self.n_robots):
                 self._cull_for(r, poses)
-                images.append(self._rendered.render(pose_l[r]))
+                image = self._rendered.render(pose_l[r])
+                if self._sensor is not None:
+                    image = self._sensor.apply(image, self._sensor_rngs[r])
+                images.append(image)
             t1 = time.perf_counter()
             maps = perceive_batch(
                 np.stack(images),
@@ -530,6 +656,27 @@ class PyBulletSim:
             Observation(image=img, pose_m_rad=pose, step=self._step, local_map=lm)
             for img, pose, lm in zip(images, pose_l, maps, strict=True)
         ]
+
+    def _seed_sensor(self, seed: int) -> None:
+        """Each robot's generator of sensor noise, and the trial's sensor, for ``seed``.
+
+        They come from their own seed streams, never from the trial's other
+        generators, so a clean render's trial draws exactly what it drew
+        without them and a sensor's images depend only on the seed."""
+        self._sensor: SensorModel | None = self._fitted_sensor
+        self._sensor_rngs: list[np.random.Generator] = []
+        if self._fitted_sensor is None:
+            return
+        streams = np.random.SeedSequence([seed, SENSOR_STREAM]).spawn(self.n_robots)
+        self._sensor_rngs = [np.random.default_rng(s) for s in streams]
+        if self._sensor_spread > 0:
+            draw = np.random.default_rng(np.random.SeedSequence([seed, SENSOR_DRAW_STREAM]))
+            self._sensor = self._fitted_sensor.randomised(draw, self._sensor_spread)
+
+    @property
+    def sensor(self) -> SensorModel | None:
+        """The sensor model this seed's images go through (None: the clean render)."""
+        return self._sensor
 
     # ------------------------------------------------------------------ culling
     def _setup_culling(self) -> None:
