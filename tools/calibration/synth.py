@@ -5,6 +5,11 @@ camera (``visionmap.synthetic``), with a green puck in a blue gripper, and
 writes what a user would have after clicking: the image, the clicked-point
 CSV in the original format, and the gripper masks.  The files committed in
 ``calib_data/synthetic/`` were made by this tool.
+
+With ``--sensor``, it also writes the simulator's render of the same grid
+scene (``sim-calibrate``'s, the robot's own camera) through a camera sensor
+model (``platforms.pybullet_sim.sensor``), to hold against a real robot's grid
+image: ``grid_<model>_WxH.png``, its noise drawn from ``--seed``.
 """
 
 from __future__ import annotations
@@ -15,6 +20,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from platforms.pybullet_sim.sensor import SensorModel, load_sensor
 from tools.calibration.calibrate import image_size_arg
 from visionmap import calibration as C
 from visionmap import synthetic as S
@@ -95,10 +101,37 @@ def make_synthetic_grid(image_size: tuple[int, int], out_dir: str | Path) -> dic
     return paths
 
 
+def write_sensor_grid(
+    image_size: tuple[int, int], out_dir: str | Path, model: SensorModel, *, seed: int = 0
+) -> Path:
+    """Write the simulator's grid scene at ``image_size`` through ``model``; its path.
+
+    The scene is the one the sensor model is fitted against
+    (:func:`tools.calibration.sensor_fit.sim_view`), and the noise comes from
+    ``numpy.random.default_rng(seed)``, so the same seed writes the same file.
+    """
+    from tools.calibration.sensor_fit import sim_view
+
+    w, h = check_synth_size(image_size)
+    image = model.apply(sim_view((w, h)).image, np.random.default_rng(seed))
+    path = Path(out_dir) / f"grid_{model.name}_{w}x{h}.png"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    ok, png = cv2.imencode(".png", image)
+    if not ok:
+        raise ValueError(f"{path}: could not encode the image")
+    C.write_file_atomic(path, png.tobytes())
+    return path
+
+
 def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "synth-grid",
         help="render a synthetic calibration-grid view and write its clicked points and masks",
+        description="Render the paper's 4x7 puck grid through a typical SRV-1 fisheye lens and "
+        "write grid_WxH.png, its clicks (clicks_WxH.csv) and gripper masks.  With --sensor, also "
+        "write the simulator's render of the grid scene through a camera sensor model, "
+        "grid_<model>_WxH.png (the simulated robot's camera: the clicks do not apply to it), to "
+        "hold against a real robot's grid image.",
     )
     p.add_argument(
         "--image-size",
@@ -108,7 +141,43 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         help=f"at most {MAX_PIXELS} pixels, e.g. 1280x960 (default 160x120)",
     )
     p.add_argument("-o", "--out", required=True, metavar="DIR")
+    p.add_argument(
+        "--sensor",
+        type=_sensor_arg,
+        metavar="NAME|PATH",
+        help="also write the simulator's grid scene through this sensor model: a built-in "
+        "one's name (srv1) or a sensor YAML file",
+    )
+    p.add_argument(
+        "--seed",
+        type=_seed_arg,
+        default=0,
+        metavar="S",
+        help="the seed of the sensor model's noise (default 0)",
+    )
     p.set_defaults(func=_main)
+
+
+def _sensor_arg(text: str) -> SensorModel:
+    from platforms.pybullet_sim.sim import sensor_path
+
+    try:
+        path = sensor_path(text)
+        if path is None:
+            raise ValueError("none is no sensor model; leave --sensor out for no modelled image")
+        return load_sensor(path)
+    except ValueError as e:
+        raise argparse.ArgumentTypeError(str(e)) from None
+
+
+def _seed_arg(text: str) -> int:
+    try:
+        seed = int(text)
+    except ValueError:
+        seed = -1
+    if seed < 0:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 0, got {text!r}")
+    return seed
 
 
 def _synth_size_arg(text: str) -> tuple[int, int]:
@@ -122,4 +191,7 @@ def _synth_size_arg(text: str) -> tuple[int, int]:
 def _main(args: argparse.Namespace) -> int:
     for k, v in make_synthetic_grid(args.image_size, args.out).items():
         print(f"{k}: {v}")
+    if args.sensor is not None:
+        path = write_sensor_grid(args.image_size, args.out, args.sensor, seed=args.seed)
+        print(f"sensor_image: {path}")
     return 0
