@@ -1,7 +1,8 @@
 """``PyBulletSim``: the simulated platform every experiment runs on.
 
 It joins the physical world (:mod:`platforms.pybullet_sim.physics`), the two
-cameras (:mod:`platforms.pybullet_sim.cameras`) and perception
+cameras (:mod:`platforms.pybullet_sim.cameras`), the rendered camera's sensor
+model (:mod:`platforms.pybullet_sim.sensor`, ``camera.sensor``) and perception
 (:mod:`visionmap`) behind the platform interface.  All robots are sensed in
 one batch the first time any of them is observed in a control step, as the
 original sensed every robot on the same physics step.
