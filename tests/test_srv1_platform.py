@@ -319,5 +319,9 @@ def test_a_platform_without_robots_is_refused_before_connecting():
         SRV1Platform.check_spec(WorldSpec(), {})
     with pytest.raises(ValueError, match=r"robots.count: 4, but platform.params lists 2"):
         SRV1Platform.check_spec(WorldSpec(n_robots=4), minimal())
+    for camera in ({"type": "rendered"}, {"sensor": "srv1"}, {"sensor_spread": 0.5}, {"lens": 1}):
+        with pytest.raises(ValueError, match=r"^camera\.\w+: the srv1 platform uses the robots"):
+            SRV1Platform.check_spec(WorldSpec(n_robots=2, camera=camera), minimal())
+    SRV1Platform.check_spec(WorldSpec(n_robots=2, camera={"sensor": "none"}), minimal())
     assert load_homography  # the public names are there
     config_from_params({"config": str(SRV1 / "emulator_platform.yaml")})

@@ -82,9 +82,16 @@ from visionmap.types import LocalMap
 
 log = logging.getLogger(__name__)
 
-_CAMERA_DEFAULTS = {"type": "projected", "view": "paper", "max_range_m": None, "face_px": None}
+_CAMERA_DEFAULTS = {
+    "type": "projected",
+    "view": "paper",
+    "max_range_m": None,
+    "face_px": None,
+    "sensor": "none",
+    "sensor_spread": 0.0,
+}
 """The trial config's camera section as its defaults leave it: the only one the robots'
-own cameras accept."""
+own cameras accept (a setting not listed here is refused, so a new one is not ignored)."""
 
 
 class WorldLost(Exception):
@@ -249,7 +256,7 @@ class SRV1Platform:
                 f"robots.count: {spec.n_robots}, but {cfg.source} lists {len(cfg.robots)} robots"
             )
         for key, value in spec.camera.items():
-            if key in _CAMERA_DEFAULTS and value != _CAMERA_DEFAULTS[key]:
+            if key not in _CAMERA_DEFAULTS or value != _CAMERA_DEFAULTS[key]:
                 raise ValueError(
                     f"camera.{key}: the srv1 platform uses the robots' own cameras and "
                     f"calibrations; leave the camera section unset (got {value!r})"
