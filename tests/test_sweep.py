@@ -434,11 +434,14 @@ EXPERIMENTS = sorted((REPO / "configs" / "experiments").glob("*.yaml"))
 @pytest.mark.parametrize("path", EXPERIMENTS, ids=lambda p: p.stem)
 def test_every_shipped_sweep_is_valid(path):
     sw = load_sweep(path)  # builds and validates every condition's config
-    if path.stem == "scaling":  # beyond the paper: its own plan
-        assert sw.trials >= 10 and sw.steps >= 20_000
+    own_plan = {"scaling": (10, 20_000, 3), "sensor": (10, 3_000, 2)}  # beyond the paper
+    if path.stem in own_plan:
+        trials, steps, conditions = own_plan[path.stem]
+        assert sw.trials >= trials and sw.steps >= steps
     else:
         assert sw.trials == 20 and sw.steps == 100_000
-    assert len({c.slug for c in sw.conditions}) == len(sw.conditions) >= 3
+        conditions = 3
+    assert len({c.slug for c in sw.conditions}) == len(sw.conditions) >= conditions
     assert sw.description
 
 
