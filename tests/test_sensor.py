@@ -89,6 +89,22 @@ def test_blur_keeps_the_mean_and_smooths():
     assert y.max() < 10 and S.blur(x, sigma_px=0) is not None
 
 
+def test_blur_across_and_down_apart():
+    x = np.zeros((41, 41, 3), np.float32)
+    x[20, 20] = 100.0
+    y = S.blur(x, sigma_px=1.5, sigma_y_px=0.0)  # across only: the row spreads, the column not
+    assert y.sum() == pytest.approx(x.sum(), rel=1e-4)
+    assert y[19].max() == 0.0 and y[20, 18, 0] > 5.0
+    z = S.blur(x, sigma_px=1.5, sigma_y_px=0.8)
+    # Each axis's spread measured back: the variance of the spread along it.
+    w = z[:, :, 0] / z[:, :, 0].sum()
+    k = np.arange(41) - 20
+    assert float((w.sum(axis=0) * k**2).sum()) == pytest.approx(2.25, rel=0.05)
+    assert float((w.sum(axis=1) * k**2).sum()) == pytest.approx(0.64, rel=0.05)
+    with pytest.raises(ValueError, match="sigma_px and sigma_y_px must be >= 0"):
+        S.blur(x, sigma_px=1.0, sigma_y_px=-1.0)
+
+
 def test_same_seed_same_image_bit_for_bit():
     model = S.load_sensor(S.builtin_sensor_path("srv1"))
     img = np.random.default_rng(5).integers(0, 255, (120, 160, 3), dtype=np.uint8)
@@ -188,7 +204,8 @@ def test_fit_recovers_known_parameters():
         gamma=1.0,
         read_dn=1.5,
         shot_dn=0.02,
-        blur_px=0.5,
+        blur_px=0.6,
+        blur_y_px=0.3,
         jpeg_quality=88,
         jpeg_sampling="4:2:2",
     )
@@ -202,6 +219,7 @@ def test_fit_recovers_known_parameters():
     assert m.gamma == pytest.approx(truth.gamma, abs=0.1)
     assert m.white_balance == pytest.approx(truth.white_balance, abs=0.08)
     assert m.blur_px == pytest.approx(truth.blur_px, abs=0.2)
+    assert m.blur_y_px == pytest.approx(truth.blur_y_px, abs=0.2)
     assert m.read_dn == pytest.approx(truth.read_dn, rel=0.35)
     for k in ("red", "green", "floor", "wall", "robot", "border"):
         assert fit.residuals[f"colour_{k}_dn"] < 4.0, k
@@ -226,10 +244,12 @@ def test_noise_and_blur_by_size():
         read_dn=2.0,
         shot_dn=0.1,
         blur_px=0.5,
-        sizes=(S.SizeNoise((160, 120), 1.0, 0.2, 0.4),),
+        blur_y_px=0.25,
+        sizes=(S.SizeNoise((160, 120), 1.0, 0.2, 0.4), S.SizeNoise((320, 240), 1.0, 0.2, 0.6, 0.3)),
     )
     assert model.noise_at((160, 120)) == S.SizeNoise((160, 120), 1.0, 0.2, 0.4)
-    assert model.noise_at((640, 480)) == S.SizeNoise((640, 480), 2.0, 0.1, 2.0)
+    assert model.noise_at((320, 240)).blur_y_px == 0.3
+    assert model.noise_at((640, 480)) == S.SizeNoise((640, 480), 2.0, 0.1, 2.0, 1.0)
     text = model.to_yaml()
     assert "sizes:" in text
     assert S.sensor_from_dict(yaml.safe_load(text)) == model
@@ -295,3 +315,29 @@ def test_randomised_draws_in_range_and_valid(spread):
         # Valid by the file's schema: it reads back as the same model.
         again = S.sensor_from_dict(yaml.safe_load(m.to_yaml()), source="drawn.yaml")
         assert again.jpeg_quality == m.jpeg_quality and again.sizes[0].image_size == (160, 120)
+
+
+# --- the real palette on the modelled grid image -----------------------------------------
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(
+    ("size", "seeds", "least"), [((320, 240), (0, 1, 2), 28), ((160, 120), (0, 1, 2), 27)]
+)
+def test_find_grid_with_the_srv1_palette_on_the_modelled_grid(size, seeds, least):
+    """The real robots' palette finds the grid's pucks on the modelled render of the grid.
+
+    At 160x120 the render's far pucks are smaller than the real cameras show them
+    (the simulated lens puts the grid's far rows 3 px apart where the robots' show
+    them 4-5 px apart, and their tops a pixel tall against 2-3), and one of them is
+    left unsure on some seeds: 27 is what the model honestly gives there.
+    """
+    from visionmap.gridfind import find_grid
+    from visionmap.palette import builtin_palette_path, load_palette
+
+    palette = load_palette(builtin_palette_path("srv1"))
+    clean = F.sim_view(size)
+    model = _srv1()
+    for seed in seeds:
+        found = find_grid(model.apply(clean.image, np.random.default_rng(seed)), palette=palette)
+        assert len(found.used()) >= least, (seed, found.report_lines())

@@ -19,7 +19,10 @@ order to a rendered BGR image:
     variance ``read_dn**2 + shot_dn * level`` in digital numbers (DN, 0..255)
     at the pixel's level, drawn from the ``numpy.random.Generator`` passed in;
 ``blur``
-    a Gaussian of ``blur_px`` (the optics and the sensor's demosaicing);
+    a Gaussian of ``blur_px`` across the image (u) and ``blur_y_px`` down it (v;
+    ``blur_px`` if not given): the optics, the sensor's demosaicing and its
+    scaler.  The SRV-1's images are softer across than down (the fit measures the
+    sharpness along each axis), so one sigma would blur its rows into each other;
 ``jpeg``
     encoding and decoding at the firmware's JPEG ``quality`` and chroma
     ``sampling`` (``4:2:2`` halves the colour's horizontal resolution, as the
@@ -49,10 +52,10 @@ A model is read from YAML (``calib_data/sensors/srv1.yaml``, made by
       black: [0.0, 0.0, 0.0]
       gamma: 1.0
     noise: {read_dn: 1.0, shot_dn: 0.02}
-    blur: {sigma_px: 0.5}
+    blur: {sigma_px: 0.5, sigma_y_px: 0.3}
     jpeg: {quality: 95, sampling: "4:2:2"}
     sizes:
-      - {size: [320, 240], read_dn: 2.0, shot_dn: 0.03, blur_px: 0.6}
+      - {size: [320, 240], read_dn: 2.0, shot_dn: 0.03, blur_px: 0.6, blur_y_px: 0.4}
 
 The same image and the same generator state give the same output, bit for bit.
 """
@@ -166,15 +169,19 @@ def noise(
     return x + cv2.sqrt(var).reshape(x.shape) * rng.standard_normal(x.shape, dtype=np.float32)
 
 
-def blur(image: np.ndarray, *, sigma_px: float) -> np.ndarray:
-    """``image`` smoothed by a Gaussian of ``sigma_px`` (0: unchanged), float32."""
-    if sigma_px < 0:
-        raise ValueError(f"sigma_px must be >= 0, got {sigma_px}")
+def blur(image: np.ndarray, *, sigma_px: float, sigma_y_px: float | None = None) -> np.ndarray:
+    """``image`` smoothed by a Gaussian of ``sigma_px`` across and ``sigma_y_px`` down
+    (``sigma_px`` if None; 0: unchanged along that axis), float32."""
+    sy = sigma_px if sigma_y_px is None else sigma_y_px
+    if sigma_px < 0 or sy < 0:
+        raise ValueError(f"sigma_px and sigma_y_px must be >= 0, got {sigma_px}, {sy}")
     x = np.asarray(image, np.float32)
-    if sigma_px == 0:
+    if sigma_px == 0 and sy == 0:
         return x
-    k = 2 * int(np.ceil(3.0 * sigma_px)) + 1
-    return cv2.GaussianBlur(x, (k, k), sigma_px, borderType=cv2.BORDER_REFLECT)
+    kx = 2 * int(np.ceil(3.0 * sigma_px)) + 1
+    ky = 2 * int(np.ceil(3.0 * sy)) + 1
+    # A 1-tap kernel leaves its axis unchanged whatever the sigma OpenCV gives it.
+    return cv2.GaussianBlur(x, (kx, ky), sigma_px, sigmaY=sy, borderType=cv2.BORDER_REFLECT)
 
 
 JPEG_SAMPLINGS = {
@@ -227,12 +234,14 @@ _DRAWS = sum(len(v) for v in RANDOMISATION_SD.values())
 
 @dataclass(frozen=True)
 class SizeNoise:
-    """The noise and blur fitted at one image size (``blur_px`` in its own pixels)."""
+    """The noise and blur fitted at one image size (the blur in its own pixels: across,
+    and down, ``blur_y_px``, which is ``blur_px`` when None)."""
 
     image_size: tuple[int, int]
     read_dn: float
     shot_dn: float
     blur_px: float
+    blur_y_px: float | None = None
 
 
 @dataclass(frozen=True)
@@ -252,8 +261,9 @@ class SensorModel:
     white_balance, black : (float, float, float)
     gamma : float
     read_dn, shot_dn : float
-    blur_px : float
-        At the reference size; used at sizes ``sizes`` does not list.
+    blur_px, blur_y_px : float
+        Across and down (``blur_y_px`` None: as ``blur_px``), at the reference size;
+        used at sizes ``sizes`` does not list.
     jpeg_quality : int
     jpeg_sampling : str
         ``4:4:4``, ``4:2:2`` or ``4:2:0``.
@@ -274,6 +284,7 @@ class SensorModel:
     read_dn: float = 0.0
     shot_dn: float = 0.0
     blur_px: float = 0.0
+    blur_y_px: float | None = None
     jpeg_quality: int = 95
     jpeg_sampling: str = "4:2:0"
     sizes: tuple[SizeNoise, ...] = ()
@@ -308,7 +319,8 @@ class SensorModel:
             if n.image_size == tuple(image_size):
                 return n
         s = self.scale(image_size)
-        return SizeNoise(tuple(image_size), self.read_dn, self.shot_dn, self.blur_px * s)  # type: ignore[arg-type]
+        by = None if self.blur_y_px is None else self.blur_y_px * s
+        return SizeNoise(tuple(image_size), self.read_dn, self.shot_dn, self.blur_px * s, by)  # type: ignore[arg-type]
 
     def apply(self, image: np.ndarray, rng: np.random.Generator) -> np.ndarray:
         """``image (H, W, 3) uint8`` BGR as this camera would see it: lens, light,
@@ -326,7 +338,7 @@ class SensorModel:
         )
         n = self.noise_at((w, h))
         x = noise(x, rng, read_dn=n.read_dn, shot_dn=n.shot_dn)
-        x = blur(x, sigma_px=n.blur_px)
+        x = blur(x, sigma_px=n.blur_px, sigma_y_px=n.blur_y_px)
         return jpeg(x, quality=self.jpeg_quality, sampling=self.jpeg_sampling)
 
     def randomised(self, rng: np.random.Generator, spread: float) -> SensorModel:
@@ -345,7 +357,8 @@ class SensorModel:
           by 0.0016, 0.0083, 0.0061.  The matrix is kept: fitted per robot it
           trades off against the gamma, and the white balance carries the cast;
         - noise: ``read_dn`` by 11 % and ``shot_dn`` by 71 % of their values;
-        - blur: by 0.041 px (at 160x120, scaled by width at each size);
+        - blur: by 0.041 px, across and down alike (at 160x120, scaled by width at
+          each size);
         - JPEG: the quality by 3 (the robots agree, at 94; 3 is a choice, not a
           measurement); the chroma sampling is kept.
 
@@ -370,10 +383,17 @@ class SensorModel:
         shot = max(0.0, 1.0 + float(d["shot_rel"][0]))
         blur = float(d["blur_px"][0])
 
+        def moved(b: float | None, s: float) -> float | None:
+            return None if b is None else min(100.0, max(0.0, b + blur * s))
+
         def at(n: SizeNoise) -> SizeNoise:
-            b = min(100.0, max(0.0, n.blur_px + blur * self.scale(n.image_size)))
+            s = self.scale(n.image_size)
             return SizeNoise(
-                n.image_size, min(255.0, n.read_dn * read), min(255.0, n.shot_dn * shot), b
+                n.image_size,
+                min(255.0, n.read_dn * read),
+                min(255.0, n.shot_dn * shot),
+                float(moved(n.blur_px, s)),  # type: ignore[arg-type]
+                moved(n.blur_y_px, s),
             )
 
         t3 = lambda a: (float(a[0]), float(a[1]), float(a[2]))  # noqa: E731
@@ -391,7 +411,8 @@ class SensorModel:
             black=t3(np.clip(np.asarray(self.black) + d["black"], 0.0, 0.999)),
             read_dn=min(255.0, self.read_dn * read),
             shot_dn=min(255.0, self.shot_dn * shot),
-            blur_px=min(100.0, max(0.0, self.blur_px + blur)),
+            blur_px=float(moved(self.blur_px, 1.0)),  # type: ignore[arg-type]
+            blur_y_px=moved(self.blur_y_px, 1.0),
             jpeg_quality=int(np.clip(round(self.jpeg_quality + d["jpeg_quality"][0]), 1, 100)),
             sizes=tuple(at(n) for n in self.sizes),
         )
@@ -417,6 +438,8 @@ class SensorModel:
         }
         d["noise"] = {"read_dn": r(self.read_dn), "shot_dn": r(self.shot_dn)}
         d["blur"] = {"sigma_px": r(self.blur_px)}
+        if self.blur_y_px is not None:
+            d["blur"]["sigma_y_px"] = r(self.blur_y_px)
         d["jpeg"] = {"quality": int(self.jpeg_quality), "sampling": self.jpeg_sampling}
         if self.sizes:
             d["sizes"] = [
@@ -425,6 +448,7 @@ class SensorModel:
                     "read_dn": r(n.read_dn),
                     "shot_dn": r(n.shot_dn),
                     "blur_px": r(n.blur_px),
+                    **({} if n.blur_y_px is None else {"blur_y_px": r(n.blur_y_px)}),
                 }
                 for n in self.sizes
             ]
@@ -480,6 +504,7 @@ class _Noise(Schema):
 class _Blur(Schema):
     say_kind: ClassVar[SayKind] = "for a wrong type"
     sigma_px: float = Field(0.0, ge=0, le=100, allow_inf_nan=False)
+    sigma_y_px: float | None = Field(None, ge=0, le=100, allow_inf_nan=False)
 
 
 class _Jpeg(Schema):
@@ -494,6 +519,7 @@ class _Size(Schema):
     read_dn: float = Field(ge=0, le=255, allow_inf_nan=False)
     shot_dn: float = Field(ge=0, le=255, allow_inf_nan=False)
     blur_px: float = Field(ge=0, le=100, allow_inf_nan=False)
+    blur_y_px: float | None = Field(None, ge=0, le=100, allow_inf_nan=False)
 
     @field_validator("size")
     @classmethod
@@ -572,10 +598,12 @@ def sensor_from_dict(d: object, *, source: str = "<dict>") -> SensorModel:
         read_dn=f.noise.read_dn,
         shot_dn=f.noise.shot_dn,
         blur_px=f.blur.sigma_px,
+        blur_y_px=f.blur.sigma_y_px,
         jpeg_quality=f.jpeg.quality,
         jpeg_sampling=f.jpeg.sampling,
         sizes=tuple(
-            SizeNoise((n.size[0], n.size[1]), n.read_dn, n.shot_dn, n.blur_px) for n in f.sizes
+            SizeNoise((n.size[0], n.size[1]), n.read_dn, n.shot_dn, n.blur_px, n.blur_y_px)
+            for n in f.sizes
         ),
     )
 

@@ -24,8 +24,11 @@ is fitted to what the real camera shows:
 - the noise: the median local standard deviation in flat regions, dark and
   bright, of the real image, matched by the modelled render's (after blur and
   JPEG, which lower it);
-- the blur: the sharpness (mean absolute Laplacian over mean gradient) of the
-  grid's region, matched the same way;
+- the blur: the sharpness along each axis (mean absolute second difference
+  over mean absolute first difference of the grey level, across and down) of
+  the grid's region, matched the same way, across and down apart: the real
+  images are softer across than down, and a blur alike both ways, matched to
+  their mean sharpness, blurred the far rows' pucks into each other;
 - the JPEG quality and chroma sampling: read from the real files' quantisation
   tables (the IJG quality whose tables they are) and frame headers; the
   blockiness of real and modelled images is reported beside them.
@@ -272,12 +275,19 @@ def flat_noise(image: np.ndarray, *, bright_dn: float = 120.0) -> tuple[float, f
     )
 
 
-def sharpness(image: np.ndarray, region: np.ndarray) -> float:
-    """Mean absolute Laplacian over mean gradient magnitude inside ``region``."""
+def sharpness(image: np.ndarray, region: np.ndarray) -> tuple[float, float]:
+    """The sharpness across (u) and down (v) inside ``region``: along each axis, the
+    mean absolute second difference of the grey level over its mean absolute first
+    difference (higher: sharper; a blur lowers it, noise raises it)."""
     g = image.astype(np.float32).mean(axis=2)
-    lap = np.abs(cv2.Laplacian(g, cv2.CV_32F))
-    grad = np.hypot(cv2.Sobel(g, cv2.CV_32F, 1, 0), cv2.Sobel(g, cv2.CV_32F, 0, 1))
-    return float(lap[region].mean() / max(grad[region].mean(), 1e-6))
+    out = []
+    for axis in (1, 0):
+        d1 = np.abs(np.diff(g, axis=axis))
+        d2 = np.abs(np.diff(g, 2, axis=axis))
+        m1 = region[:, :-1] if axis else region[:-1]
+        m2 = region[:, 1:-1] if axis else region[1:-1]
+        out.append(float(d2[m2].mean() / max(float(d1[m1].mean()), 1e-6)))
+    return out[0], out[1]
 
 
 def sample_colours(image: np.ndarray, uv: np.ndarray, radius_px: float) -> np.ndarray:
@@ -540,9 +550,10 @@ def _modelled(model: SensorModel, clean: Sequence[GridView], seed: int) -> list[
 
 
 def _mean_stats(images: Sequence[np.ndarray], regions: Sequence[np.ndarray]) -> np.ndarray:
-    """Mean over images of ``(dark noise, bright noise, sharpness, blockiness)``."""
+    """Mean over images of ``(dark noise, bright noise, sharpness across, sharpness down,
+    blockiness)``."""
     rows = [
-        (*flat_noise(im), sharpness(im, reg), blockiness(im))
+        (*flat_noise(im), *sharpness(im, reg), blockiness(im))
         for im, reg in zip(images, regions, strict=True)
     ]
     return np.nanmean(np.array(rows, float), axis=0)
@@ -564,24 +575,31 @@ def fit_noise_blur(
             sb = max(sb, 0.3) * target[1] / max(got[1], 1e-3)
             shot = max(sb**2 - sd**2, 0.0) / (bright_level - dark_dn)
             model = replace(model, read_dn=float(sd), shot_dn=float(shot))
-        model = replace(model, blur_px=_best_blur(model, clean, target[2], seed))
+        model = _best_blur(model, clean, target[2:4], seed)
     got = _mean_stats(_modelled(model, clean, seed), [v.grid for v in clean])
     return model, target, got
 
 
-def _best_blur(model: SensorModel, clean: Sequence[GridView], target: float, seed: int) -> float:
-    """The blur (reference px, in steps of 0.05) whose modelled sharpness is nearest ``target``."""
+def _best_blur(
+    model: SensorModel, clean: Sequence[GridView], target: np.ndarray, seed: int
+) -> SensorModel:
+    """The model with the blur across and down (reference px, in steps of 0.05) whose
+    modelled sharpness along each axis is nearest ``target`` (across, down): each axis
+    searched in turn, the other held, twice over."""
     sigmas = np.arange(0.0, 1.51, 0.05)
-    errs = [
-        abs(
-            _mean_stats(
-                _modelled(replace(model, blur_px=float(s)), clean, seed), [v.grid for v in clean]
-            )[2]
-            - target
-        )
-        for s in sigmas
-    ]
-    return float(sigmas[int(np.argmin(errs))])
+    regions = [v.grid for v in clean]
+    by = model.blur_px if model.blur_y_px is None else model.blur_y_px
+    bx = model.blur_px
+    for _ in range(2):
+        for k in (0, 1):
+            errs = []
+            for s in sigmas:
+                trial = (float(s), by) if k == 0 else (bx, float(s))
+                m = replace(model, blur_px=trial[0], blur_y_px=trial[1])
+                errs.append(abs(_mean_stats(_modelled(m, clean, seed), regions)[2 + k] - target[k]))
+            best = float(sigmas[int(np.argmin(errs))])
+            bx, by = (best, by) if k == 0 else (bx, best)
+    return replace(model, blur_px=bx, blur_y_px=by)
 
 
 def fit_circle(real: Sequence[GridView]) -> tuple[list[tuple[float, float, float]], dict]:
@@ -684,10 +702,12 @@ def fit_sensor(
         "noise_dark_model_dn": got[0],
         "noise_bright_real_dn": target[1],
         "noise_bright_model_dn": got[1],
-        "sharpness_real": target[2],
-        "sharpness_model": got[2],
-        "blockiness_real": target[3],
-        "blockiness_model": got[3],
+        "sharpness_u_real": target[2],
+        "sharpness_u_model": got[2],
+        "sharpness_v_real": target[3],
+        "sharpness_v_model": got[3],
+        "blockiness_real": target[4],
+        "blockiness_model": got[4],
     }
     return SensorFit(model, {k: float(v) for k, v in residuals.items()})
 
@@ -731,14 +751,12 @@ def fit_srv1(
     for size in noise_sizes:
         real = [real_view(data_dir / f"robot{r}", size)[0] for r in robots]
         at = fit_noise_blur(fit.model, real, [sim_view(size)] * len(real))
-        sizes.append(
-            SizeNoise(
-                size, at[0].read_dn, at[0].shot_dn, at[0].blur_px * size[0] / REFERENCE_SIZE[0]
-            )
-        )
+        s = size[0] / REFERENCE_SIZE[0]
+        by = at[0].blur_px if at[0].blur_y_px is None else at[0].blur_y_px
+        sizes.append(SizeNoise(size, at[0].read_dn, at[0].shot_dn, at[0].blur_px * s, by * s))
         tag = f"{size[0]}x{size[1]}"
         for k, (want, got) in enumerate(zip(at[1], at[2], strict=True)):
-            name = ("noise_dark", "noise_bright", "sharpness", "blockiness")[k]
+            name = ("noise_dark", "noise_bright", "sharpness_u", "sharpness_v", "blockiness")[k]
             unit = "_dn" if k < 2 else ""
             residuals[f"{name}_real{unit}_{tag}"] = float(want)
             residuals[f"{name}_model{unit}_{tag}"] = float(got)
@@ -760,8 +778,9 @@ def _caption(fit: SensorFit) -> str:
         )
         + f"Flat-region noise (DN) real/modelled: dark {r['noise_dark_real_dn']:.2f}/"
         f"{r['noise_dark_model_dn']:.2f}, bright {r['noise_bright_real_dn']:.2f}/"
-        f"{r['noise_bright_model_dn']:.2f}; sharpness {r['sharpness_real']:.3f}/"
-        f"{r['sharpness_model']:.3f}; blockiness {r['blockiness_real']:.3f}/"
+        f"{r['noise_bright_model_dn']:.2f}; sharpness across {r['sharpness_u_real']:.3f}/"
+        f"{r['sharpness_u_model']:.3f}, down {r['sharpness_v_real']:.3f}/"
+        f"{r['sharpness_v_model']:.3f}; blockiness {r['blockiness_real']:.3f}/"
         f"{r['blockiness_model']:.3f}; JPEG quality {fit.model.jpeg_quality}, "
         f"{fit.model.jpeg_sampling}."
         + "".join(_size_caption(r, n.image_size) for n in fit.model.sizes)
@@ -773,8 +792,10 @@ def _size_caption(r: dict[str, float], size: tuple[int, int]) -> str:
     return (
         f"\nAt {t}, real/modelled: noise dark {r[f'noise_dark_real_dn_{t}']:.2f}/"
         f"{r[f'noise_dark_model_dn_{t}']:.2f}, bright {r[f'noise_bright_real_dn_{t}']:.2f}/"
-        f"{r[f'noise_bright_model_dn_{t}']:.2f} DN; sharpness {r[f'sharpness_real_{t}']:.3f}/"
-        f"{r[f'sharpness_model_{t}']:.3f}; blockiness {r[f'blockiness_real_{t}']:.3f}/"
+        f"{r[f'noise_bright_model_dn_{t}']:.2f} DN; sharpness across "
+        f"{r[f'sharpness_u_real_{t}']:.3f}/{r[f'sharpness_u_model_{t}']:.3f}, down "
+        f"{r[f'sharpness_v_real_{t}']:.3f}/{r[f'sharpness_v_model_{t}']:.3f}; blockiness "
+        f"{r[f'blockiness_real_{t}']:.3f}/"
         f"{r[f'blockiness_model_{t}']:.3f}."
     )
 
