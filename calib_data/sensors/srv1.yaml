@@ -1,6 +1,6 @@
 format: cachecons-sensor/1
 name: srv1
-description: The SRV-1 camera, fitted by tools.calibration.sensor_fit to the grid images of robots 113,
+description: The srv1 camera, fitted by tools.calibration.sensor_fit to the grid images of robots 113,
   114, 115 at 320x240 against the simulator's render of the same grid.
 reference_size: [160, 120]
 lens:

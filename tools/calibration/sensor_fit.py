@@ -854,19 +854,32 @@ def main(argv: Sequence[str] | None = None) -> int:
         metavar="PATH",
         help="where the figure goes (default: %(default)s)",
     )
+    p.add_argument(
+        "--robots",
+        type=int,
+        nargs="+",
+        default=list(ROBOTS),
+        metavar="N",
+        help="the robots whose folders (DIR/robotN/) hold the grid images, clicks and gripper "
+        "masks (default: %(default)s)",
+    )
+    p.add_argument("--name", default="srv1", help="the model's name (default: %(default)s)")
     args = p.parse_args(argv)
-    if not (args.data / f"robot{ROBOTS[0]}").is_dir():
-        p.error(f"no SRV-1 data at {args.data} (robot{ROBOTS[0]}/ missing)")
-    fit, real, clean = fit_srv1(args.data, noise_sizes=SIZES)
+    robots = tuple(args.robots)
+    for r in robots:
+        if not (args.data / f"robot{r}").is_dir():
+            p.error(f"no camera data at {args.data} (robot{r}/ missing)")
+    fit, real, clean = fit_srv1(args.data, robots=robots, noise_sizes=SIZES)
+    fit = SensorFit(replace(fit.model, name=args.name), fit.residuals)
     text = fit.model.to_yaml(
-        description=f"The SRV-1 camera, fitted by tools.calibration.sensor_fit to the grid "
-        f"images of robots {', '.join(map(str, ROBOTS))} at {FIT_SIZE[0]}x{FIT_SIZE[1]} "
+        description=f"The {args.name} camera, fitted by tools.calibration.sensor_fit to the "
+        f"grid images of robots {', '.join(map(str, robots))} at {FIT_SIZE[0]}x{FIT_SIZE[1]} "
         "against the simulator's render of the same grid.",
         residuals=fit.residuals,
     )
     args.yaml.parent.mkdir(parents=True, exist_ok=True)
     C.write_file_atomic(args.yaml, text.encode())
-    write_figure(args.figure, fit, real, clean, ROBOTS)
+    write_figure(args.figure, fit, real, clean, robots)
     print(_caption(fit))
     print(f"model: {args.yaml}\nfigure: {args.figure}")
     return 0
