@@ -222,3 +222,27 @@ def test_a_cachecons_trial_through_the_srv1_model_sees_pucks(tmp_path, monkeypat
     assert cfg.behaviour.name == "cachecons"
     assert run_trial(cfg, tmp_path / "t").summary["status"] == "complete"
     assert len(seen) == 20 and max(seen) > 0  # sensed once per step
+
+
+def test_a_learning_environment_draws_its_sensor_per_episode_from_the_episode_seed():
+    gymnasium = pytest.importorskip("gymnasium")
+    import tools.rl  # noqa: F401  (registers the environment)
+
+    env = gymnasium.make(
+        "cachecons/Sorting-v0",
+        pucks={"count": 4, "colours": 2},
+        robots={"count": 1},
+        max_steps=3,
+        camera={"type": "rendered", "sensor": "srv1", "sensor_spread": 1.0},
+        platform={"params": {"palette": "srv1"}},
+    )
+    try:
+        sim = env.unwrapped.world.platform
+        drawn = {}
+        for seed in (1, 2, 1):
+            env.reset(seed=seed)
+            drawn.setdefault(seed, []).append(sim.sensor)
+        assert drawn[1][0] == drawn[1][1]  # the same episode seed, the same camera
+        assert drawn[1][0] != drawn[2][0]  # another episode, another camera
+    finally:
+        env.close()
