@@ -182,30 +182,25 @@ def test_synth_grid_refuses_an_unknown_sensor(tmp_path, capsys):
 
 
 def test_fit_sensor_runs_the_fit_with_the_options_given(monkeypatch, capsys):
+    from pathlib import Path
+
     from tools.calibration import sensor_fit
 
     calls = []
-    monkeypatch.setattr(sensor_fit, "main", lambda argv: calls.append(argv) or 0)
+    monkeypatch.setattr(sensor_fit, "run", lambda args, p: calls.append(vars(args)) or 0)
     assert cli.main(["fit-sensor"]) == 0
-    assert cli.main(["fit-sensor", "--data", "d", "--figure", "f.png"]) == 0
-    assert calls == [[], ["--data", "d", "--figure", "f.png"]]
+    assert cli.main(["fit-sensor", "--data", "d", "--robots", "7", "8", "--name", "cam"]) == 0
+    assert calls[0]["data"] == Path("../shared/srv1_data") and calls[0]["robots"] == [113, 114, 115]
+    assert (calls[1]["data"], calls[1]["robots"], calls[1]["name"]) == (Path("d"), [7, 8], "cam")
     with pytest.raises(SystemExit):
         cli.main(["fit-sensor", "--help"])
-    out = capsys.readouterr().out
-    assert "usage: cachecons fit-sensor" in out
-    for option in ("--data DIR", "--yaml PATH", "--figure PATH"):
-        assert option in out
-
-
-def test_fit_sensor_has_the_fits_own_options(capsys):
-    from tools.calibration import sensor_fit
-
+    ours = capsys.readouterr().out
+    assert "usage: cachecons fit-sensor" in ours
     with pytest.raises(SystemExit):
         sensor_fit.main(["--help"])
     theirs = capsys.readouterr().out
-    for option, metavar, what in cli._FIT_SENSOR_OPTIONS:
-        assert f"{option} {metavar}" in theirs
-        assert what.split("(default: ")[1].rstrip(")") in " ".join(theirs.split())
+    ours_options = ours.split("options:")[1].replace("  -v, --verbose       more log output\n", "")
+    assert ours_options == theirs.split("options:")[1]  # one set of options, the fit's
 
 
 def test_a_cachecons_trial_through_the_srv1_model_sees_pucks(tmp_path, monkeypatch):

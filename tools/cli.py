@@ -50,42 +50,19 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _add_fit_sensor(sub: argparse._SubParsersAction) -> None:
-    """``cachecons fit-sensor``: :func:`tools.calibration.sensor_fit.main`.
+    """``cachecons fit-sensor``: :func:`tools.calibration.sensor_fit.run`, with its options."""
+    from tools.calibration import sensor_fit
 
-    Each option given is passed on to it as given; an option left out takes
-    the fit's own default."""
     p = sub.add_parser(
         "fit-sensor",
         help="fit the SRV-1 camera sensor model to the real robots' grid images "
         "(writes its YAML and a side-by-side figure)",
-        description="Fit the SRV-1 camera sensor model to the stored grid images of robots "
-        "113-115 against the simulator's render of the same grid, and write the model's YAML "
-        "and a side-by-side figure (real | clean render | modelled render) with the fit's "
-        "residuals in its caption.  The default paths are relative to the working directory: "
-        "run it from the project's folder.",
+        description=sensor_fit.DESCRIPTION
+        + "  The default paths are relative to the working directory: run it from the "
+        "project's folder.",
     )
-    for option, metavar, what in _FIT_SENSOR_OPTIONS:
-        p.add_argument(option, default=argparse.SUPPRESS, metavar=metavar, help=what)
-    p.set_defaults(func=_fit_sensor)
-
-
-_FIT_SENSOR_OPTIONS = (
-    ("--data", "DIR", "the real SRV-1 data, read in place (default: ../shared/srv1_data)"),
-    ("--yaml", "PATH", "where the model goes (default: calib_data/sensors/srv1.yaml)"),
-    ("--figure", "PATH", "where the figure goes (default: docs/camera_srv1.png)"),
-)
-"""``tools.calibration.sensor_fit.main``'s options, what they take and their defaults."""
-
-
-def _fit_sensor(args: argparse.Namespace) -> int:
-    from tools.calibration import sensor_fit
-
-    argv = []
-    for option, _, _ in _FIT_SENSOR_OPTIONS:
-        value = getattr(args, option[2:], None)
-        if value is not None:
-            argv += [option, value]
-    return sensor_fit.main(argv)
+    sensor_fit.add_arguments(p)
+    p.set_defaults(func=lambda args: sensor_fit.run(args, p))
 
 
 def pin_numerical_threads() -> None:

@@ -825,14 +825,15 @@ def write_figure(
     plt.close(fig)
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """Fit the SRV-1 sensor model and write its YAML and figure (see ``--help``)."""
-    p = argparse.ArgumentParser(
-        prog="sensor-fit",
-        description="Fit the SRV-1 sensor model to the stored grid images of robots 113-115 "
-        "against the simulator's render of the same grid, and write the model's YAML and a "
-        "side-by-side figure (real | clean render | modelled render).",
-    )
+DESCRIPTION = (
+    "Fit the SRV-1 sensor model to the stored grid images of robots 113-115 against the "
+    "simulator's render of the same grid, and write the model's YAML and a side-by-side "
+    "figure (real | clean render | modelled render)."
+)
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    """The fit's options, for :func:`main` and for ``cachecons fit-sensor``."""
     p.add_argument(
         "--data",
         type=Path,
@@ -864,7 +865,17 @@ def main(argv: Sequence[str] | None = None) -> int:
         "masks (default: %(default)s)",
     )
     p.add_argument("--name", default="srv1", help="the model's name (default: %(default)s)")
-    args = p.parse_args(argv)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Fit the SRV-1 sensor model and write its YAML and figure (see ``--help``)."""
+    p = argparse.ArgumentParser(prog="sensor-fit", description=DESCRIPTION)
+    add_arguments(p)
+    return run(p.parse_args(argv), p)
+
+
+def run(args: argparse.Namespace, p: argparse.ArgumentParser) -> int:
+    """Fit with the options parsed by ``p`` (which reports a bad one) and write the outputs."""
     robots = tuple(args.robots)
     for r in robots:
         if not (args.data / f"robot{r}").is_dir():
