@@ -321,17 +321,11 @@ def test_randomised_draws_in_range_and_valid(spread):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize(
-    ("size", "seeds", "least"), [((320, 240), (0, 1, 2), 28), ((160, 120), (0, 1, 2), 27)]
-)
-def test_find_grid_with_the_srv1_palette_on_the_modelled_grid(size, seeds, least):
-    """The real robots' palette finds the grid's pucks on the modelled render of the grid.
-
-    At 160x120 the render's far pucks are smaller than the real cameras show them
-    (the simulated lens puts the grid's far rows 3 px apart where the robots' show
-    them 4-5 px apart, and their tops a pixel tall against 2-3), and one of them is
-    left unsure on some seeds: 27 is what the model honestly gives there.
-    """
+@pytest.mark.parametrize(("size", "seeds"), [((320, 240), (0, 1, 2)), ((160, 120), (0, 1, 2, 3))])
+def test_find_grid_with_the_srv1_palette_on_the_modelled_grid(size, seeds):
+    """The real robots' palette finds all 28 of the grid's pucks on the modelled render
+    of the grid, whatever the noise's seed."""
+    least = 28
     from visionmap.gridfind import find_grid
     from visionmap.palette import builtin_palette_path, load_palette
 
@@ -341,3 +335,19 @@ def test_find_grid_with_the_srv1_palette_on_the_modelled_grid(size, seeds, least
     for seed in seeds:
         found = find_grid(model.apply(clean.image, np.random.default_rng(seed)), palette=palette)
         assert len(found.used()) >= least, (seed, found.report_lines())
+
+
+def test_the_byte_normals_are_the_normals_quantiles_at_their_bytes():
+    """standard_normal_bytes against the slow, obvious draw: the same bytes through the
+    inverse normal CDF at each byte's level, scaled to unit variance."""
+    from statistics import NormalDist
+
+    shape = (7, 11, 3)
+    got = S.standard_normal_bytes(np.random.default_rng(5), shape)
+    raw = np.frombuffer(np.random.default_rng(5).bytes(7 * 11 * 3), dtype=np.uint8)
+    levels = np.array([NormalDist().inv_cdf((k + 0.5) / 256) for k in range(256)])
+    want = (levels / levels.std())[raw].reshape(shape)
+    np.testing.assert_allclose(got, want, rtol=1e-6, atol=1e-6)
+    big = S.standard_normal_bytes(np.random.default_rng(6), (400_000,))
+    assert abs(float(big.mean())) < 0.01 and abs(float(big.std()) - 1.0) < 0.01
+    assert float(np.abs(big).max()) < 2.9  # the quantiles stop at the 1/512 tails

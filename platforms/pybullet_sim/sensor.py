@@ -64,6 +64,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
 from pathlib import Path
+from statistics import NormalDist
 from typing import Annotated, Any, ClassVar, Literal
 
 import cv2
@@ -152,13 +153,38 @@ def light(
     return cv2.pow(np.clip(y, 0.0, 1.0), 1.0 / float(gamma)) * np.float32(255.0)
 
 
+def _unit_normal_quantiles(levels: int = 256) -> np.ndarray:
+    """The standard normal's quantiles at ``(k + 0.5) / levels``, scaled to unit variance."""
+    q = np.array([NormalDist().inv_cdf((k + 0.5) / levels) for k in range(levels)])
+    return (q / q.std()).astype(np.float32)
+
+
+NORMAL_QUANTILES = _unit_normal_quantiles()
+"""The table :func:`standard_normal_bytes` draws from (256 float32 values)."""
+
+
+def standard_normal_bytes(rng: np.random.Generator, shape: tuple[int, ...]) -> np.ndarray:
+    """Normal noise of unit variance, ``shape`` float32: one random byte per value, read
+    through the normal's 256 quantiles (:data:`NORMAL_QUANTILES`).
+
+    Why: an image's worth of ``Generator.standard_normal`` was most of the model's
+    cost per frame; random bytes and a table lookup cost about a fifth.  The draws
+    are the normal's quantiles at 256 equally likely levels: the same variance, and
+    no value beyond 2.9 standard deviations (0.4 % of a true normal's lie there, a
+    few DN at the SRV-1's noise levels).
+    """
+    n = int(np.prod(shape))
+    raw = np.frombuffer(rng.bytes(n), dtype=np.uint8).reshape(n, 1)
+    return cv2.LUT(raw, NORMAL_QUANTILES).reshape(shape)
+
+
 def noise(
     image: np.ndarray, rng: np.random.Generator, *, read_dn: float, shot_dn: float
 ) -> np.ndarray:
     """``image`` (0..255) plus Gaussian noise of variance ``read_dn**2 + shot_dn * level``.
 
-    The noise is drawn from ``rng`` (one standard normal per pixel and channel,
-    float32); no other random state is used.
+    The noise is drawn from ``rng`` (:func:`standard_normal_bytes`, one value per
+    pixel and channel); no other random state is used.
     """
     if read_dn < 0 or shot_dn < 0:
         raise ValueError(f"read_dn and shot_dn must be >= 0, got {read_dn}, {shot_dn}")
@@ -166,7 +192,7 @@ def noise(
     if read_dn == 0 and shot_dn == 0:
         return x.copy()
     var = np.float32(read_dn * read_dn) + np.float32(shot_dn) * np.clip(x, 0.0, None)
-    return x + cv2.sqrt(var).reshape(x.shape) * rng.standard_normal(x.shape, dtype=np.float32)
+    return x + cv2.sqrt(var).reshape(x.shape) * standard_normal_bytes(rng, x.shape)
 
 
 def blur(image: np.ndarray, *, sigma_px: float, sigma_y_px: float | None = None) -> np.ndarray:

@@ -496,6 +496,10 @@ def fit_vignette(samples: _Samples) -> tuple[float, float]:
     return float(c[1] / c[0]), float(c[2] / c[0])
 
 
+NO_CLIP_WEIGHT = 1000.0
+"""Residual (DN-like units) per unit of a mixed colour below 0 in :func:`fit_light`."""
+
+
 def fit_light(
     samples: _Samples, vignette: tuple[float, float]
 ) -> tuple[np.ndarray, dict[str, float]]:
@@ -506,14 +510,24 @@ def fit_light(
     The render has few distinct colours, and the residual changes little with the
     gamma (by 7 % from 0.4 to 2.2 on the SRV-1 images), so the gamma is held in
     ``GAMMA_RANGE`` and pulled weakly toward 1 (``GAMMA_PRIOR_DN`` of residual per
-    unit, each class weighing 1)."""
+    unit, each class weighing 1).
+
+    No colour of the render may need the clip at 0 after the mix (a penalty of
+    ``NO_CLIP_WEIGHT`` per unit below 0): a free fit makes the red channel
+    ``2.3 R - 1.3 B``, which clips the render's blue-and-white edge pixels to a
+    saturated cyan that the real camera never shows and that palettes call green."""
     counts = np.bincount(samples.cls, minlength=len(CLASSES)).astype(float)
     w = 1.0 / np.sqrt(np.maximum(counts[samples.cls], 1.0))
     vig = np.asarray(vignette, float)
 
+    g = 1.0 + vig[0] * samples.rho**2 + vig[1] * samples.rho**4
+    decoded_base = np.clip(samples.clean * g[:, None] / 255.0, 0.0, 1.0)
+
     def residuals(p: np.ndarray) -> np.ndarray:
         d = _response(np.r_[p, vig], samples.clean, samples.rho) - samples.real
-        return np.r_[(d * w[:, None]).ravel(), GAMMA_PRIOR_DN * (p[0] - 1.0)]
+        mixed = decoded_base ** p[0] @ p[1:10].reshape(3, 3).T + p[10:13]
+        unclipped = NO_CLIP_WEIGHT * np.minimum(mixed, 0.0).ravel()
+        return np.r_[(d * w[:, None]).ravel(), GAMMA_PRIOR_DN * (p[0] - 1.0), unclipped]
 
     p0 = np.r_[1.0, 0.6 * np.eye(3).ravel(), np.zeros(3)]  # unsaturated: every gradient alive
     lo = np.r_[GAMMA_RANGE[0], np.full(9, -5.0), np.zeros(3)]
