@@ -309,6 +309,25 @@ def check_calibration(cal: C.Calibration, perception: PerceptionParams) -> None:
         )
 
 
+def _warn_sim_palette(model: SensorModel) -> None:
+    log.warning(
+        "camera.sensor %s with the sim palette, which is fitted to clean renders: "
+        "pair a sensor model with its camera's palette (platform.params.palette: srv1)",
+        model.name,
+    )
+
+
+def _trial_palette(palette: Palette | None, n_colours: int) -> Palette:
+    """``palette`` (the built-in ``sim`` one by default) cut to the trial's first
+    ``n_colours`` puck colours; refuse more colours than it has."""
+    base = palette or load_palette(builtin_palette_path("sim"))
+    if n_colours > len(base.pucks):
+        raise ValueError(
+            f"n_colours must be in 1..{len(base.pucks)} (colours of the palette), got {n_colours}"
+        )
+    return base.with_colours(n_colours)
+
+
 class PyBulletSim:
     """The pybullet arena with SRV-1 robots, pucks and a camera per robot.
 
@@ -379,19 +398,9 @@ class PyBulletSim:
         self._fitted_sensor = _sensor_model(sensor, camera, sensor_spread)
         self._sensor_spread = float(sensor_spread)
         if self._fitted_sensor is not None and palette is None:
-            log.warning(
-                "camera.sensor %s with the sim palette, which is fitted to clean renders: "
-                "pair a sensor model with its camera's palette (platform.params.palette: srv1)",
-                self._fitted_sensor.name,
-            )
+            _warn_sim_palette(self._fitted_sensor)
         self.calibration = restrict(cal, self.view)
-        base_palette = palette or load_palette(builtin_palette_path("sim"))
-        if n_colours > len(base_palette.pucks):
-            raise ValueError(
-                f"n_colours must be in 1..{len(base_palette.pucks)} (colours of the palette), "
-                f"got {n_colours}"
-            )
-        self.palette = base_palette.with_colours(n_colours)
+        self.palette = _trial_palette(palette, n_colours)
         self.colours = self.palette.colours
         self.perception = perception or PerceptionParams()
         self.world = PhysicsWorld(
