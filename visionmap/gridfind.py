@@ -70,7 +70,6 @@ from typing import Annotated, Any, ClassVar, Literal
 
 import cv2
 import numpy as np
-import yaml
 from pydantic import BeforeValidator, ValidationInfo, field_validator
 from scipy.optimize import linear_sum_assignment, minimize
 from scipy.spatial import cKDTree
@@ -83,7 +82,7 @@ from visionmap.geometry import PUCK_DOT_RADIUS_M
 from visionmap.palette import Palette
 from visionmap.schema import SayKind, Schema, parse
 from visionmap.synthetic import GRID_X_M, GRID_Y_M
-from visionmap.textfile import read_utf8
+from visionmap.textfile import read_yaml_file
 
 MAX_GRID_POINTS = 400
 """The most places a layout may have (the paper's has 28)."""
@@ -291,15 +290,7 @@ def load_grid_layout(path: str | Path) -> GridLayout:
         Naming the file and the field.
     """
     p = Path(path)
-    if not p.is_file():
-        raise GridLayoutError(
-            f"{p}: " + ("is a directory, not a grid layout" if p.is_dir() else "no such file")
-        )
-    text = read_utf8(p, error=GridLayoutError)
-    try:
-        d = yaml.safe_load(text)
-    except (yaml.YAMLError, RecursionError) as e:
-        raise GridLayoutError(f"{p}: not valid YAML: {e}") from None
+    d = read_yaml_file(p, what="a grid layout", error=GridLayoutError)
     if not isinstance(d, dict):
         raise GridLayoutError(f"{p}: must be a mapping with keys 'rows' and 'columns'")
     layout_file = parse(GridLayoutFile, d, error=GridLayoutError, source=str(p))

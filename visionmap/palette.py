@@ -30,7 +30,7 @@ from visionmap import labels as L
 from visionmap.errors import InputError
 from visionmap.schema import SayKind, Schema, parse
 from visionmap.suggest import did_you_mean
-from visionmap.textfile import read_utf8
+from visionmap.textfile import read_yaml_file
 
 
 class PaletteError(InputError):
@@ -252,17 +252,8 @@ def load_palette(path: str | Path) -> Palette:
     PaletteError
         Naming the file and the field.
     """
-    p = Path(path)
-    if not p.is_file():
-        raise PaletteError(
-            f"{p}: " + ("is a directory, not a palette" if p.is_dir() else "no such file")
-        )
-    text = read_utf8(p, error=PaletteError)
-    try:
-        d = yaml.load(text, Loader=_StrictLoader)  # a SafeLoader: no Python objects
-    except (yaml.YAMLError, RecursionError) as e:
-        raise PaletteError(f"{p}: not valid YAML: {e}") from None
-    return palette_from_dict(d, source=str(p))
+    d = read_yaml_file(path, what="a palette", error=PaletteError, loader=_StrictLoader)
+    return palette_from_dict(d, source=str(Path(path)))
 
 
 class _StrictLoader(yaml.SafeLoader):

@@ -74,7 +74,7 @@ from pydantic import Field, field_validator
 
 from visionmap.errors import InputError
 from visionmap.schema import SayKind, Schema, parse
-from visionmap.textfile import read_utf8
+from visionmap.textfile import read_yaml_file
 
 FORMAT = "cachecons-sensor/1"
 """The ``format`` a sensor file names."""
@@ -642,17 +642,8 @@ def load_sensor(path: str | Path) -> SensorModel:
     SensorError
         Naming the file and the field.
     """
-    p = Path(path)
-    if not p.is_file():
-        raise SensorError(
-            f"{p}: " + ("is a directory, not a sensor model" if p.is_dir() else "no such file")
-        )
-    text = read_utf8(p, error=SensorError)
-    try:
-        d = yaml.safe_load(text)
-    except (yaml.YAMLError, RecursionError) as e:
-        raise SensorError(f"{p}: not valid YAML: {e}") from None
-    return sensor_from_dict(d, source=str(p))
+    d = read_yaml_file(path, what="a sensor model", error=SensorError)
+    return sensor_from_dict(d, source=str(Path(path)))
 
 
 def builtin_sensor_path(name: str) -> Path:
