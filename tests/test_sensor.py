@@ -351,3 +351,54 @@ def test_the_byte_normals_are_the_normals_quantiles_at_their_bytes():
     big = S.standard_normal_bytes(np.random.default_rng(6), (400_000,))
     assert abs(float(big.mean())) < 0.01 and abs(float(big.std()) - 1.0) < 0.01
     assert float(np.abs(big).max()) < 2.9  # the quantiles stop at the 1/512 tails
+
+
+@pytest.mark.parametrize(
+    ("vignette", "gamma"),
+    [((-0.04, -0.06), 0.8), ((0.3, 0.2), 2.2), ((-0.5, 0.0), 1.0)],
+    ids=["srv1-like", "gain-above-one", "linear"],
+)
+def test_fused_lens_and_light_match_the_stages(vignette, gamma):
+    """lens_light_u8 against its oracle, the two stages one after the other."""
+    model = replace(
+        S.load_sensor(S.builtin_sensor_path("srv1")),
+        vignette=vignette,
+        gamma=gamma,
+        white_balance=(1.3, 0.9, 1.1),
+    )
+    img = np.random.default_rng(3).integers(0, 256, (120, 160, 3), dtype=np.uint8)
+    slow = S.light(
+        S.lens(img, gain=model.gain((160, 120))),
+        matrix=np.asarray(model.matrix),
+        white_balance=model.white_balance,
+        black=model.black,
+        gamma=model.gamma,
+    )
+    fast = S.lens_light_u8(img, model.plan((160, 120)))
+    assert model.plan((160, 120)).gain_above_one == (vignette[0] > 0)
+    assert fast.dtype == np.float32 and fast.shape == img.shape
+    np.testing.assert_allclose(fast, slow, rtol=0, atol=1e-2)  # DN; float32 order
+
+
+def test_apply_is_the_stages_in_order():
+    """apply against lens, light, noise, blur and JPEG called one by one, same draws."""
+    model = S.load_sensor(S.builtin_sensor_path("srv1"))
+    img = np.random.default_rng(4).integers(0, 256, (240, 320, 3), dtype=np.uint8)
+    x = S.light(
+        S.lens(img, gain=model.gain((320, 240))),
+        matrix=np.asarray(model.matrix),
+        white_balance=model.white_balance,
+        black=model.black,
+        gamma=model.gamma,
+    )
+    n = model.noise_at((320, 240))
+    x = S.noise(x, np.random.default_rng(9), read_dn=n.read_dn, shot_dn=n.shot_dn)
+    x = S.blur(x, sigma_px=n.blur_px, sigma_y_px=n.blur_y_px)
+    slow = S.jpeg(x, quality=model.jpeg_quality, sampling=model.jpeg_sampling)
+    fast = model.apply(img, np.random.default_rng(9))
+    diff = np.abs(fast.astype(int) - slow.astype(int))
+    # The fused stages differ in float32's last bits, which can round a value to the
+    # other side before the JPEG; the JPEG spreads such a flip over its block.
+    assert diff.max() <= 8 and (diff > 0).mean() < 0.005
+    with pytest.raises(ValueError, match="uint8"):
+        model.apply(img.astype(np.float32), np.random.default_rng(9))

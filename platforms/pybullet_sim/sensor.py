@@ -153,6 +153,62 @@ def light(
     return cv2.pow(np.clip(y, 0.0, 1.0), 1.0 / float(gamma)) * np.float32(255.0)
 
 
+@dataclass(frozen=True)
+class FramePlan:
+    """What :func:`lens_light_u8` needs at one image size, made once per size
+    (:meth:`SensorModel.plan`)."""
+
+    decode: np.ndarray
+    """``(256,) float32``: ``(k / 255) ** gamma``."""
+    gain_gamma: np.ndarray
+    """``(H, W, 3) float32``: the lens's gain raised to ``gamma``, per channel."""
+    gain_above_one: bool
+    """Whether the gain exceeds 1 anywhere (so that the decoded level needs its clip)."""
+    mix: np.ndarray
+    """``(3, 4)``: the white-balanced matrix beside the black level."""
+    inv_gamma: float
+
+
+def frame_plan(
+    gain: np.ndarray,
+    *,
+    matrix: np.ndarray,
+    white_balance: tuple[float, float, float],
+    black: tuple[float, float, float],
+    gamma: float,
+) -> FramePlan:
+    """The :class:`FramePlan` of a lens ``gain (H, W)`` and :func:`light`'s parameters."""
+    if not gamma > 0:
+        raise ValueError(f"gamma must be > 0, got {gamma}")
+    g = np.power(np.asarray(gain, np.float64), gamma).astype(np.float32)
+    a = np.asarray(white_balance, np.float64)[:, None] * np.asarray(matrix, np.float64)
+    return FramePlan(
+        decode=np.power(np.arange(256) / 255.0, gamma).astype(np.float32),
+        gain_gamma=np.ascontiguousarray(np.repeat(g[:, :, None], 3, axis=2)),
+        gain_above_one=bool(np.max(gain) > 1.0),
+        mix=np.c_[a, np.asarray(black, np.float64)],
+        inv_gamma=1.0 / float(gamma),
+    )
+
+
+def lens_light_u8(image: np.ndarray, plan: FramePlan) -> np.ndarray:
+    """:func:`lens` then :func:`light` on a ``uint8`` image, in one pass; float32 0..255.
+
+    Why: these two stages were half the model's cost per frame.  For a gain
+    ``g >= 0``, ``clip(x g / 255, 0, 1) ** gamma == min((x / 255) ** gamma * g ** gamma, 1)``,
+    so the decode is a 256-entry table on the render's bytes and the gain is raised
+    to ``gamma`` once per image size (:class:`FramePlan`); the mix, the black level
+    and the encode are :func:`light`'s.  ``tests/test_sensor.py`` holds it to
+    ``light(lens(image))``.
+    """
+    lin = cv2.multiply(cv2.LUT(image, plan.decode), plan.gain_gamma)
+    if plan.gain_above_one:
+        np.minimum(lin, 1.0, out=lin)
+    y = cv2.transform(lin, plan.mix)
+    np.clip(y, 0.0, 1.0, out=y)
+    return cv2.pow(y, plan.inv_gamma) * np.float32(255.0)
+
+
 def _unit_normal_quantiles(levels: int = 256) -> np.ndarray:
     """The standard normal's quantiles at ``(k + 0.5) / levels``, scaled to unit variance."""
     q = np.array([NormalDist().inv_cdf((k + 0.5) / levels) for k in range(levels)])
@@ -191,8 +247,11 @@ def noise(
     x = np.asarray(image, np.float32)
     if read_dn == 0 and shot_dn == 0:
         return x.copy()
-    var = np.float32(read_dn * read_dn) + np.float32(shot_dn) * np.clip(x, 0.0, None)
-    return x + cv2.sqrt(var).reshape(x.shape) * standard_normal_bytes(rng, x.shape)
+    # One channel of H x (W * channels): OpenCV applies a scalar to every value then.
+    level = x.reshape(x.shape[0], -1)
+    var = cv2.addWeighted(cv2.max(level, 0.0), float(shot_dn), level, 0.0, read_dn * read_dn)
+    z = standard_normal_bytes(rng, level.shape)
+    return cv2.add(level, cv2.multiply(cv2.sqrt(var), z)).reshape(x.shape)
 
 
 def blur(image: np.ndarray, *, sigma_px: float, sigma_y_px: float | None = None) -> np.ndarray:
@@ -315,6 +374,7 @@ class SensorModel:
     jpeg_sampling: str = "4:2:0"
     sizes: tuple[SizeNoise, ...] = ()
     _gains: dict = field(default_factory=dict, init=False, repr=False, compare=False)
+    _plans: dict = field(default_factory=dict, init=False, repr=False, compare=False)
 
     def scale(self, image_size: tuple[int, int]) -> float:
         """The factor from the reference size to ``image_size`` (by width)."""
@@ -348,20 +408,32 @@ class SensorModel:
         by = None if self.blur_y_px is None else self.blur_y_px * s
         return SizeNoise(tuple(image_size), self.read_dn, self.shot_dn, self.blur_px * s, by)  # type: ignore[arg-type]
 
+    def plan(self, image_size: tuple[int, int]) -> FramePlan:
+        """The lens and the light at ``image_size`` (:func:`frame_plan`), made once per size."""
+        key = (int(image_size[0]), int(image_size[1]))
+        if key not in self._plans:
+            self._plans[key] = frame_plan(
+                self.gain(key),
+                matrix=np.asarray(self.matrix),
+                white_balance=self.white_balance,
+                black=self.black,
+                gamma=self.gamma,
+            )
+        return self._plans[key]
+
     def apply(self, image: np.ndarray, rng: np.random.Generator) -> np.ndarray:
         """``image (H, W, 3) uint8`` BGR as this camera would see it: lens, light,
-        noise, blur, JPEG; ``(H, W, 3) uint8``."""
-        if image.ndim != 3 or image.shape[2] != 3:
-            raise ValueError(f"image must be (H, W, 3) BGR, got shape {image.shape}")
+        noise, blur, JPEG; ``(H, W, 3) uint8``.
+
+        The lens and the light run fused (:func:`lens_light_u8`); the stages'
+        own functions are its oracle.
+        """
+        if image.ndim != 3 or image.shape[2] != 3 or image.dtype != np.uint8:
+            raise ValueError(
+                f"image must be (H, W, 3) uint8 BGR, got shape {image.shape} {image.dtype}"
+            )
         h, w = image.shape[:2]
-        x = lens(image, gain=self.gain((w, h)))
-        x = light(
-            x,
-            matrix=np.asarray(self.matrix),
-            white_balance=self.white_balance,
-            black=self.black,
-            gamma=self.gamma,
-        )
+        x = lens_light_u8(np.ascontiguousarray(image), self.plan((w, h)))
         n = self.noise_at((w, h))
         x = noise(x, rng, read_dn=n.read_dn, shot_dn=n.shot_dn)
         x = blur(x, sigma_px=n.blur_px, sigma_y_px=n.blur_y_px)
@@ -660,15 +732,18 @@ __all__ = [
     "FORMAT",
     "JPEG_SAMPLINGS",
     "RANDOMISATION_SD",
+    "FramePlan",
     "SensorError",
     "SensorFile",
     "SensorModel",
     "SizeNoise",
     "blur",
     "builtin_sensor_path",
+    "frame_plan",
     "jpeg",
     "lens",
     "lens_gain",
+    "lens_light_u8",
     "light",
     "load_sensor",
     "noise",
