@@ -8,5 +8,5 @@ base: ../standard.yaml
 conditions:
   - {label: "clean render, sim palette", behaviour.name: cachecons, camera.type: rendered, camera.sensor: none, platform.params.palette: sim}
   - {label: "SRV-1 sensor, srv1 palette", behaviour.name: cachecons, camera.type: rendered, camera.sensor: srv1, platform.params.palette: srv1}
-trials: 10
+trials: 20
 steps: 3000

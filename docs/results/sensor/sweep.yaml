@@ -2,7 +2,7 @@ format: cachecons-sweep/1
 source: configs/experiments/sensor.yaml
 description: 'CACHECONS, rendered camera: clean image with the sim palette against
   the SRV-1 sensor model with the srv1 palette'
-trials: 10
+trials: 20
 steps: 3000
 columns:
 - behaviour.name
