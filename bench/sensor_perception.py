@@ -242,6 +242,9 @@ def _modelled(
     return out
 
 
+GRID_ROW_M = 0.1016
+"""The grid's rows are 10.16 cm apart."""
+
 GRIPPER_PUCK = 24
 """The grid's near middle puck, the one in the gripper (green): the carried puck's truth."""
 
@@ -303,13 +306,40 @@ def grid_table(data: Path | None, model: SensorModel, seeds: tuple[int, ...]) ->
         f"(b) modelled render, srv1 ({len(seeds)} seeds)",
         score([truth] * len(imgs), _perceive(imgs, cal, srv1_pal), srv1_pal.colours),
     )
+    areas = {"(a) clean, sim palette": blob_areas([truth], _perceive([clean], cal, sim_pal))}
+    areas[f"(b) modelled, srv1 ({len(seeds)} seeds)"] = blob_areas(
+        [truth] * len(imgs), _perceive(imgs, cal, srv1_pal)
+    )
     if data is None:
         print("(c) real grid images: no SRV-1 data (--data)")
-        return
-    for robot in ROBOTS:
-        image, rcal, t = real_grid(data, robot, SIM_CAMERA.image_size)
-        maps = perceive_batch(image[None], rcal, srv1_pal, previous_carried=[None])
-        _line(f"(c) real robot {robot}, srv1 palette", score([t], maps, srv1_pal.colours))
+    else:
+        for robot in ROBOTS:
+            image, rcal, t = real_grid(data, robot, SIM_CAMERA.image_size)
+            maps = perceive_batch(image[None], rcal, srv1_pal, previous_carried=[None])
+            _line(f"(c) real robot {robot}, srv1 palette", score([t], maps, srv1_pal.colours))
+            areas[f"(c) real robot {robot}, srv1"] = blob_areas([t], maps)
+    rows = sorted({x for a in areas.values() for x in a})
+    print("\nMean blob area (px) of the grid's found pucks, by row (0: nearest, 10.16 cm apart)")
+    print(f"{'':38} " + " ".join(f"{f'row {x}':>9}" for x in rows))
+    for name, a in areas.items():
+        cells = (f"{np.mean(a[x]):9.1f}" if x in a else f"{'-':>9}" for x in rows)
+        print(f"{name:38} " + " ".join(cells))
+
+
+def blob_areas(truths: list[Truth], maps: list[LocalMap]) -> dict[int, list[int]]:
+    """The blob area of each truth puck's nearest report of its colour within ``MATCH_M``,
+    by the puck's grid row (0: the nearest; the simulated and real grids' robot frames
+    put the same rows about 1 cm apart)."""
+    out: dict[int, list[int]] = {}
+    for t, lm in zip(truths, maps, strict=True):
+        rep = [p for p in lm.pucks if not p.in_gripper]
+        for xy, colour in zip(t.xy, t.colour, strict=True):
+            near = [(math.dist(xy, p.xy_m), p.area_px) for p in rep if p.colour_index == colour]
+            d, area = min(near, default=(math.inf, 0))
+            if d <= MATCH_M:
+                row = round((float(xy[0]) - t.xy[:, 0].min()) / GRID_ROW_M)
+                out.setdefault(row, []).append(area)
+    return out
 
 
 def arena_tables(model: SensorModel, seeds: tuple[int, ...]) -> None:
