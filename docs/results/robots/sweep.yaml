@@ -1,5 +1,5 @@
 format: cachecons-sweep/1
-source: configs/experiments/robots.yaml
+source: /work/sweeps_wt/configs/experiments/robots.yaml
 description: PROBSEEK and CACHECONS with 1, 2, 3, 4, 7, 8 and 64 robots
 trials: 10
 steps: 20000
