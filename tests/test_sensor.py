@@ -353,6 +353,18 @@ def test_the_byte_normals_are_the_normals_quantiles_at_their_bytes():
     assert float(np.abs(big).max()) < 2.9  # the quantiles stop at the 1/512 tails
 
 
+def _lens_then_light(model, img):
+    """The oracle of the fused stages: the lens, then the light, each on its own."""
+    h, w = img.shape[:2]
+    return S.light(
+        S.lens(img, gain=model.gain((w, h))),
+        matrix=np.asarray(model.matrix),
+        white_balance=model.white_balance,
+        black=model.black,
+        gamma=model.gamma,
+    )
+
+
 @pytest.mark.parametrize(
     ("vignette", "gamma"),
     [((-0.04, -0.06), 0.8), ((0.3, 0.2), 2.2), ((-0.5, 0.0), 1.0)],
@@ -367,13 +379,7 @@ def test_fused_lens_and_light_match_the_stages(vignette, gamma):
         white_balance=(1.3, 0.9, 1.1),
     )
     img = np.random.default_rng(3).integers(0, 256, (120, 160, 3), dtype=np.uint8)
-    slow = S.light(
-        S.lens(img, gain=model.gain((160, 120))),
-        matrix=np.asarray(model.matrix),
-        white_balance=model.white_balance,
-        black=model.black,
-        gamma=model.gamma,
-    )
+    slow = _lens_then_light(model, img)
     fast = S.lens_light_u8(img, model.plan((160, 120)))
     assert model.plan((160, 120)).gain_above_one == (vignette[0] > 0)
     assert fast.dtype == np.float32 and fast.shape == img.shape
@@ -384,13 +390,7 @@ def test_apply_is_the_stages_in_order():
     """apply against lens, light, noise, blur and JPEG called one by one, same draws."""
     model = S.load_sensor(S.builtin_sensor_path("srv1"))
     img = np.random.default_rng(4).integers(0, 256, (240, 320, 3), dtype=np.uint8)
-    x = S.light(
-        S.lens(img, gain=model.gain((320, 240))),
-        matrix=np.asarray(model.matrix),
-        white_balance=model.white_balance,
-        black=model.black,
-        gamma=model.gamma,
-    )
+    x = _lens_then_light(model, img)
     n = model.noise_at((320, 240))
     x = S.noise(x, np.random.default_rng(9), read_dn=n.read_dn, shot_dn=n.shot_dn)
     x = S.blur(x, sigma_px=n.blur_px, sigma_y_px=n.blur_y_px)

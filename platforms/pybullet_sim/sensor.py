@@ -128,6 +128,20 @@ def lens(image: np.ndarray, *, gain: np.ndarray) -> np.ndarray:
     return image.astype(np.float32) * gain[:, :, None]
 
 
+def _mix(
+    matrix: np.ndarray,
+    white_balance: tuple[float, float, float],
+    black: tuple[float, float, float],
+    gamma: float,
+) -> np.ndarray:
+    """:func:`light`'s ``(3, 4)`` transform, the white-balanced matrix beside the black
+    level; refuse a gamma that is not positive."""
+    if not gamma > 0:
+        raise ValueError(f"gamma must be > 0, got {gamma}")
+    a = np.asarray(white_balance, np.float64)[:, None] * np.asarray(matrix, np.float64)
+    return np.c_[a, np.asarray(black, np.float64)]
+
+
 def light(
     image: np.ndarray,
     *,
@@ -143,13 +157,11 @@ def light(
     makes output channel ``i``), ``white_balance`` scales them and ``black``
     (linear, 0..1) is the level no light gives.
     """
-    if not gamma > 0:
-        raise ValueError(f"gamma must be > 0, got {gamma}")
-    a = np.asarray(white_balance, np.float64)[:, None] * np.asarray(matrix, np.float64)
+    mix = _mix(matrix, white_balance, black, gamma)
     x = np.asarray(image, np.float32) * np.float32(1.0 / 255.0)
     # OpenCV's pow and transform: the same arithmetic as numpy's, several times faster.
     lin = cv2.pow(np.clip(x, 0.0, 1.0), float(gamma))
-    y = cv2.transform(lin, np.c_[a, np.asarray(black, np.float64)])
+    y = cv2.transform(lin, mix)
     return cv2.pow(np.clip(y, 0.0, 1.0), 1.0 / float(gamma)) * np.float32(255.0)
 
 
@@ -178,15 +190,13 @@ def frame_plan(
     gamma: float,
 ) -> FramePlan:
     """The :class:`FramePlan` of a lens ``gain (H, W)`` and :func:`light`'s parameters."""
-    if not gamma > 0:
-        raise ValueError(f"gamma must be > 0, got {gamma}")
+    mix = _mix(matrix, white_balance, black, gamma)
     g = np.power(np.asarray(gain, np.float64), gamma).astype(np.float32)
-    a = np.asarray(white_balance, np.float64)[:, None] * np.asarray(matrix, np.float64)
     return FramePlan(
         decode=np.power(np.arange(256) / 255.0, gamma).astype(np.float32),
         gain_gamma=np.ascontiguousarray(np.repeat(g[:, :, None], 3, axis=2)),
         gain_above_one=bool(np.max(gain) > 1.0),
-        mix=np.c_[a, np.asarray(black, np.float64)],
+        mix=mix,
         inv_gamma=1.0 / float(gamma),
     )
 

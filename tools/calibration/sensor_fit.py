@@ -478,10 +478,22 @@ def _view_samples(real: GridView, clean: GridView, circle: tuple[float, float, f
 
 def _response(p: np.ndarray, clean: np.ndarray, rho: np.ndarray) -> np.ndarray:
     """The modelled colour of ``clean`` samples at ``rho`` under parameters ``p``."""
-    gamma, a, black, vig = p[0], p[1:10].reshape(3, 3), p[10:13], p[13:15]
-    g = 1.0 + vig[0] * rho**2 + vig[1] * rho**4
-    lin = np.clip(clean * g[:, None] / 255.0, 0.0, 1.0) ** gamma
-    return 255.0 * np.clip(lin @ a.T + black, 1e-9, 1.0) ** (1.0 / gamma)
+    return _encoded(_mixed(p, _lensed(clean, rho, p[13:15])), p[0])
+
+
+def _lensed(clean: np.ndarray, rho: np.ndarray, vignette: np.ndarray) -> np.ndarray:
+    """``clean`` samples at ``rho`` through the vignette, 0..1."""
+    g = 1.0 + vignette[0] * rho**2 + vignette[1] * rho**4
+    return np.clip(clean * g[:, None] / 255.0, 0.0, 1.0)
+
+
+def _mixed(p: np.ndarray, lensed: np.ndarray) -> np.ndarray:
+    """The linear colour after the mix and the black level, before its clip."""
+    return lensed ** p[0] @ p[1:10].reshape(3, 3).T + p[10:13]
+
+
+def _encoded(mixed: np.ndarray, gamma: float) -> np.ndarray:
+    return 255.0 * np.clip(mixed, 1e-9, 1.0) ** (1.0 / gamma)
 
 
 def fit_vignette(samples: _Samples) -> tuple[float, float]:
@@ -520,12 +532,11 @@ def fit_light(
     w = 1.0 / np.sqrt(np.maximum(counts[samples.cls], 1.0))
     vig = np.asarray(vignette, float)
 
-    g = 1.0 + vig[0] * samples.rho**2 + vig[1] * samples.rho**4
-    decoded_base = np.clip(samples.clean * g[:, None] / 255.0, 0.0, 1.0)
+    lensed = _lensed(samples.clean, samples.rho, vig)
 
     def residuals(p: np.ndarray) -> np.ndarray:
-        d = _response(np.r_[p, vig], samples.clean, samples.rho) - samples.real
-        mixed = decoded_base ** p[0] @ p[1:10].reshape(3, 3).T + p[10:13]
+        mixed = _mixed(p, lensed)
+        d = _encoded(mixed, p[0]) - samples.real
         unclipped = NO_CLIP_WEIGHT * np.minimum(mixed, 0.0).ravel()
         return np.r_[(d * w[:, None]).ravel(), GAMMA_PRIOR_DN * (p[0] - 1.0), unclipped]
 
