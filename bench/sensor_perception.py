@@ -227,8 +227,19 @@ def arena_scene(seed: int) -> tuple[PyBulletSim, list[np.ndarray], list[Truth]]:
     return sim, images, truths
 
 
-def _perceive(images: list[np.ndarray], cal: C.Calibration, palette: Palette) -> list[LocalMap]:
-    return perceive_batch(np.stack(images), cal, palette, previous_carried=[None] * len(images))
+def _perceive(
+    images: list[np.ndarray],
+    cal: C.Calibration,
+    palette: Palette,
+    params: PerceptionParams | None = None,
+) -> list[LocalMap]:
+    return perceive_batch(
+        np.stack(images),
+        cal,
+        palette,
+        params=params or PerceptionParams(),
+        previous_carried=[None] * len(images),
+    )
 
 
 def _modelled(

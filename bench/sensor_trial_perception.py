@@ -9,7 +9,10 @@ robots back where they were, renders each robot's view and reads it twice:
 (a) the clean render with the ``sim`` palette (what the trial itself saw);
 (b) the render through the SRV-1 sensor model with the real robots' ``srv1`` palette;
 (c) the clean render with the ``srv1`` palette (which of (b)'s losses come from the
-    palette alone).
+    palette alone);
+(d) (b) with perception's dot area (``--dot-area-m2``, the SRV-1 camera's by default):
+    blobs that hold several touching pucks are split (``visionmap.touching``);
+(e) (a) with the same dot area.
 
 A puck the render shows (its dot in the segmentation, inside the calibrated view) is
 found when perception reports one of its colour within 3 cm (``sensor_perception``'s
@@ -41,13 +44,21 @@ from platforms.pybullet_sim.sim import SIM_CAMERA
 from tools.config import load_config
 from tools.trial import make_platform_for, run_trial
 from visionmap.palette import builtin_palette_path, load_palette
+from visionmap.perceive import PerceptionParams
+from visionmap.touching import SRV1_DOT_AREA_M2
 
 STANDARD = Path(__file__).resolve().parents[1] / "configs" / "standard.yaml"
 NEIGHBOUR_BANDS_M = ((0.0, 0.066), (0.066, 0.12), (0.12, math.inf))
 RANGE_BANDS_M = ((0.0, 0.15), (0.15, 0.30), (0.30, math.inf))
 HELD_M = 0.012
 """A puck this close to a robot's gripper centre is the one it carries."""
-PIPELINES = ("(a) clean, sim palette", "(b) SRV-1 model, srv1 palette", "(c) clean, srv1 palette")
+PIPELINES = (
+    "(a) clean, sim palette",
+    "(b) SRV-1 model, srv1 palette",
+    "(c) clean, srv1 palette",
+    "(d) SRV-1 model, srv1, dot area",
+    "(e) clean, sim palette, dot area",
+)
 
 
 def clean_trial(seed: int, steps: int, out: Path):
@@ -112,9 +123,11 @@ def band_table(rows: np.ndarray, column: int, bands, title: str) -> None:
         print(f"{name:32} " + " ".join(f"{c:>16}" for c in cells))
 
 
-def score_trial(sim, trial_dir: Path, every: int, model, srv1, rows: list, tally: dict) -> int:
-    """Score the three pipelines on every ``every``-th state of a trial's trace; the
-    number of images read per pipeline."""
+def score_trial(
+    sim, trial_dir: Path, every: int, model, srv1, split, rows: list, tally: dict
+) -> int:
+    """Score the pipelines on every ``every``-th state of a trial's trace (``split``:
+    the perception settings with the dot area); the number of images read per pipeline."""
     rc = RenderedCamera(sim.world.client_id, SIM_CAMERA, face_px=FACE_PX_DEFAULT)
     dots = np.asarray(sim.world.body_ids().dots)
     in_view = np.isfinite(sim.calibration.lut).all(axis=-1)
@@ -127,13 +140,16 @@ def score_trial(sim, trial_dir: Path, every: int, model, srv1, rows: list, tally
                 continue
             images, truths = got
             noise_seed = sim.world.seed * 1_000_000 + int(z["steps"][k])
+            modelled = SP._modelled(images, model, noise_seed)
             inputs = (
-                (images, sim.palette),
-                (SP._modelled(images, model, noise_seed), srv1),
-                (images, srv1),
+                (images, sim.palette, None),
+                (modelled, srv1, None),
+                (images, srv1, None),
+                (modelled, srv1, split),
+                (images, sim.palette, split),
             )
-            for pi, (imgs, pal) in enumerate(inputs):
-                maps = SP._perceive(imgs, sim.calibration, pal)
+            for pi, (imgs, pal, params) in enumerate(inputs):
+                maps = SP._perceive(imgs, sim.calibration, pal, params)
                 for t, lm in zip(truths, maps, strict=True):
                     score_pucks(t, lm, pi, pal.colours, rows, tally)
             n_images += len(images)
@@ -145,7 +161,14 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     p.add_argument("--steps", type=int, default=3000)
     p.add_argument("--every", type=int, default=3, help="every Nth trace record")
+    p.add_argument(
+        "--dot-area-m2",
+        type=float,
+        default=SRV1_DOT_AREA_M2,
+        help="perception's dot area for (d) and (e) (default: the SRV-1 camera's)",
+    )
     args = p.parse_args(argv)
+    split = PerceptionParams(dot_area_m2=args.dot_area_m2)
     model = load_sensor(builtin_sensor_path("srv1"))
     srv1 = load_palette(builtin_palette_path("srv1")).with_colours(2)
     rows: list = []
@@ -156,7 +179,7 @@ def main(argv: list[str] | None = None) -> int:
             cfg, d = clean_trial(seed, args.steps, Path(tmp))
             sim = make_platform_for(cfg)
             try:
-                n_images += score_trial(sim, d, args.every, model, srv1, rows, tally)
+                n_images += score_trial(sim, d, args.every, model, srv1, split, rows, tally)
             finally:
                 sim.close()
     r = np.array(rows, float)

@@ -323,5 +323,9 @@ def test_a_platform_without_robots_is_refused_before_connecting():
         with pytest.raises(ValueError, match=r"^camera\.\w+: the srv1 platform uses the robots"):
             SRV1Platform.check_spec(WorldSpec(n_robots=2, camera=camera), minimal())
     SRV1Platform.check_spec(WorldSpec(n_robots=2, camera={"sensor": "none"}), minimal())
+    # Perception's settings are the robots' too (touching pucks split by their dot area).
+    SRV1Platform.check_spec(WorldSpec(n_robots=2, camera={"dot_area_m2": 0.0027}), minimal())
+    with pytest.raises(ValueError, match=r"^camera\.dot_area_m2: dot_area_m2 must be in"):
+        SRV1Platform.check_spec(WorldSpec(n_robots=2, camera={"dot_area_m2": 1.0}), minimal())
     assert load_homography  # the public names are there
     config_from_params({"config": str(SRV1 / "emulator_platform.yaml")})

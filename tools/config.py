@@ -87,7 +87,10 @@ class CameraConfig(Schema):
     what a real camera does to the rendered image: ``none`` (the clean render),
     a built-in sensor model's name (``srv1``) or the path of a sensor model
     YAML file; ``sensor_spread`` above 0 draws each trial's sensor parameters
-    around the model's (0: the model as fitted).  The platform checks these
+    around the model's (0: the model as fitted).  ``dot_area_m2`` above 0 is the
+    floor area one puck's dot covers in the camera's segmented image: perception then
+    splits a blob covering ``k >= 2`` times it into ``k`` touching pucks (0: one puck
+    per blob, as the paper; ``visionmap.touching``).  The platform checks these
     settings' values (which cameras and sensor models it has); unset (null)
     ones take the platform's defaults.
     """
@@ -98,6 +101,7 @@ class CameraConfig(Schema):
     face_px: int | None = None
     sensor: str = "none"
     sensor_spread: Annotated[float, Field(ge=0, allow_inf_nan=False), Note("0: as fitted")] = 0.0
+    dot_area_m2: Annotated[float, Field(ge=0, allow_inf_nan=False), Note("0: off")] = 0.0
 
     @field_validator("sensor")
     @classmethod

@@ -22,7 +22,9 @@ The steps, with the rules each one applies:
    their colour's minimum area (the palette's, scaled with the image area), or
    whose ground point is NaN, are dropped; so is a fragment of a puck: a blob
    within ``fragment_m`` of another remaining blob of its colour that is at least
-   ``fragment_area_ratio`` times larger.
+   ``fragment_area_ratio`` times larger.  Then, with a dot area (``dot_area_m2``
+   above 0), a remaining blob whose pixels cover ``k >= 2`` times that much floor
+   (rounded) is split into ``k`` touching pucks (``visionmap.touching``).
 4. The gripper puck: of the remaining blobs whose centroid's pixel (rounded half
    up) is in the gripper hole, the largest (the first of equals).  The other blobs
    centred in the hole, and all blobs within ``gripper_fragment_m`` of it, are
@@ -58,7 +60,11 @@ from visionmap.blobs import Blobs, find_blobs
 from visionmap.calibration import Calibration
 from visionmap.clusters import LINK_DISTANCE_M, clusters_of
 from visionmap.palette import Palette
+from visionmap.touching import MIN_PART_PX, pixel_ground_areas, split_touching
 from visionmap.types import LocalMap, OccupancyGrid, Puck, _instance_without_init
+
+MAX_DOT_AREA_M2 = 0.01
+"""The largest dot area that perception takes (a dot 11 cm across)."""
 
 
 @dataclass(frozen=True)
@@ -87,6 +93,10 @@ class PerceptionParams:
         the rim) and is dropped when another blob of the same colour at least
         ``fragment_area_ratio`` times larger lies within ``fragment_m``.  Two
         real pucks are never closer than one diameter (6.3 cm).
+    dot_area_m2 : float
+        The floor area one puck's dot covers in the camera's segmented image; above
+        0, a blob covering ``k >= 2`` times it (rounded) is split into ``k`` touching
+        pucks (``visionmap.touching``).  0, the default: one puck per blob.
     """
 
     cell_m: float = 0.01
@@ -97,12 +107,17 @@ class PerceptionParams:
     gripper_fragment_m: float = 0.042
     fragment_m: float = 0.055
     fragment_area_ratio: float = 2.0
+    dot_area_m2: float = 0.0
 
     def __post_init__(self) -> None:
         if not 0.001 <= self.cell_m <= 0.2:
             raise ValueError(f"cell_m must be in [0.001, 0.2], got {self.cell_m}")
         if not self.link_distance_m > 0:
             raise ValueError(f"link_distance_m must be > 0, got {self.link_distance_m}")
+        if not 0 <= self.dot_area_m2 <= MAX_DOT_AREA_M2:
+            raise ValueError(
+                f"dot_area_m2 must be in [0, {MAX_DOT_AREA_M2}], got {self.dot_area_m2}"
+            )
         if self.robot_clearance_px < 0:
             raise ValueError(f"robot_clearance_px must be >= 0, got {self.robot_clearance_px}")
         if not 0 <= self.carry_hold_fraction <= self.carry_on_fraction <= 1:
@@ -443,6 +458,9 @@ def _perceive_samples(
     blobs = _find_blobs(puck_s, puck_labels, t, nr)
     keep = _keep_large_and_seen(blobs, min_area)
     keep = _drop_fragments(blobs, keep, params)
+    if params.dot_area_m2 > 0:
+        min_part = [max(MIN_PART_PX * lin_scale**2, a) for a in min_area or [0.0] * len(names)]
+        blobs, keep = _split_touching(blobs, keep, puck_s, t, params.dot_area_m2, min_part)
     # Step 4: the gripper pucks.
     gripper, keep = _gripper_pucks(blobs, keep, params)
     # Step 5: pucks next to other robots.
@@ -532,6 +550,42 @@ def _find_blobs(puck_s: np.ndarray, puck_labels: np.ndarray, t: _Tables, nr: int
         hole_rows=t.hole_rows,
         lut=t.lut,
         row0=t.rows.start,
+    )
+
+
+@functools.lru_cache(maxsize=8)
+def _sample_geometry(t: _Tables) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per sample of one robot, its pixel ``(u, v)`` in the crop, its ground point and
+    the floor area it covers (``touching.pixel_ground_areas``) (memoised)."""
+    v, u = np.divmod(t.valid_cropped, t.width)
+    area = pixel_ground_areas(t.lut)
+    return np.c_[u, v].astype(np.float64), t.lut[v, u].astype(np.float64), area[v, u]
+
+
+def _split_touching(
+    blobs: Blobs,
+    keep: list[bool],
+    puck_s: np.ndarray,
+    t: _Tables,
+    dot_area_m2: float,
+    min_part_px: list[float],
+) -> tuple[Blobs, list[bool]]:
+    """Step 3: ``blobs`` with the kept ones that hold several dots split into one per
+    dot, and ``keep`` for them (``touching.split_touching``)."""
+    uv, xy, area = _sample_geometry(t)
+    return split_touching(
+        blobs,
+        keep,
+        puck_s,
+        n_samples=len(t.valid_pix),
+        sample_uv=uv,
+        sample_xy=xy,
+        sample_area=area,
+        hole_rows=t.hole_rows,
+        lut=t.lut,
+        row0=t.rows.start,
+        dot_area_m2=dot_area_m2,
+        min_part_px=min_part_px,
     )
 
 

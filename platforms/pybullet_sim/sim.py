@@ -10,6 +10,7 @@ original sensed every robot on the same physics step.
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
 import time
@@ -42,7 +43,12 @@ from visionmap import calibration as C
 from visionmap.errors import InputError
 from visionmap.geometry import PUCK_DIAMETER_M, PUCK_DOT_RADIUS_M, PUCK_RADIUS_M
 from visionmap.palette import Palette, builtin_palette_path, load_palette
-from visionmap.perceive import PerceptionParams, perceive_batch, perceive_samples_batch
+from visionmap.perceive import (
+    MAX_DOT_AREA_M2,
+    PerceptionParams,
+    perceive_batch,
+    perceive_samples_batch,
+)
 from visionmap.schema import Schema, parse
 from visionmap.suggest import did_you_mean
 from visionmap.synthetic import reference_camera
@@ -168,6 +174,7 @@ class SimCamera(Schema):
     face_px: Annotated[int, Field(ge=FACE_PX_RANGE[0], le=FACE_PX_RANGE[1])] | None = None
     sensor: str = NO_SENSOR
     sensor_spread: Annotated[float, Field(ge=0, allow_inf_nan=False)] = 0.0
+    dot_area_m2: Annotated[float, Field(ge=0, le=MAX_DOT_AREA_M2, allow_inf_nan=False)] = 0.0
 
 
 class SimParams(Schema):
@@ -356,6 +363,10 @@ class PyBulletSim:
     sensor_spread : float
         Above 0, the sensor's parameters are drawn around the model's once per
         seed (``SensorModel.randomised``, from :data:`SENSOR_DRAW_STREAM`).
+    dot_area_m2 : float
+        Perception's dot area (``PerceptionParams.dot_area_m2``; overrides
+        ``perception``'s): above 0, blobs that hold several touching pucks' dots
+        are split.  0: one puck per blob.
     modified_puck_placement : bool
         Colour 0 in x < 0, the others in x > 0 (an option of the original).
     physics : dict, optional
@@ -379,6 +390,7 @@ class PyBulletSim:
         face_px: int = FACE_PX_DEFAULT,
         sensor: str | Path | SensorModel | None = None,
         sensor_spread: float = 0.0,
+        dot_area_m2: float = 0.0,
         modified_puck_placement: bool = False,
         physics: dict | None = None,
     ) -> None:
@@ -403,6 +415,8 @@ class PyBulletSim:
         self.palette = _trial_palette(palette, n_colours)
         self.colours = self.palette.colours
         self.perception = perception or PerceptionParams()
+        if dot_area_m2:
+            self.perception = dataclasses.replace(self.perception, dot_area_m2=dot_area_m2)
         self.world = PhysicsWorld(
             n_robots=n_robots,
             n_pucks=n_pucks,
@@ -494,7 +508,7 @@ class PyBulletSim:
             calibration=params.get("calibration"),
             palette=load_palette(palette_path(palette)) if palette else None,
             modified_puck_placement=spec.modified_puck_placement,
-            **cam,  # view, max_range_m, face_px, sensor: the constructor's defaults where unset
+            **cam,  # view, max_range_m, face_px, sensor, dot_area_m2: the defaults where unset
         )
 
     def reset(self, seed: int) -> None:

@@ -77,7 +77,7 @@ from platforms.srv1.tracker import (
 )
 from visionmap.geometry import ARENA_CORNER_RADIUS_M, ARENA_WIDTH_M
 from visionmap.labels import DEFAULT_PUCK_COLOURS
-from visionmap.perceive import perceive
+from visionmap.perceive import PerceptionParams, perceive
 from visionmap.types import LocalMap
 
 log = logging.getLogger(__name__)
@@ -91,7 +91,21 @@ _CAMERA_DEFAULTS = {
     "sensor_spread": 0.0,
 }
 """The trial config's camera section as its defaults leave it: the only one the robots'
-own cameras accept (a setting not listed here is refused, so a new one is not ignored)."""
+own cameras accept (a setting not listed here is refused, so a new one is not ignored),
+except for ``PERCEPTION_SETTINGS``."""
+PERCEPTION_SETTINGS = ("dot_area_m2",)
+"""The camera settings that are perception's (``PerceptionParams``), which the robots'
+images are perceived with."""
+
+
+def _perception_params(spec: WorldSpec) -> PerceptionParams:
+    """The robots' perception settings from the camera section (``PERCEPTION_SETTINGS``),
+    refused with the setting's path when out of range."""
+    given = {k: spec.camera[k] for k in PERCEPTION_SETTINGS if spec.camera.get(k) is not None}
+    try:
+        return PerceptionParams(**given)
+    except (TypeError, ValueError) as e:
+        raise ValueError(f"camera.{', camera.'.join(given)}: {e}") from None
 
 
 class WorldLost(Exception):
@@ -192,6 +206,7 @@ class SRV1Platform:
             for part in ("grab", "drive", "down"):
                 self.timings[f"robot_{r.id}_{part}"] = 0.0
         self._palettes = [r.palette.with_colours(spec.n_colours) for r in config.robots]
+        self._perception = _perception_params(spec)
         lo, hi = config.retry.first_s, config.retry.longest_s
         self._links = [
             _Link(
@@ -255,7 +270,10 @@ class SRV1Platform:
             raise ValueError(
                 f"robots.count: {spec.n_robots}, but {cfg.source} lists {len(cfg.robots)} robots"
             )
+        _perception_params(spec)
         for key, value in spec.camera.items():
+            if key in PERCEPTION_SETTINGS:
+                continue
             if key not in _CAMERA_DEFAULTS or value != _CAMERA_DEFAULTS[key]:
                 raise ValueError(
                     f"camera.{key}: the srv1 platform uses the robots' own cameras and "
@@ -606,7 +624,13 @@ class SRV1Platform:
             k.grab.failures += 1
             raise
         t1 = time.perf_counter()
-        lm = perceive(image, k.spec.calibration, self._palettes[i], previous_carried=k.carried)
+        lm = perceive(
+            image,
+            k.spec.calibration,
+            self._palettes[i],
+            params=self._perception,
+            previous_carried=k.carried,
+        )
         t2 = time.perf_counter()
         k.grab.add(t1 - t0)
         return _Seen(image, lm, t1 - t0, t2 - t1)
