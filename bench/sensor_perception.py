@@ -25,7 +25,10 @@ of it (each report matches one puck at most, nearest first); the position error 
 the median distance of the found.  A cluster (2 or more pucks of one colour linked as
 perception links them) is found when a reported cluster of its colour and size has
 its centroid within ``MATCH_M``.  The carried puck is right when the reported carried
-colour is the colour in the gripper (or none, for an empty gripper).  The last table
+colour is the colour in the gripper (or none, for an empty gripper).  On the grid, the floor area
+of each isolated puck's blob is printed for (a), (b) and (c): the real robots' give
+the dot area with which perception splits touching pucks (``visionmap.touching``)
+and no isolated real puck.  The last table
 is (b)'s recall as the sensor model's randomisation spread widens
 (``SensorModel.randomised``, one draw per scene and robot).
 
@@ -39,6 +42,7 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
+import cv2
 import numpy as np
 
 from platforms.pybullet_sim.cameras import FACE_PX_DEFAULT, RenderedCamera
@@ -46,10 +50,12 @@ from platforms.pybullet_sim.robot import GRIPPER_CENTRE_XY_M
 from platforms.pybullet_sim.sensor import SensorModel, builtin_sensor_path, load_sensor
 from platforms.pybullet_sim.sim import SIM_CAMERA, PyBulletSim
 from visionmap import calibration as C
+from visionmap import labels as L
 from visionmap.clusters import clusters_of
-from visionmap.geometry import PUCK_RADIUS_M
+from visionmap.geometry import PUCK_DOT_RADIUS_M, PUCK_RADIUS_M
 from visionmap.palette import Palette, builtin_palette_path, load_palette
-from visionmap.perceive import PerceptionParams, perceive_batch
+from visionmap.perceive import PerceptionParams, perceive_batch, segment
+from visionmap.touching import SRV1_DOT_AREA_M2, pixel_ground_areas
 from visionmap.types import LocalMap
 
 SEEDS = tuple(range(10))
@@ -329,12 +335,73 @@ def grid_table(data: Path | None, model: SensorModel, seeds: tuple[int, ...]) ->
             maps = perceive_batch(image[None], rcal, srv1_pal, previous_carried=[None])
             _line(f"(c) real robot {robot}, srv1 palette", score([t], maps, srv1_pal.colours))
             areas[f"(c) real robot {robot}, srv1"] = blob_areas([t], maps)
+    dot_area_table(data, model, seeds)
     rows = sorted({x for a in areas.values() for x in a})
     print("\nMean blob area (px) of the grid's found pucks, by row (0: nearest, 10.16 cm apart)")
     print(f"{'':38} " + " ".join(f"{f'row {x}':>9}" for x in rows))
     for name, a in areas.items():
         cells = (f"{np.mean(a[x]):9.1f}" if x in a else f"{'-':>9}" for x in rows)
         print(f"{name:38} " + " ".join(cells))
+
+
+def dot_floor_areas(image: np.ndarray, cal: C.Calibration, palette: Palette, t: Truth) -> list:
+    """The floor area (m^2, ``touching.pixel_ground_areas``) of each blob of ``image``
+    that holds exactly one of the truth's pucks (a pixel within a dot's radius of it)."""
+    labels = segment(image, palette)
+    pixel_area = pixel_ground_areas(cal.lut)
+    out = []
+    for c in range(len(palette.colours)):
+        mask = ((labels == L.puck_label(c)) & cal.valid & ~cal.hole).astype(np.uint8)
+        n, comp = cv2.connectedComponents(mask, connectivity=8)
+        centres = t.xy[t.colour == c]
+        for b in range(1, n):
+            sel = comp == b
+            g = cal.lut[sel]
+            if not len(centres):
+                continue
+            d = np.hypot(centres[:, None, 0] - g[None, :, 0], centres[:, None, 1] - g[None, :, 1])
+            if (d.min(axis=1) < PUCK_DOT_RADIUS_M).sum() == 1:
+                out.append(float(pixel_area[sel].sum()))
+    return out
+
+
+def dot_area_table(data: Path | None, model: SensorModel, seeds: tuple[int, ...]) -> None:
+    """The floor area of the grid's isolated pucks' blobs, and the dot area at which
+    none of the real ones would be split (``visionmap.touching.SRV1_DOT_AREA_M2``)."""
+    from platforms.pybullet_sim.sim import default_calibration_path
+    from tools.calibration.sensor_fit import sim_view
+
+    sim_pal = load_palette(builtin_palette_path("sim")).with_colours(2)
+    srv1_pal = load_palette(builtin_palette_path("srv1")).with_colours(2)
+    cal = C.load(default_calibration_path())
+    clean = sim_view(SIM_CAMERA.image_size).image
+    truth = grid_truth()
+    sources = {"(a) clean render, sim palette": dot_floor_areas(clean, cal, sim_pal, truth)}
+    sources[f"(b) modelled render, srv1 ({len(seeds)} seeds)"] = [
+        a
+        for s in seeds
+        for a in dot_floor_areas(model.apply(clean, np.random.default_rng(s)), cal, srv1_pal, truth)
+    ]
+    real: list[float] = []
+    if data is not None:
+        for robot in ROBOTS:
+            image, rcal, t = real_grid(data, robot, SIM_CAMERA.image_size)
+            sources[f"(c) real robot {robot}, srv1 palette"] = dot_floor_areas(
+                image, rcal, srv1_pal, t
+            )
+            real += sources[f"(c) real robot {robot}, srv1 palette"]
+    print("\nFloor area (cm^2) of the blob of each isolated grid puck (its dot: 13.9 cm^2)")
+    print(f"{'':38} {'blobs':>6} {'median':>7} {'p90':>7} {'max':>7}")
+    for name, a in sources.items():
+        v = np.array(a) * 1e4
+        print(
+            f"{name:38} {len(v):6d} {np.median(v):7.1f} {np.percentile(v, 90):7.1f} {v.max():7.1f}"
+        )
+    if real:
+        print(
+            f"dot area that splits none of the real ones (max / 1.5): {max(real) / 1.5 * 1e4:.1f} "
+            f"cm^2; visionmap.touching.SRV1_DOT_AREA_M2 = {SRV1_DOT_AREA_M2 * 1e4:.1f} cm^2"
+        )
 
 
 def blob_areas(truths: list[Truth], maps: list[LocalMap]) -> dict[int, list[int]]:
