@@ -220,7 +220,11 @@ def test_served_page(driver, trial, tmp_path):
         driver.get(server.url)
         check_page(driver, trial, tmp_path / "served.png")
         assert driver.find_element(By.ID, "status").text == "finished"
-        links = [a.text for a in driver.find_elements(By.CSS_SELECTOR, "#files a")]
+        # Read in one script: the page redraws its file list as it polls, so elements
+        # found one call earlier can be gone by the next (a stale element).
+        links = driver.execute_script(
+            "return [...document.querySelectorAll('#files a')].map(a => a.textContent)"
+        )
         assert "metrics.csv" in links
 
 
