@@ -1,5 +1,5 @@
 format: cachecons-sweep/1
-source: configs/experiments/scaling.yaml
+source: /work/sweeps_wt/configs/experiments/scaling.yaml
 description: 'Density held: PROBSEEK and CACHECONS with 4, 16 and 64 robots, 10 pucks
   per robot'
 trials: 10
