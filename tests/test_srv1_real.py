@@ -89,3 +89,20 @@ def test_fitted_camera_is_where_the_real_one_is(srv1_data):
         # The two robot points are not on the floor: the fit leaves them out.
         assert not cal.inliers[28:].any()
         assert cal.inliers[:28].sum() >= 27
+
+
+@pytest.mark.parametrize("robot", ROBOTS)
+def test_no_isolated_real_puck_is_split(srv1_data, palette, robot):
+    """The grid images (pucks 10 cm apart) read with the SRV-1 camera's dot area
+    (``visionmap.touching``) give the same pucks as without it."""
+    from visionmap.perceive import PerceptionParams
+    from visionmap.touching import SRV1_DOT_AREA_M2
+
+    size = (160, 120)
+    cal, _, _ = _cal(srv1_data, robot, size)
+    img = C.read_image(srv1_data / f"robot{robot}" / "grid_160x120.jpg", image_size=size)
+    pal = palette.with_colours(2)
+    plain = visionmap.perceive(img, cal, pal)
+    split = visionmap.perceive(img, cal, pal, params=PerceptionParams(dot_area_m2=SRV1_DOT_AREA_M2))
+    assert len(plain.pucks) >= 27
+    assert split.pucks == plain.pucks and split.clusters == plain.clusters

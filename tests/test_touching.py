@@ -10,8 +10,7 @@ from visionmap import calibration as C
 from visionmap import labels as L
 from visionmap import synthetic as S
 from visionmap import touching as T
-from visionmap.palette import builtin_palette_path, load_palette
-from visionmap.perceive import PerceptionParams, perceive, perceive_labels
+from visionmap.perceive import PerceptionParams, perceive_labels
 
 SIZE = (160, 120)
 DOT_M = 0.021
@@ -118,28 +117,6 @@ def test_dot_area_out_of_range_is_refused():
         PerceptionParams(dot_area_m2=-0.001)
     with pytest.raises(ValueError, match="dot_area_m2"):
         PerceptionParams(dot_area_m2=0.5)
-
-
-@pytest.mark.srv1_data
-@pytest.mark.parametrize("robot", [113, 114, 115])
-def test_no_isolated_real_puck_is_split(srv1_data, robot):
-    """The real grid images (pucks 10 cm apart) read with the SRV-1 camera's dot area
-    give the same pucks as without it."""
-    folder, tag = srv1_data / f"robot{robot}", "160x120"
-    uv, xy = C.load_clicks(folder / f"phase1_{tag}.csv", image_size=SIZE)
-    cal = C.fit(
-        uv,
-        xy,
-        SIZE,
-        gripper_body=C.load_mask(folder / f"gripperBody_{tag}.png", image_size=SIZE),
-        gripper_hole=C.load_mask(folder / f"gripperHole_{tag}.png", image_size=SIZE),
-    )
-    image = C.read_image(folder / f"grid_{tag}.jpg", image_size=SIZE)
-    palette = load_palette(builtin_palette_path("srv1")).with_colours(2)
-    plain = perceive(image, cal, palette)
-    split = perceive(image, cal, palette, params=PerceptionParams(dot_area_m2=T.SRV1_DOT_AREA_M2))
-    assert len(plain.pucks) >= 27
-    assert same(split, plain)
 
 
 def test_the_trial_config_sets_the_dot_area_and_refuses_one_out_of_range(tmp_path):

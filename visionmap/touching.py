@@ -149,27 +149,45 @@ def split_touching(
             members = np.flatnonzero(blobs.pixel_blob == i)
             groups[i] = members, kmeans_groups(sample_xy[own[members]], k)
     counts = [int(groups[i][1].max()) + 1 if i in groups else 1 for i in range(nb)]
-    names = ("colour", "area", "robot", "uv", "in_hole", "xs", "ys")
-    new_keep = [k for i, k in enumerate(keep) for _ in range(counts[i])]
-    fields: dict[str, list] = {f: [] for f in names}
+    new_keep = [k for k, n in zip(keep, counts, strict=True) for _ in range(n)]
+    split = _with_parts(blobs, groups, counts, sample_uv[own], hole_rows, lut, row0)
+    return split, new_keep
+
+
+_PER_BLOB = Blobs._fields[:7]
+"""The per-blob fields of :class:`Blobs` (``colour`` to ``ys``)."""
+
+
+def _with_parts(
+    blobs: Blobs,
+    groups: dict[int, tuple[np.ndarray, np.ndarray]],
+    counts: list[int],
+    puck_uv: np.ndarray,
+    hole_rows: list[list[bool]],
+    lut: np.ndarray,
+    row0: int,
+) -> Blobs:
+    """``blobs`` with each blob ``i`` in ``groups`` (its puck pixels and their parts)
+    replaced by its ``counts[i]`` parts; ``puck_uv`` is per puck pixel its ``(u, v)``."""
+    fields: dict[str, list] = {f: [] for f in _PER_BLOB}
     base = np.cumsum([0, *counts[:-1]])
     pixel_blob = base[blobs.pixel_blob]
     last_row, last_col = len(hole_rows) - 1, len(hole_rows[0]) - 1
     parts: list[int] = []  # the new blobs that are parts, whose ground points follow
-    for i in range(nb):
+    for i in range(len(counts)):
         if i not in groups:
-            for f in names:
+            for f in _PER_BLOB:
                 fields[f].append(getattr(blobs, f)[i])
             continue
         members, group = groups[i]
         pixel_blob[members] = base[i] + group
         for j in range(counts[i]):
-            uv = sample_uv[own[members[group == j]]]
+            uv = puck_uv[members[group == j]]
             u, v = (float(c) for c in uv.mean(axis=0))
             in_hole = hole_rows[min(int(v + 0.5), last_row)][min(int(u + 0.5), last_col)]
             part = (blobs.colour[i], len(uv), blobs.robot[i], (u, v), in_hole, math.nan, math.nan)
             parts.append(len(fields["area"]))
-            for f, value in zip(names, part, strict=True):
+            for f, value in zip(_PER_BLOB, part, strict=True):
                 fields[f].append(value)
     xs, ys = _ground_points(lut, [fields["uv"][j] for j in parts], row0)
     for j, x, y in zip(parts, xs, ys, strict=True):
@@ -177,15 +195,4 @@ def split_touching(
     of_robot: list[list[int]] = [[] for _ in blobs.of_robot]
     for j, r in enumerate(fields["robot"]):
         of_robot[r].append(j)
-    split = Blobs(
-        fields["colour"],
-        fields["area"],
-        fields["robot"],
-        fields["uv"],
-        fields["in_hole"],
-        fields["xs"],
-        fields["ys"],
-        of_robot,
-        pixel_blob,
-    )
-    return split, new_keep
+    return Blobs(*(fields[f] for f in _PER_BLOB), of_robot, pixel_blob)
